@@ -1,0 +1,83 @@
+"""The closed-loop augmented system of an LQG-tracked plan.
+
+xbar_t = [x_t; xhat_{t|t-1}] evolves as xbar_{t+1} = Abar_t xbar_t + wbar_t,
+wbar_t ~ N(0, Wbar_t) (paper, Sec. III.B, after Patil, van den Berg and
+Alterovitz 2012), with
+
+Abar_t = [[A + B F G C,     B F (I - G C)],
+          [(A + B F) G C,   (A + B F)(I - G C)]],
+wbar_t = [B F G v_t + w_t;  (A + B F) G v_t].
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .distribution import TrajectoryDistribution
+from .lqg import LQGTracker
+from .plans import Plan
+from .systems import LinearGaussianSystem
+
+__all__ = ["closed_loop", "augmented_system"]
+
+
+def augmented_system(system: LinearGaussianSystem, tracker: LQGTracker):
+    """Abar_t and Wbar_t of the closed loop (paper, Sec. III.B).
+
+    Returns
+    -------
+    Abar : ndarray, shape (T, 2n, 2n)
+    Wbar : ndarray, shape (T, 2n, 2n)
+        Wbar_t = J_w W_t J_w^T + J_v V_t J_v^T with J_w = [I; 0] and
+        J_v = [B F G; (A + B F) G]; this equals the paper's block formula.
+    """
+    A, B, C, W, V = system.A, system.B, system.C, system.W, system.V
+    F, G = tracker.F, tracker.G
+    T, n, _ = A.shape
+    if F.shape[0] != T or G.shape[0] != T:
+        raise ValueError(f"tracker: gains cover {F.shape[0]} steps but the system has {T}")
+    I = np.eye(n)
+    BF = B @ F  # (T, n, n)
+    ABF = A + BF
+    GC = G @ C
+    IGC = I - GC
+    Abar = np.empty((T, 2 * n, 2 * n))
+    Abar[:, :n, :n] = A + BF @ GC
+    Abar[:, :n, n:] = BF @ IGC
+    Abar[:, n:, :n] = ABF @ GC
+    Abar[:, n:, n:] = ABF @ IGC
+    Jv = np.concatenate([BF @ G, ABF @ G], axis=1)  # (T, 2n, k)
+    Wbar = Jv @ V @ np.swapaxes(Jv, 1, 2)
+    Wbar[:, :n, :n] += W
+    Wbar = 0.5 * (Wbar + np.swapaxes(Wbar, 1, 2))
+    return Abar, Wbar
+
+
+def closed_loop(system: LinearGaussianSystem, tracker: LQGTracker, plan: Plan) -> TrajectoryDistribution:
+    """The joint Gaussian distribution of the executed trajectory's positions.
+
+    The augmented deviation starts at xbar_0 = 0 (the robot starts on the
+    plan and xhat_{0|-1} = 0), so Sigma_0 = 0.
+
+    Parameters
+    ----------
+    system : LinearGaussianSystem
+        T steps, state dimension n, position map (d, n).
+    tracker : LQGTracker
+        Gains for the same T steps.
+    plan : Plan
+        States of shape (T+1, n); the mean positions are ``states @ position.T``.
+
+    Returns
+    -------
+    TrajectoryDistribution
+    """
+    if plan.T != system.T:
+        raise ValueError(f"plan: has {plan.T} steps but the system has {system.T}")
+    if plan.states.shape[1] != system.n:
+        raise ValueError(f"plan: states have {plan.states.shape[1]} coordinates but the system has n = {system.n}")
+    Abar, Wbar = augmented_system(system, tracker)
+    n = system.n
+    position_map = np.concatenate([system.position, np.zeros_like(system.position)], axis=1)
+    mean = plan.states @ system.position.T
+    return TrajectoryDistribution.from_chain(mean, Abar, Wbar, position_map, np.zeros((2 * n, 2 * n)))

@@ -1,0 +1,231 @@
+"""The joint Gaussian distribution of a closed-loop trajectory's positions.
+
+The augmented deviation xbar_t is a zero-mean Gauss-Markov chain
+xbar_{t+1} = Abar_t xbar_t + wbar_t. Its marginal covariances follow
+Sigma_{t+1} = Abar_t Sigma_t Abar_t^T + Wbar_t and its cross-covariances are
+Cov(xbar_t, xbar_s) = Abar_{t-1} ... Abar_s Sigma_s for s < t. This is the
+paper's N diag(Wbar) N^T (Sec. III.B, eq. X_traj) without the dense matrix.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+
+from ._validate import as_array
+
+__all__ = ["TrajectoryDistribution"]
+
+
+def _psd_factor(S: np.ndarray) -> np.ndarray:
+    """L with L L^T = S for a stack of PSD matrices (N, N) -> (N, N); exact for
+    singular S (eigendecomposition; negative rounding clipped)."""
+    lam, U = np.linalg.eigh(S)
+    return U * np.sqrt(np.clip(lam, 0.0, None))[..., None, :]
+
+
+@dataclass(frozen=True, eq=False)
+class TrajectoryDistribution:
+    """Positions x_0..x_T of an executed trajectory: jointly Gaussian.
+
+    Build with :func:`trajrisk.closed_loop.closed_loop` or
+    :meth:`from_chain`; :meth:`from_dense` wraps any joint Gaussian (tests).
+
+    Attributes
+    ----------
+    mean : ndarray, shape (T+1, d)
+        Planned positions (the deviation has mean zero).
+    transition : ndarray, shape (T, N, N)
+        Abar_t of the Gauss-Markov chain of the augmented state.
+    noise_cov : ndarray, shape (T, N, N)
+        Wbar_t.
+    state_cov : ndarray, shape (T+1, N, N)
+        Sigma_t = Cov(xbar_t).
+    position_map : ndarray, shape (d, N)
+        Position deviation = position_map @ xbar_t.
+    """
+
+    mean: np.ndarray
+    transition: np.ndarray
+    noise_cov: np.ndarray
+    state_cov: np.ndarray
+    position_map: np.ndarray
+
+    # ----------------------------------------------------------- constructors
+    @classmethod
+    def from_chain(cls, mean, transition, noise_cov, position_map, initial_cov=None) -> "TrajectoryDistribution":
+        """Propagate Sigma_{t+1} = Abar_t Sigma_t Abar_t^T + Wbar_t from Sigma_0.
+
+        Parameters
+        ----------
+        mean : array_like, shape (T+1, d)
+        transition : array_like, shape (T, N, N)
+        noise_cov : array_like, shape (T, N, N)
+        position_map : array_like, shape (d, N)
+        initial_cov : array_like, shape (N, N), optional
+            Sigma_0; zero by default (the robot starts on the plan).
+        """
+        mean = as_array(mean, "mean", ndim=2)
+        A = as_array(transition, "transition", ndim=3)
+        W = as_array(noise_cov, "noise_cov", ndim=3)
+        P = as_array(position_map, "position_map", ndim=2)
+        T, N, _ = A.shape
+        if A.shape != (T, N, N) or W.shape != (T, N, N):
+            raise ValueError(f"noise_cov: expected shape {A.shape} like transition, got {W.shape}")
+        if mean.shape != (T + 1, P.shape[0]) or P.shape[1] != N:
+            raise ValueError(f"mean: expected shape ({T + 1}, {P.shape[0]}), got {mean.shape}")
+        S = np.empty((T + 1, N, N))
+        S[0] = np.zeros((N, N)) if initial_cov is None else as_array(initial_cov, "initial_cov", ndim=2)
+        for t in range(T):
+            St = A[t] @ S[t] @ A[t].T + W[t]
+            S[t + 1] = 0.5 * (St + St.T)
+        return cls(mean=mean, transition=A, noise_cov=W, state_cov=S, position_map=P)
+
+    @classmethod
+    def from_dense(cls, mean, cov) -> "TrajectoryDistribution":
+        """Any joint Gaussian of T+1 positions, as a Gauss-Markov chain.
+
+        The chain's state is the history [x_t, x_{t-1}, ..., x_0, 0, ...]
+        (dimension (T+1) d); each step regresses x_{t+1} on the history.
+        Meant for tests and small cases.
+
+        Parameters
+        ----------
+        mean : array_like, shape (T+1, d)
+        cov : array_like, shape ((T+1) d, (T+1) d)
+            Covariance of the stacked positions [x_0; x_1; ...; x_T].
+        """
+        mean = as_array(mean, "mean", ndim=2)
+        K = as_array(cov, "cov", ndim=2)
+        T1, d = mean.shape
+        N = T1 * d
+        if K.shape != (N, N):
+            raise ValueError(f"cov: expected shape ({N}, {N}), got {K.shape}")
+        K = 0.5 * (K + K.T)
+        blocks = K.reshape(T1, d, T1, d)
+        # history order h_t = [x_t, ..., x_0]: index j <-> time t - j
+        A = np.zeros((T1 - 1, N, N))
+        W = np.zeros((T1 - 1, N, N))
+        for t in range(T1 - 1):
+            times = np.arange(t, -1, -1)
+            Khh = blocks[np.ix_(times, np.arange(d), times, np.arange(d))].reshape((t + 1) * d, (t + 1) * d)
+            Knh = blocks[t + 1][:, times, :].reshape(d, (t + 1) * d)
+            beta = Knh @ np.linalg.pinv(Khh, hermitian=True)
+            A[t, :d, : (t + 1) * d] = beta
+            A[t, d : (t + 2) * d, : (t + 1) * d] = np.eye((t + 1) * d)
+            Wc = blocks[t + 1, :, t + 1, :] - beta @ Knh.T
+            W[t, :d, :d] = 0.5 * (Wc + Wc.T)
+        S0 = np.zeros((N, N))
+        S0[:d, :d] = blocks[0, :, 0, :]
+        P = np.zeros((d, N))
+        P[:, :d] = np.eye(d)
+        return cls.from_chain(mean, A, W, P, S0)
+
+    # ------------------------------------------------------------- properties
+    @property
+    def T(self) -> int:
+        """Number of steps T."""
+        return self.transition.shape[0]
+
+    @property
+    def steps(self) -> int:
+        """Number of positions T+1."""
+        return self.mean.shape[0]
+
+    @property
+    def dim(self) -> int:
+        """Configuration-space dimension d."""
+        return self.mean.shape[1]
+
+    @cached_property
+    def marginal_cov(self) -> np.ndarray:
+        """X_t = Cov(x_t), shape (T+1, d, d)."""
+        P = self.position_map
+        X = P @ self.state_cov @ P.T
+        return 0.5 * (X + np.swapaxes(X, 1, 2))
+
+    @cached_property
+    def consecutive_cov(self) -> np.ndarray:
+        """cov(t, t+1) = E[(x_t - m_t)(x_{t+1} - m_{t+1})^T], shape (T, d, d).
+
+        Cov(xbar_{t+1}, xbar_t) = Abar_t Sigma_t, so cov(t, t+1) = P Sigma_t Abar_t^T P^T.
+        """
+        P = self.position_map
+        return P @ self.state_cov[:-1] @ np.swapaxes(self.transition, 1, 2) @ P.T
+
+    @cached_property
+    def pair_cov(self) -> np.ndarray:
+        """cov(s, t) for all pairs, shape (T+1, T+1, d, d); ``[t, t]`` is X_t.
+
+        Built lag by lag: R_k[s] = Abar_{s+k-1} ... Abar_s Sigma_s P^T, so that
+        E[(x_{s+k} - m)(x_s - m)^T] = P R_k[s]; T batched products in all,
+        O(T^2 N^2 d) work and (T+1)^2 d^2 memory.
+        """
+        T1, d = self.steps, self.dim
+        P = self.position_map
+        out = np.empty((T1, T1, d, d))
+        idx = np.arange(T1)
+        out[idx, idx] = self.marginal_cov
+        R = self.state_cov @ P.T  # (T+1, N, d): lag 0
+        for k in range(1, T1):
+            R = self.transition[k - 1 :] @ R[:-1]  # R_k[s] for s = 0..T-k
+            lagged = P @ R  # [s] = E[x_{s+k} x_s^T]
+            s = idx[: T1 - k]
+            out[s + k, s] = lagged
+            out[s, s + k] = np.swapaxes(lagged, 1, 2)
+        return out
+
+    def cov(self, s: int, t: int) -> np.ndarray:
+        """E[(x_s - m_s)(x_t - m_t)^T], shape (d, d)."""
+        T1 = self.steps
+        for name, v in (("s", s), ("t", t)):
+            if not (isinstance(v, (int, np.integer)) and 0 <= v < T1):
+                raise ValueError(f"{name}: must be an integer step in [0, {T1 - 1}], got {v!r}")
+        if "pair_cov" in self.__dict__:
+            return self.pair_cov[s, t].copy()
+        lo, hi = (s, t) if s <= t else (t, s)
+        R = self.state_cov[lo] @ self.position_map.T
+        for k in range(lo, hi):
+            R = self.transition[k] @ R
+        C = self.position_map @ R  # E[x_hi x_lo^T]
+        return C.T if s <= t else C
+
+    # --------------------------------------------------------------- sampling
+    @cached_property
+    def noise_factor(self) -> np.ndarray:
+        """L_t with L_t L_t^T = Wbar_t, shape (T, N, N)."""
+        return _psd_factor(self.noise_cov)
+
+    @cached_property
+    def initial_factor(self) -> np.ndarray:
+        """L_0 with L_0 L_0^T = Sigma_0, shape (N, N)."""
+        return _psd_factor(self.state_cov[0])
+
+    def sample(self, n: int, rng=None) -> np.ndarray:
+        """Sample whole trajectories of positions by simulating the chain.
+
+        Parameters
+        ----------
+        n : int
+            Number of trajectories.
+        rng : None, int or numpy.random.Generator
+
+        Returns
+        -------
+        positions : ndarray, shape (n, T+1, d)
+        """
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 0:
+            raise ValueError(f"n: must be a non-negative integer, got {n!r}")
+        rng = np.random.default_rng(rng)
+        N = self.transition.shape[1] if self.T else self.state_cov.shape[1]
+        out = np.empty((n, self.steps, self.dim))
+        x = rng.standard_normal((n, N)) @ self.initial_factor.T
+        P = self.position_map
+        out[:, 0] = x @ P.T
+        for t in range(self.T):
+            x = x @ self.transition[t].T + rng.standard_normal((n, N)) @ self.noise_factor[t].T
+            out[:, t + 1] = x @ P.T
+        out += self.mean
+        return out

@@ -1,0 +1,315 @@
+"""Convex polytopes in H-form and the environment of obstacles.
+
+A polytope is ``{x : A x >= b}`` with unit rows of ``A`` pointing *into* the
+polytope, the convention of the paper's Appendix (Patil and Tanaka,
+"Upper and Lower Bounds for End-to-End Risks in Stochastic Robot Navigation").
+Every polytope here is bounded and has a non-empty interior; its vertices are
+kept beside the half-spaces (counter-clockwise in 2D) because the exact
+Gaussian kernels work on them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Sequence
+
+import numpy as np
+from scipy.optimize import linprog
+from scipy.spatial import ConvexHull, HalfspaceIntersection, QhullError
+
+__all__ = ["Polytope", "Environment"]
+
+# Relative tolerance for "a point lies on a facet" in the validity checks.
+_TOL = 1e-9
+
+
+def _finite_array(x, what: str, ndim: int) -> np.ndarray:
+    try:
+        arr = np.array(x, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{what}: expected numbers, got {x!r}") from None
+    if arr.ndim != ndim:
+        raise ValueError(f"{what}: expected a {ndim}-dimensional array, got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{what}: contains NaN or inf")
+    return arr
+
+
+def _chebyshev_center(A: np.ndarray, b: np.ndarray):
+    """Largest ball inside {A x >= b} (unit rows). Returns (center, radius) or
+    (None, inf) when the set is unbounded, (None, -r) when it is empty."""
+    m, d = A.shape
+    # variables (x, r): maximize r  s.t.  -A x + r <= -b
+    c = np.zeros(d + 1)
+    c[-1] = -1.0
+    A_ub = np.hstack([-A, np.ones((m, 1))])
+    res = linprog(c, A_ub=A_ub, b_ub=-b, bounds=[(None, None)] * d + [(None, None)], method="highs")
+    if res.status == 3:  # unbounded radius
+        return None, np.inf
+    if res.status != 0:
+        return None, -np.inf
+    return res.x[:d], res.x[-1]
+
+
+def _is_bounded(A: np.ndarray) -> bool:
+    """{A x >= b} is bounded iff no direction u != 0 has A u >= 0, i.e. iff
+    max sum(A u) over {A u >= 0, |u|_inf <= 1} is attained only at u = 0."""
+    m, d = A.shape
+    for sign in (1.0, -1.0):
+        for k in range(d):
+            c = np.zeros(d)
+            c[k] = -sign
+            res = linprog(c, A_ub=-A, b_ub=np.zeros(m), bounds=[(-1, 1)] * d, method="highs")
+            if res.status == 0 and -res.fun > 1e-9:
+                return False
+    return True
+
+
+@dataclass(frozen=True, eq=False)
+class Polytope:
+    """A bounded convex polytope ``{x : A x >= b}`` with a non-empty interior.
+
+    Attributes
+    ----------
+    A : ndarray, shape (m, d)
+        Unit inward normals, one row per facet.
+    b : ndarray, shape (m,)
+        Offsets: ``x`` is inside iff ``A @ x >= b``.
+    vertices : ndarray, shape (k, d)
+        The vertices; in 2D in counter-clockwise order, and then facet ``i``
+        runs from ``vertices[i]`` to ``vertices[i + 1]``.
+    """
+
+    A: np.ndarray
+    b: np.ndarray
+    vertices: np.ndarray
+    name: str = field(default="", compare=False)
+
+    @property
+    def dim(self) -> int:
+        """Dimension d of the space."""
+        return self.A.shape[1]
+
+    # ------------------------------------------------------------------ build
+    @classmethod
+    def from_vertices(cls, points, name: str = "") -> "Polytope":
+        """Convex hull of ``points`` (shape (k, d), k >= d + 1, any order).
+
+        Raises ValueError if a point lies strictly inside the hull of the
+        others (the list does not describe a convex polytope), if the points
+        span less than d dimensions, or on NaN/inf.
+        """
+        pts = _finite_array(points, "vertices", 2)
+        k, d = pts.shape
+        if d < 2:
+            raise ValueError(f"vertices: points must have at least 2 coordinates, got {d}")
+        if k < d + 1:
+            raise ValueError(f"vertices: a {d}-dimensional polytope needs at least {d + 1} vertices, got {k}")
+        try:
+            hull = ConvexHull(pts)
+        except QhullError:
+            raise ValueError("vertices: the points are degenerate (they do not span a full-dimensional polytope)") from None
+        scale = max(np.ptp(pts, axis=0).max(), 1.0)
+        # Qhull's equations are n.x + c <= 0 inside, with outward unit n.
+        A = -hull.equations[:, :d]
+        b = hull.equations[:, d]
+        A, b = _merge_facets(A, b, scale)
+        slack = pts @ A.T - b  # >= 0 inside; 0 on a facet
+        on_boundary = np.any(slack <= _TOL * scale, axis=1)
+        if not np.all(on_boundary):
+            bad = int(np.flatnonzero(~on_boundary)[0])
+            raise ValueError(f"vertices: not convex (vertex {bad} lies inside the hull of the others)")
+        if hull.volume <= (_TOL * scale) ** d:
+            raise ValueError("vertices: the polytope has zero volume")
+        verts = pts[hull.vertices]
+        if d == 2:
+            verts = _ccw(verts)
+            A, b = _edges_from_ccw(verts)
+        return cls(A=A, b=b, vertices=verts, name=name)
+
+    @classmethod
+    def box(cls, low, high, name: str = "") -> "Polytope":
+        """Axis-aligned box ``[low, high]`` in any dimension."""
+        lo = _finite_array(low, "low", 1)
+        hi = _finite_array(high, "high", 1)
+        if lo.shape != hi.shape:
+            raise ValueError(f"box: low has {lo.size} coordinates but high has {hi.size}")
+        if lo.size < 2:
+            raise ValueError(f"box: needs at least 2 coordinates, got {lo.size}")
+        if np.any(hi <= lo):
+            i = int(np.flatnonzero(hi <= lo)[0])
+            raise ValueError(f"box: high[{i}] = {hi[i]} must be greater than low[{i}] = {lo[i]}")
+        d = lo.size
+        corners = np.array(np.meshgrid(*[[lo[i], hi[i]] for i in range(d)], indexing="ij")).reshape(d, -1).T
+        return cls.from_vertices(corners, name=name)
+
+    @classmethod
+    def from_halfspaces(cls, A, b, name: str = "") -> "Polytope":
+        """``{x : A x >= b}``; rows of A need not be unit (they are normalized).
+
+        Raises ValueError if the set is empty, unbounded or flat.
+        """
+        A = _finite_array(A, "A", 2)
+        b = _finite_array(b, "b", 1)
+        if A.shape[0] != b.shape[0]:
+            raise ValueError(f"halfspaces: A has {A.shape[0]} rows but b has {b.shape[0]} entries")
+        m, d = A.shape
+        if d < 2:
+            raise ValueError(f"halfspaces: needs at least 2 coordinates, got {d}")
+        norms = np.linalg.norm(A, axis=1)
+        if np.any(norms == 0):
+            raise ValueError(f"halfspaces: row {int(np.flatnonzero(norms == 0)[0])} of A is zero")
+        A = A / norms[:, None]
+        b = b / norms
+        if m < d + 1 or not _is_bounded(A):
+            raise ValueError("halfspaces: the polytope is unbounded")
+        center, radius = _chebyshev_center(A, b)
+        if center is None or radius <= _TOL * max(1.0, np.abs(b).max()):
+            raise ValueError("halfspaces: the polytope is empty or has no interior")
+        hs = HalfspaceIntersection(np.hstack([-A, b[:, None]]), center)
+        return cls.from_vertices(hs.intersections, name=name)
+
+    # ---------------------------------------------------------------- queries
+    def contains(self, points) -> np.ndarray:
+        """Whether each point lies in the (closed) polytope.
+
+        Parameters
+        ----------
+        points : array_like, shape (..., d)
+
+        Returns
+        -------
+        inside : ndarray of bool, shape (...)
+        """
+        x = np.asarray(points, dtype=float)
+        return np.all(x @ self.A.T >= self.b, axis=-1)
+
+    def signed_distance(self, points) -> np.ndarray:
+        """A lower bound of the Euclidean distance to the polytope, exact
+        outside near a facet: max over facets of ``b_i - a_i . x`` (negative
+        inside). Shape (...)."""
+        x = np.asarray(points, dtype=float)
+        return np.max(self.b - x @ self.A.T, axis=-1)
+
+    def __repr__(self) -> str:
+        label = f" {self.name!r}" if self.name else ""
+        return f"Polytope{label}(dim={self.dim}, facets={len(self.b)}, vertices={len(self.vertices)})"
+
+
+def _ccw(verts: np.ndarray) -> np.ndarray:
+    c = verts.mean(axis=0)
+    ang = np.arctan2(verts[:, 1] - c[1], verts[:, 0] - c[0])
+    return verts[np.argsort(ang)]
+
+
+def _edges_from_ccw(verts: np.ndarray):
+    """Inward unit normals of the edges v_i -> v_{i+1} of a ccw polygon."""
+    e = np.roll(verts, -1, axis=0) - verts
+    n = np.stack([-e[:, 1], e[:, 0]], axis=1)  # left normal points inside for ccw
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    return n, np.einsum("ij,ij->i", n, verts)
+
+
+def _merge_facets(A: np.ndarray, b: np.ndarray, scale: float):
+    """Qhull triangulates facets in d >= 3: merge coplanar ones."""
+    keep = []
+    for i in range(len(b)):
+        if not any(np.allclose(A[i], A[j], atol=1e-9) and abs(b[i] - b[j]) <= 1e-9 * scale for j in keep):
+            keep.append(i)
+    return A[keep], b[keep]
+
+
+def _interiors_meet(p: Polytope, q: Polytope) -> bool:
+    """True when p and q share a ball of positive radius (touching is fine)."""
+    A = np.vstack([p.A, q.A])
+    b = np.concatenate([p.b, q.b])
+    _, r = _chebyshev_center(A, b)
+    scale = max(1.0, np.abs(b).max())
+    return bool(r > 1e-9 * scale)
+
+
+@dataclass(frozen=True, eq=False)
+class Environment:
+    """A workspace and disjoint convex obstacles of its dimension.
+
+    The obstacles must not overlap: p_t is the sum of per-obstacle masses
+    (paper, Appendix, eq. for p_t), which would count an overlap twice.
+    Obstacles may extend beyond the workspace.
+
+    Attributes
+    ----------
+    workspace : Polytope
+    obstacles : tuple of Polytope
+    """
+
+    workspace: Polytope
+    obstacles: tuple = ()
+
+    def __post_init__(self):
+        object.__setattr__(self, "obstacles", tuple(self.obstacles))
+        d = self.workspace.dim
+        for i, ob in enumerate(self.obstacles):
+            if not isinstance(ob, Polytope):
+                raise ValueError(f"obstacles[{i}]: expected a Polytope, got {type(ob).__name__}")
+            if ob.dim != d:
+                raise ValueError(f"obstacles[{i}]: has dimension {ob.dim} but the workspace has {d}")
+        for i in range(len(self.obstacles)):
+            for j in range(i + 1, len(self.obstacles)):
+                if _bboxes_meet(self.obstacles[i], self.obstacles[j]) and _interiors_meet(
+                    self.obstacles[i], self.obstacles[j]
+                ):
+                    raise ValueError(
+                        f"obstacles[{j}]: overlaps obstacles[{i}]; the collision probability would count "
+                        "the overlap twice (split them into disjoint convex pieces)"
+                    )
+
+    @property
+    def dim(self) -> int:
+        return self.workspace.dim
+
+    def in_collision(self, points) -> np.ndarray:
+        """Whether each point (shape (..., d)) lies in some obstacle. Shape (...)."""
+        x = np.asarray(points, dtype=float)
+        out = np.zeros(x.shape[:-1], dtype=bool)
+        for ob in self.obstacles:
+            out |= ob.contains(x)
+        return out
+
+    def in_workspace(self, points) -> np.ndarray:
+        """Whether each point (shape (..., d)) lies in the workspace. Shape (...)."""
+        return self.workspace.contains(points)
+
+    def segments_free(self, p0, p1) -> np.ndarray:
+        """Whether each segment p0[i] -> p1[i] (shape (k, d)) misses every
+        obstacle, tested exactly by clipping the segment against each
+        polytope's half-spaces (Cyrus-Beck). Shape (k,)."""
+        p0 = np.atleast_2d(np.asarray(p0, dtype=float))
+        p1 = np.atleast_2d(np.asarray(p1, dtype=float))
+        free = np.ones(p0.shape[0], dtype=bool)
+        for ob in self.obstacles:
+            free &= ~_segments_hit(ob, p0, p1)
+        return free
+
+
+def _bboxes_meet(p: Polytope, q: Polytope) -> bool:
+    return bool(np.all(p.vertices.min(0) <= q.vertices.max(0)) and np.all(q.vertices.min(0) <= p.vertices.max(0)))
+
+
+def _segments_hit(ob: Polytope, p0: np.ndarray, p1: np.ndarray) -> np.ndarray:
+    """Segment-polytope intersection: the parameter interval {s in [0, 1] :
+    A (p0 + s (p1 - p0)) >= b} is non-empty."""
+    g0 = p0 @ ob.A.T - ob.b  # (k, m), >= 0 means on the inner side
+    dg = (p1 - p0) @ ob.A.T
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s = -g0 / dg
+    lo = np.where(dg > 0, s, -np.inf)
+    hi = np.where(dg < 0, s, np.inf)
+    parallel_out = (dg == 0) & (g0 < 0)
+    s_lo = np.maximum(lo.max(axis=1), 0.0)
+    s_hi = np.minimum(hi.min(axis=1), 1.0)
+    return (s_lo <= s_hi) & ~parallel_out.any(axis=1)
+
+
+def environment(workspace: Polytope, obstacles: Sequence[Polytope] = ()) -> Environment:
+    """Convenience constructor: ``Environment(workspace, tuple(obstacles))``."""
+    return Environment(workspace, tuple(obstacles))

@@ -1,0 +1,448 @@
+"""Scenario files: the one reader (and writer) of user files.
+
+A scenario is a YAML mapping (DESIGN.md section 4)::
+
+    workspace: {low: [0, 0], high: [1, 1]}
+    obstacles:
+      - vertices: [[0.3, 0.3], [0.5, 0.3], [0.5, 0.5], [0.3, 0.5]]
+      - box: {low: [0.6, 0.1], high: [0.8, 0.3]}
+      - halfspaces: {A: [[1, 0], [-1, 0], [0, 1], [0, -1]], b: [0.1, -0.2, 0.6, -0.7]}
+    plan: {waypoints: [[0.1, 0.1], [0.9, 0.9]], step: 0.02}   # or steps: N, or states: [...]
+    model: ground_robot
+    noise: {Z: 1.0e-3, V: 1.0e-3}
+    controller: {Q: 1.0, R: 1.0}
+    monte_carlo: {samples: 100000, seed: 0}
+
+or, instead of ``model`` and ``noise``, a time-invariant linear model
+``system: {A, B, C, W, V, position}``. Every error is a :class:`ScenarioError`
+whose message starts with the key path (``obstacles[2].vertices: not convex``).
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from dataclasses import dataclass, field
+from functools import cached_property
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from .closed_loop import closed_loop
+from .distribution import TrajectoryDistribution
+from .geometry import Environment, Polytope
+from .lqg import LQGTracker, lqg_tracker
+from .plans import Plan
+from .systems import LinearGaussianSystem, ground_robot
+
+__all__ = [
+    "Scenario",
+    "ScenarioError",
+    "load_scenario",
+    "parse_scenario",
+    "save_scenario",
+    "bundled_scenario",
+    "DEFAULTS",
+]
+
+DEFAULTS: dict[str, Any] = {
+    "workspace": {"low": [0.0, 0.0], "high": [1.0, 1.0]},
+    "obstacles": [],
+    "model": "ground_robot",
+    "noise": {"Z": 1.0e-3, "V": 1.0e-3},
+    "controller": {"Q": 1.0, "R": 1.0},
+    "monte_carlo": {"samples": 100_000, "seed": 0},
+}
+_TOP_KEYS = {"workspace", "obstacles", "plan", "model", "noise", "controller", "monte_carlo", "system", "name"}
+_MODELS = ("ground_robot",)
+
+
+class ScenarioError(ValueError):
+    """A scenario that cannot be used; the message starts with the key path."""
+
+
+@dataclass(frozen=True)
+class MonteCarloSettings:
+    """Monte Carlo defaults of a scenario."""
+
+    samples: int = 100_000
+    seed: int | None = 0
+
+
+@dataclass(frozen=True, eq=False)
+class Scenario:
+    """A validated scenario: environment, plan, model and controller.
+
+    Attributes
+    ----------
+    environment : Environment
+    plan : Plan
+    system : LinearGaussianSystem
+    Q, R : float or ndarray
+        Controller weights as given.
+    monte_carlo : MonteCarloSettings
+    name : str
+    data : dict
+        The mapping the scenario was read from (for writing it back).
+    """
+
+    environment: Environment
+    plan: Plan
+    system: LinearGaussianSystem
+    Q: Any = 1.0
+    R: Any = 1.0
+    monte_carlo: MonteCarloSettings = field(default_factory=MonteCarloSettings)
+    name: str = ""
+    data: dict = field(default_factory=dict, repr=False)
+
+    @cached_property
+    def tracker(self) -> LQGTracker:
+        """The LQG tracker of the scenario's system and weights."""
+        return lqg_tracker(self.system, Q=self.Q, R=self.R)
+
+    def distribution(self) -> TrajectoryDistribution:
+        """The closed-loop TrajectoryDistribution of positions (cached)."""
+        if "_distribution" not in self.__dict__:
+            self.__dict__["_distribution"] = closed_loop(self.system, self.tracker, self.plan)
+        return self.__dict__["_distribution"]
+
+
+# ---------------------------------------------------------------- reading
+def _err(path: str, msg: str) -> ScenarioError:
+    return ScenarioError(f"{path}: {msg}" if path else msg)
+
+
+def _mapping(x, path: str, allowed: set[str], required: set[str] = frozenset()) -> dict:
+    if not isinstance(x, dict):
+        raise _err(path, f"expected a mapping, got {_typename(x)}")
+    for k in x:
+        if not isinstance(k, str) or k not in allowed:
+            raise _err(f"{path}.{k}" if path else str(k), f"unknown key (expected one of {', '.join(sorted(allowed))})")
+    for k in sorted(required):
+        if k not in x:
+            raise _err(f"{path}.{k}" if path else k, "missing")
+    return x
+
+
+def _typename(x) -> str:
+    return {dict: "a mapping", list: "a list", str: "a string", type(None): "nothing"}.get(type(x), type(x).__name__)
+
+
+def _numbers(x, path: str, ndim: int | None = None, shape: tuple | None = None) -> np.ndarray:
+    """Nested lists of numbers (not bools or strings) as a finite float array."""
+
+    def ok(v):
+        if isinstance(v, list):
+            return all(ok(u) for u in v)
+        return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+    if not ok(x):
+        raise _err(path, f"expected numbers, got {_typename(x) if not isinstance(x, list) else 'a list with non-numbers'}")
+    try:
+        arr = np.array(x, dtype=float)
+    except ValueError:
+        raise _err(path, "rows have different lengths") from None
+    if ndim is not None and arr.ndim != ndim:
+        what = {0: "a number", 1: "a list of numbers", 2: "a list of rows"}.get(ndim, f"{ndim}-d array")
+        raise _err(path, f"expected {what}, got shape {arr.shape}")
+    if shape is not None and arr.shape != shape:
+        raise _err(path, f"expected shape {shape}, got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise _err(path, "contains NaN or inf")
+    return arr
+
+
+def _matrix_or_scalar(x, path: str, dim: int):
+    if isinstance(x, (int, float)) and not isinstance(x, bool):
+        return float(_numbers(x, path, ndim=0))
+    return _numbers(x, path, ndim=2, shape=(dim, dim))
+
+
+def _wrap(path: str, f, *args, **kwargs):
+    """Call a model constructor, prefixing its ValueError with the key path."""
+    try:
+        return f(*args, **kwargs)
+    except ScenarioError:
+        raise
+    except ValueError as e:
+        raise _err(path, str(e)) from None
+
+
+def _polytope(item, path: str, dim: int) -> Polytope:
+    if not isinstance(item, dict):
+        raise _err(path, f"expected a mapping with one of vertices, box, halfspaces; got {_typename(item)}")
+    _mapping(item, path, {"vertices", "box", "halfspaces", "name"})
+    kinds = [k for k in ("vertices", "box", "halfspaces") if k in item]
+    if len(kinds) != 1:
+        raise _err(path, "give exactly one of vertices, box, halfspaces")
+    kind = kinds[0]
+    name = str(item.get("name", ""))
+    sub = f"{path}.{kind}"
+    if kind == "vertices":
+        v = _numbers(item["vertices"], sub, ndim=2)
+        if v.shape[1] != dim:
+            raise _err(sub, f"points have {v.shape[1]} coordinates but the workspace has {dim}")
+        return _strip(sub, Polytope.from_vertices, v, name)
+    if kind == "box":
+        b = _mapping(item["box"], sub, {"low", "high"}, {"low", "high"})
+        lo = _numbers(b["low"], f"{sub}.low", ndim=1)
+        hi = _numbers(b["high"], f"{sub}.high", ndim=1)
+        if lo.size != dim or hi.size != dim:
+            raise _err(sub, f"low and high need {dim} coordinates like the workspace")
+        return _strip(sub, Polytope.box, lo, hi, name)
+    h = _mapping(item["halfspaces"], sub, {"A", "b"}, {"A", "b"})
+    A = _numbers(h["A"], f"{sub}.A", ndim=2)
+    bb = _numbers(h["b"], f"{sub}.b", ndim=1)
+    if A.shape[1] != dim:
+        raise _err(f"{sub}.A", f"rows have {A.shape[1]} coordinates but the workspace has {dim}")
+    return _strip(sub, Polytope.from_halfspaces, A, bb, name)
+
+
+def _strip(path: str, f, *args):
+    """Geometry errors start with their own field name ('vertices: ...'): keep
+    only the message after it, under the scenario's key path."""
+    *pos, name = args
+    try:
+        return f(*pos, name=name)
+    except ValueError as e:
+        msg = str(e)
+        head, sep, tail = msg.partition(": ")
+        if sep and head in {"vertices", "halfspaces", "box", "low", "high", "A", "b"}:
+            msg = tail
+        raise _err(path, msg) from None
+
+
+def parse_scenario(data: Any, source: str = "") -> Scenario:
+    """Validate a scenario mapping (as read from YAML) and build its parts.
+
+    Raises
+    ------
+    ScenarioError
+        Naming the key path of the first problem found.
+    """
+    if data is None:
+        raise _err("", "the scenario is empty")
+    _mapping(data, "", _TOP_KEYS, {"plan"})
+    # workspace
+    ws = _mapping(data.get("workspace", DEFAULTS["workspace"]), "workspace", {"low", "high"}, {"low", "high"})
+    lo = _numbers(ws["low"], "workspace.low", ndim=1)
+    hi = _numbers(ws["high"], "workspace.high", ndim=1)
+    if lo.size != hi.size:
+        raise _err("workspace", f"low has {lo.size} coordinates but high has {hi.size}")
+    if lo.size < 2:
+        raise _err("workspace.low", f"needs at least 2 coordinates, got {lo.size}")
+    workspace = _strip("workspace", Polytope.box, lo, hi, "workspace")
+    dim = lo.size
+    # obstacles
+    obs_data = data.get("obstacles", [])
+    if obs_data is None:
+        obs_data = []
+    if not isinstance(obs_data, list):
+        raise _err("obstacles", f"expected a list, got {_typename(obs_data)}")
+    obstacles = [_polytope(item, f"obstacles[{i}]", dim) for i, item in enumerate(obs_data)]
+    try:
+        environment = Environment(workspace, tuple(obstacles))
+    except ValueError as e:
+        raise ScenarioError(str(e)) from None
+    # model
+    if "system" in data and ("model" in data or "noise" in data):
+        raise _err("system", "give either system or model/noise, not both")
+    if "system" in data:
+        system_spec = _general_system(data["system"])
+        n = system_spec["A"].shape[0]
+    else:
+        model = data.get("model", DEFAULTS["model"])
+        if model not in _MODELS:
+            raise _err("model", f"unknown model {model!r} (expected one of {', '.join(_MODELS)}, or give system)")
+        noise = _mapping(data.get("noise", DEFAULTS["noise"]), "noise", {"Z", "V"})
+        Z = _matrix_or_scalar(noise.get("Z", DEFAULTS["noise"]["Z"]), "noise.Z", dim)
+        V = _matrix_or_scalar(noise.get("V", DEFAULTS["noise"]["V"]), "noise.V", dim)
+        system_spec = None
+        n = dim
+    plan = _plan(data["plan"], n, dim, general=system_spec is not None)
+    position = system_spec["position"] if system_spec is not None else np.eye(dim)
+    if position.shape[0] != dim:
+        raise _err("system.position", f"maps to {position.shape[0]} coordinates but the workspace has {dim}")
+    pos = plan.states @ position.T
+    if environment.in_collision(pos[:1])[0]:
+        i = next(i for i, ob in enumerate(environment.obstacles) if ob.contains(pos[0]))
+        raise _err("plan", f"starts inside obstacles[{i}] at {np.round(pos[0], 6).tolist()}")
+    outside = np.flatnonzero(~environment.in_workspace(pos))
+    if outside.size:
+        t = int(outside[0])
+        raise _err("plan", f"leaves the workspace at step {t} ({np.round(pos[t], 6).tolist()})")
+    if system_spec is None:
+        system = _wrap("noise", ground_robot, plan, Z=Z, V=V)
+    else:
+        s = system_spec
+        system = _wrap("system", LinearGaussianSystem.time_invariant, s["A"], s["B"], s["C"], s["W"], s["V"], s["position"], plan.T)
+    m = system.B.shape[2]
+    ctl = _mapping(data.get("controller", DEFAULTS["controller"]), "controller", {"Q", "R"})
+    Q = _matrix_or_scalar(ctl.get("Q", DEFAULTS["controller"]["Q"]), "controller.Q", n)
+    R = _matrix_or_scalar(ctl.get("R", DEFAULTS["controller"]["R"]), "controller.R", m)
+    mc = _mapping(data.get("monte_carlo", DEFAULTS["monte_carlo"]), "monte_carlo", {"samples", "seed"})
+    samples = mc.get("samples", DEFAULTS["monte_carlo"]["samples"])
+    if isinstance(samples, bool) or not isinstance(samples, int) or samples < 0:
+        raise _err("monte_carlo.samples", f"expected a non-negative integer, got {samples!r}")
+    seed = mc.get("seed", DEFAULTS["monte_carlo"]["seed"])
+    if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int) or seed < 0):
+        raise _err("monte_carlo.seed", f"expected a non-negative integer, got {seed!r}")
+    scenario = Scenario(
+        environment=environment,
+        plan=plan,
+        system=system,
+        Q=Q,
+        R=R,
+        monte_carlo=MonteCarloSettings(samples=samples, seed=seed),
+        name=str(data.get("name", source)),
+        data=data,
+    )
+    _wrap("controller", lambda: scenario.tracker)
+    return scenario
+
+
+def _plan(p, n: int, dim: int, general: bool) -> Plan:
+    _mapping(p, "plan", {"waypoints", "step", "steps", "states", "controls"})
+    if ("waypoints" in p) == ("states" in p):
+        raise _err("plan", "give exactly one of waypoints or states")
+    if "states" in p:
+        for k in ("step", "steps"):
+            if k in p:
+                raise _err(f"plan.{k}", "only with waypoints")
+        states = _numbers(p["states"], "plan.states", ndim=2)
+        if states.shape[1] != n:
+            raise _err("plan.states", f"rows have {states.shape[1]} coordinates but the state has {n}")
+        if states.shape[0] < 2:
+            raise _err("plan.states", f"a plan needs at least two states, got {states.shape[0]}")
+        if "controls" in p:
+            controls = _numbers(p["controls"], "plan.controls", ndim=2)
+            return _wrap("plan", Plan, states, controls)
+        if general:
+            return _wrap("plan", Plan, states, np.zeros((states.shape[0] - 1, 0)))
+        return _wrap("plan", Plan.from_states, states)
+    if "controls" in p:
+        raise _err("plan.controls", "only with states")
+    if general and n != dim:
+        raise _err("plan.waypoints", "waypoints are positions: give plan.states for a system whose state is not its position")
+    pts = _numbers(p["waypoints"], "plan.waypoints", ndim=2)
+    if pts.shape[1] != dim:
+        raise _err("plan.waypoints", f"points have {pts.shape[1]} coordinates but the workspace has {dim}")
+    if "step" in p and "steps" in p:
+        raise _err("plan", "give only one of step or steps")
+    if "steps" in p:
+        steps = p["steps"]
+        if isinstance(steps, bool) or not isinstance(steps, int) or steps < 1:
+            raise _err("plan.steps", f"expected a positive integer, got {steps!r}")
+        return _strip_plan(lambda: Plan.from_waypoints(pts, steps=steps), "plan.steps")
+    step = p.get("step", 0.02)
+    if isinstance(step, bool) or not isinstance(step, (int, float)):
+        raise _err("plan.step", f"expected a positive number, got {step!r}")
+    return _strip_plan(lambda: Plan.from_waypoints(pts, step=float(step)), "plan.step")
+
+
+def _strip_plan(f, path: str) -> Plan:
+    try:
+        return f()
+    except ValueError as e:
+        head, sep, tail = str(e).partition(": ")
+        if head == "waypoints":
+            raise _err("plan.waypoints", tail) from None
+        raise _err(path, tail if sep and head in {"step", "steps"} else str(e)) from None
+
+
+def _general_system(s) -> dict:
+    _mapping(s, "system", {"A", "B", "C", "W", "V", "position"}, {"A", "B", "W", "V", "position"})
+    A = _numbers(s["A"], "system.A", ndim=2)
+    if A.shape[0] != A.shape[1]:
+        raise _err("system.A", f"must be square, got shape {A.shape}")
+    n = A.shape[0]
+    B = _numbers(s["B"], "system.B", ndim=2)
+    if B.shape[0] != n:
+        raise _err("system.B", f"expected {n} rows, got shape {B.shape}")
+    C = _numbers(s["C"], "system.C", ndim=2) if "C" in s else np.eye(n)
+    if C.shape[1] != n:
+        raise _err("system.C", f"expected {n} columns, got shape {C.shape}")
+    W = _matrix_or_scalar(s["W"], "system.W", n)
+    V = _matrix_or_scalar(s["V"], "system.V", C.shape[0])
+    position = _numbers(s["position"], "system.position", ndim=2)
+    if position.shape[1] != n:
+        raise _err("system.position", f"expected {n} columns, got shape {position.shape}")
+    return dict(A=A, B=B, C=C, W=W, V=V, position=position)
+
+
+def load_scenario(path) -> Scenario:
+    """Read and validate a scenario file.
+
+    Parameters
+    ----------
+    path : str or Path
+        A YAML file in the format of DESIGN.md section 4.
+
+    Raises
+    ------
+    ScenarioError
+        For an unreadable or malformed file and for any invalid key, naming it.
+    """
+    p = Path(path)
+    try:
+        text = p.read_text()
+    except FileNotFoundError:
+        raise ScenarioError(f"{p}: no such file") from None
+    except (OSError, UnicodeDecodeError) as e:
+        raise ScenarioError(f"{p}: cannot read ({e.__class__.__name__})") from None
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as e:
+        mark = getattr(e, "problem_mark", None)
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
+        problem = getattr(e, "problem", None) or "invalid YAML"
+        raise ScenarioError(f"{p}: malformed YAML{where}: {problem}") from None
+    return parse_scenario(data, source=p.stem)
+
+
+def bundled_scenario(name: str = "demo") -> Scenario:
+    """One of the scenarios shipped with the package (``demo``)."""
+    return load_scenario(bundled_path(name))
+
+
+def bundled_path(name: str = "demo") -> Path:
+    """Path of a bundled scenario file."""
+    path = Path(__file__).resolve().parent / "data" / f"{name}.yaml"
+    if not path.exists():
+        raise ScenarioError(f"{name}: no bundled scenario of that name")
+    return path
+
+
+def _plain(x):
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    if isinstance(x, (np.floating, np.integer)):
+        return x.item()
+    if isinstance(x, dict):
+        return {k: _plain(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_plain(v) for v in x]
+    return x
+
+
+def save_scenario(data: dict, path) -> Path:
+    """Validate ``data`` and write it as YAML atomically (nothing half-written).
+
+    Returns the path written.
+    """
+    data = _plain(data)
+    parse_scenario(data)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w") as f:
+            yaml.safe_dump(data, f, sort_keys=False, default_flow_style=None)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return path

@@ -1,0 +1,45 @@
+"""Shared fixtures: small systems used across the test modules."""
+
+import numpy as np
+import pytest
+
+from trajrisk.plans import Plan
+from trajrisk.systems import LinearGaussianSystem, ground_robot
+
+
+def double_integrator(T: int, seed: int = 0) -> tuple[LinearGaussianSystem, Plan]:
+    """A time-varying 4-state double integrator in the plane.
+
+    State [position (2), velocity (2)], time steps dt_t varying in [0.05, 0.15],
+    C measures position only, position = first two states.
+    """
+    rng = np.random.default_rng(seed)
+    dt = rng.uniform(0.05, 0.15, size=T)
+    I2 = np.eye(2)
+    A = np.zeros((T, 4, 4))
+    B = np.zeros((T, 4, 2))
+    W = np.zeros((T, 4, 4))
+    for t, h in enumerate(dt):
+        A[t] = np.block([[I2, h * I2], [0 * I2, I2]])
+        B[t] = np.vstack([0.5 * h**2 * I2, h * I2])
+        # white-acceleration noise, discretized exactly (van Loan)
+        W[t] = 1e-2 * np.block([[h**3 / 3 * I2, h**2 / 2 * I2], [h**2 / 2 * I2, h * I2]])
+    C = np.broadcast_to(np.hstack([I2, 0 * I2]), (T, 2, 4))
+    V = np.broadcast_to(np.diag([2e-4, 3e-4]), (T, 2, 2))
+    system = LinearGaussianSystem(A=A, B=B, C=C, W=W, V=V, position=np.hstack([I2, 0 * I2]))
+    # a plan that satisfies the planned dynamics with some controls
+    u = rng.normal(size=(T, 2))
+    x = np.zeros((T + 1, 4))
+    for t in range(T):
+        x[t + 1] = A[t] @ x[t] + B[t] @ u[t]
+    return system, Plan(states=x, controls=u)
+
+
+@pytest.fixture
+def ground_plan() -> Plan:
+    return Plan.from_waypoints([[0.1, 0.1], [0.5, 0.8], [0.9, 0.9]], step=0.05)
+
+
+@pytest.fixture
+def ground_system(ground_plan) -> LinearGaussianSystem:
+    return ground_robot(ground_plan, Z=1e-3, V=1e-3)
