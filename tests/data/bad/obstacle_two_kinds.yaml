@@ -1,0 +1,6 @@
+# expect: obstacles[0]: give exactly one of vertices, box, halfspaces
+workspace: {low: [0, 0], high: [1, 1]}
+plan: {waypoints: [[0.1, 0.1], [0.9, 0.9]], step: 0.05}
+obstacles:
+  - vertices: [[0.6, 0.2], [0.8, 0.2], [0.8, 0.4]]
+    box: {low: [0.1, 0.6], high: [0.2, 0.7]}

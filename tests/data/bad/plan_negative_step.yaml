@@ -1,0 +1,3 @@
+# expect: plan.step: must be a positive number
+workspace: {low: [0, 0], high: [1, 1]}
+plan: {waypoints: [[0.1, 0.1], [0.9, 0.9]], step: -0.1}

@@ -1,0 +1,4 @@
+# expect: obstacle: unknown key
+workspace: {low: [0, 0], high: [1, 1]}
+plan: {waypoints: [[0.1, 0.1], [0.9, 0.9]], step: 0.05}
+obstacle: []

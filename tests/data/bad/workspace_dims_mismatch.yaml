@@ -1,0 +1,3 @@
+# expect: workspace: low has 2 coordinates but high has 3
+workspace: {low: [0, 0], high: [1, 1, 1]}
+plan: {waypoints: [[0.1, 0.1], [0.9, 0.9]], step: 0.05}
