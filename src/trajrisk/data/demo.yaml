@@ -1,6 +1,6 @@
 # trajrisk demo: a ground robot crossing the unit square between seven polygons
-# (the setting of Patil and Tanaka, Sec. IV). The plan threads two narrow gaps,
-# so the bounds differ visibly.
+# (the setting of Patil and Tanaka, Sec. IV). The plan threads four narrow gaps
+# in 64 steps, so the bounds differ visibly (collision probability about 0.19).
 workspace: {low: [0, 0], high: [1, 1]}
 obstacles:
   - vertices: [[0.15, 0.22], [0.36, 0.17], [0.40, 0.38], [0.20, 0.44]]
@@ -11,8 +11,8 @@ obstacles:
   - vertices: [[0.40, 0.79], [0.60, 0.74], [0.55, 0.95]]
   - box: {low: [0.76, 0.62], high: [0.92, 0.80]}
 plan:
-  waypoints: [[0.05, 0.05], [0.44, 0.33], [0.70, 0.40], [0.73, 0.56], [0.66, 0.72], [0.95, 0.95]]
-  step: 0.02
+  waypoints: [[0.05, 0.05], [0.44, 0.12], [0.47, 0.36], [0.72, 0.42], [0.73, 0.56], [0.69, 0.68], [0.72, 0.86], [0.95, 0.95]]
+  step: 0.025
 model: ground_robot
 noise: {Z: 1.0e-3, V: 1.0e-3}
 controller: {Q: 1.0, R: 1.0}

@@ -1,0 +1,232 @@
+"""The ``trajrisk`` command: orchestration only (argument parsing, files, terminal)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+__all__ = ["main", "Progress"]
+
+EXIT_USAGE = 2
+
+
+class Progress:
+    """A progress bar on stderr for long work: drawn only on a terminal and
+    only once the work has taken more than ``delay`` seconds.
+
+    Call it as ``progress(done, total)``; ``close()`` ends the line.
+    """
+
+    def __init__(self, label: str, stream=None, delay: float = 1.0, width: int = 30):
+        self.label = label
+        self.stream = stream if stream is not None else sys.stderr
+        self.delay = delay
+        self.width = width
+        self.start = time.monotonic()
+        self.drawn = False
+        self.enabled = getattr(self.stream, "isatty", lambda: False)()
+
+    def __call__(self, done: int, total: int) -> None:
+        if not self.enabled:
+            return
+        elapsed = time.monotonic() - self.start
+        if elapsed < self.delay and done < total:
+            return
+        if not self.drawn and done >= total and elapsed < self.delay:
+            return
+        frac = done / total if total else 1.0
+        filled = int(round(self.width * frac))
+        eta = elapsed * (1 - frac) / frac if frac > 0 else float("nan")
+        bar = "#" * filled + "-" * (self.width - filled)
+        self.stream.write(f"\r{self.label} [{bar}] {done}/{total}  {elapsed:5.1f}s elapsed, {eta:5.1f}s left")
+        self.stream.flush()
+        self.drawn = True
+
+    def close(self) -> None:
+        if self.drawn:
+            self.stream.write("\n")
+            self.stream.flush()
+            self.drawn = False
+
+
+def _fail(msg: str) -> int:
+    print(f"trajrisk: error: {msg}", file=sys.stderr)
+    return EXIT_USAGE
+
+
+def _bound_names(text: str | None):
+    if text is None:
+        return None
+    names = [n.strip() for n in text.split(",") if n.strip()]
+    if not names:
+        raise ValueError("--bounds: give a comma-separated list of bound names")
+    return names
+
+
+def _report(scenario, args, label: str):
+    from .report import evaluate
+
+    progress = Progress(f"{label}: Monte Carlo")
+    try:
+        return evaluate(scenario, bounds=_bound_names(args.bounds), samples=args.samples, rng=args.seed, tol=args.tol, progress=progress)
+    finally:
+        progress.close()
+
+
+def _cmd_evaluate(args) -> int:
+    from .scenario import load_scenario
+
+    scenario = load_scenario(args.scenario)
+    report = _report(scenario, args, Path(args.scenario).name)
+    if args.json:
+        print(json.dumps(report.to_dict()))
+    else:
+        print(report.table())
+    return 0
+
+
+def _cmd_demo(args) -> int:
+    from .plotting import plan_figure, save_figure
+    from .scenario import bundled_path, load_scenario
+
+    scenario = load_scenario(bundled_path("demo"))
+    report = _report(scenario, args, "demo")
+    out = Path(args.out)
+    dist = scenario.distribution()
+    fig = plan_figure(
+        scenario.environment,
+        dist.mean,
+        dist.marginal_cov,
+        title=f"trajrisk demo: plan of {dist.T} steps with 2-sigma ellipses",
+        legend="planned positions, 2-sigma ellipses",
+    )
+    out.parent.mkdir(parents=True, exist_ok=True)
+    save_figure(fig, out)
+    if args.json:
+        d = report.to_dict()
+        d["figure"] = str(out)
+        print(json.dumps(d))
+    else:
+        print(report.table())
+        print(f"figure: {out}")
+    return 0
+
+
+def _cmd_plan(args) -> int:
+    from .planning import PlanningError, plan_scenario
+    from .scenario import save_scenario
+
+    try:
+        data = plan_scenario(seed=args.seed, safety=args.safety, step=args.step, nominal=args.nominal)
+    except PlanningError as e:
+        return _fail(f"planning failed: {e}")
+    path = save_scenario(data, args.out)
+    print(f"wrote {path}")
+    return 0
+
+
+def _cmd_reproduce(args) -> int:
+    from .experiments import EXPERIMENTS, run_experiment
+
+    if args.name not in EXPERIMENTS:
+        return _fail(f"reproduce: unknown experiment {args.name!r} (expected one of {', '.join(EXPERIMENTS)})")
+    progress = Progress(args.name)
+    try:
+        written = run_experiment(args.name, out_dir=Path(args.out), quick=args.quick, seed=args.seed, progress=progress)
+    finally:
+        progress.close()
+    for p in written:
+        print(f"wrote {p}")
+    return 0
+
+
+def _nonneg_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a non-negative integer, got {text!r}") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"expected a non-negative integer, got {text!r}")
+    return v
+
+
+def _positive_float(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}") from None
+    if not v > 0:
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}")
+    return v
+
+
+def _level(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a level in (0, 1), got {text!r}") from None
+    if not 0 < v < 1:
+        raise argparse.ArgumentTypeError(f"expected a level in (0, 1), got {text!r}")
+    return v
+
+
+def _parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(
+        prog="trajrisk",
+        description="Upper and lower bounds on the end-to-end collision probability of an LQG-tracked plan.",
+    )
+    from . import __version__
+
+    ap.add_argument("--version", action="version", version=f"trajrisk {__version__}")
+    sub = ap.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    def eval_options(p, default_samples_help):
+        p.add_argument("--json", action="store_true", help="print the report as one JSON object")
+        p.add_argument("--bounds", metavar="NAMES", help="comma-separated bounds to compute (default: all), e.g. hunter_chain,boole")
+        p.add_argument("--samples", type=_nonneg_int, metavar="N", help=f"Monte Carlo samples, 0 skips it ({default_samples_help})")
+        p.add_argument("--seed", type=_nonneg_int, help="Monte Carlo seed (default: the scenario's monte_carlo.seed)")
+        p.add_argument("--tol", type=_positive_float, default=1e-10, help="accuracy of each event probability (default 1e-10)")
+
+    p = sub.add_parser("evaluate", help="bounds and Monte Carlo for a scenario file")
+    p.add_argument("scenario", help="scenario YAML file")
+    eval_options(p, "default: the scenario's monte_carlo.samples")
+    p.set_defaults(func=_cmd_evaluate)
+
+    p = sub.add_parser("demo", help="evaluate the bundled example and draw it")
+    eval_options(p, "default 100000")
+    p.add_argument("--out", default="trajrisk-demo.png", help="figure path (default trajrisk-demo.png)")
+    p.set_defaults(func=_cmd_demo)
+
+    p = sub.add_parser("plan", help="plan in a random environment and write a scenario file")
+    p.add_argument("--seed", type=_nonneg_int, default=0, help="seed of the environment and the planner (default 0)")
+    p.add_argument("--safety", type=_level, default=0.99, help="instantaneous safety level in (0, 1) (default 0.99)")
+    p.add_argument("--nominal", action="store_true", help="only the planned positions collision-free (ignores --safety)")
+    p.add_argument("--step", type=_positive_float, default=0.02, help="step length (default 0.02)")
+    p.add_argument("--out", required=True, help="scenario file to write")
+    p.set_defaults(func=_cmd_plan)
+
+    p = sub.add_parser("reproduce", help="reproduce an experiment of the paper")
+    p.add_argument("name", help="safety-levels, random-environments or discretization")
+    p.add_argument("--out", default="out", help="output directory (default out/)")
+    p.add_argument("--quick", action="store_true", help="a small version, for tests")
+    p.add_argument("--seed", type=_nonneg_int, default=0, help="seed of all randomness (default 0)")
+    p.set_defaults(func=_cmd_reproduce)
+    return ap
+
+
+def main(argv=None) -> int:
+    """Entry point; returns the exit code (2 for bad input, with one line on stderr)."""
+    args = _parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except KeyboardInterrupt:
+        return _fail("interrupted")
+    except (ValueError, OSError) as e:
+        return _fail(str(e).splitlines()[0] if str(e) else e.__class__.__name__)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

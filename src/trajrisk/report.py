@@ -1,0 +1,217 @@
+"""The risk report of a scenario: every bound, the estimates, and their timings.
+
+``evaluate(scenario)`` runs the pipeline distribution -> event probabilities
+-> bounds (-> Monte Carlo) and returns a :class:`RiskReport`, whose
+``to_dict()`` is the JSON object of DESIGN.md section 4.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Any, Callable, Iterable
+
+import numpy as np
+
+from .bounds import BOUNDS, pairs_needed
+from .distribution import TrajectoryDistribution
+from .estimators.monte_carlo import Estimate, monte_carlo
+from .events import EventProbabilities, event_probabilities
+from .geometry import Environment
+
+__all__ = ["BoundResult", "RiskReport", "evaluate", "evaluate_distribution"]
+
+_LEVEL_OF_NEEDS = {"p": "none", "consecutive": "consecutive", "all": "all"}
+
+
+@dataclass(frozen=True)
+class BoundResult:
+    """One bound's value and what it costs alone.
+
+    Attributes
+    ----------
+    name : str
+    kind : {'upper', 'lower'}
+    value : float
+    seconds : float
+        Wall time of this bound alone from the distribution: the event
+        probabilities it needs plus the bound itself (as in the paper's Table I).
+    """
+
+    name: str
+    kind: str
+    value: float
+    seconds: float
+
+
+@dataclass(frozen=True, eq=False)
+class RiskReport:
+    """Bounds and estimates of the end-to-end collision probability.
+
+    Attributes
+    ----------
+    steps : int
+        Number of positions T+1.
+    seconds : float
+        Wall time of everything but the estimates.
+    events : EventProbabilities
+        The most complete event probabilities computed.
+    bounds : dict of str to BoundResult
+    estimates : dict of str to Estimate
+    """
+
+    steps: int
+    seconds: float
+    events: EventProbabilities
+    bounds: dict = field(default_factory=dict)
+    estimates: dict = field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON object of DESIGN.md section 4 (plain Python types)."""
+        return {
+            "steps": self.steps,
+            "seconds": round(self.seconds, 6),
+            "event_probabilities": {
+                "p": [float(x) for x in self.events.p],
+                "max_abs_error": float(self.events.max_abs_error),
+            },
+            "bounds": {
+                b.name: {"kind": b.kind, "value": float(b.value), "seconds": round(b.seconds, 6)}
+                for b in self.bounds.values()
+            },
+            "estimates": {
+                name: {
+                    "value": float(e.value),
+                    "ci95": [float(e.ci95[0]), float(e.ci95[1])],
+                    "samples": int(e.samples),
+                    "seconds": round(float(e.seconds), 6),
+                }
+                for name, e in self.estimates.items()
+            },
+        }
+
+    def table(self) -> str:
+        """A plain-text table: one row per bound, then the estimates."""
+        rows = [f"{'bound':<24}{'kind':<8}{'value':>14}{'seconds':>11}"]
+        rows.append("-" * len(rows[0]))
+        for kind in ("upper", "lower"):
+            for b in self.bounds.values():
+                if b.kind == kind:
+                    rows.append(f"{b.name:<24}{b.kind:<8}{_fmt(b.value):>14}{b.seconds:>11.4f}")
+        for name, e in self.estimates.items():
+            ci = f"[{_fmt(e.ci95[0])}, {_fmt(e.ci95[1])}]"
+            rows.append(f"{name:<24}{'estimate':<8}{_fmt(e.value):>14}{e.seconds:>11.4f}  95% CI {ci}, {e.samples} samples")
+        rows.append(
+            f"{self.steps} steps; event probabilities within {self.events.max_abs_error:.1e}; "
+            f"bounds in {self.seconds:.3f} s"
+        )
+        return "\n".join(rows)
+
+
+def _fmt(x: float) -> str:
+    return f"{x:.6f}" if (x == 0 or x >= 1e-3) else f"{x:.3e}"
+
+
+def evaluate_distribution(
+    distribution: TrajectoryDistribution,
+    environment: Environment,
+    bounds: Iterable[str] | None = None,
+    samples: int = 0,
+    rng=None,
+    tol: float = 1e-10,
+    progress: Callable[[int, int], None] | None = None,
+    setup_seconds: float = 0.0,
+) -> RiskReport:
+    """Bounds (and optionally Monte Carlo) for a trajectory distribution.
+
+    Parameters
+    ----------
+    distribution : TrajectoryDistribution
+    environment : Environment
+    bounds : iterable of str, optional
+        Names from :data:`trajrisk.bounds.BOUNDS`; all by default. Only the
+        pair probabilities the chosen bounds need are computed.
+    samples : int
+        Monte Carlo samples; 0 skips Monte Carlo.
+    rng : None, int or numpy.random.Generator
+        Seed of the Monte Carlo estimate.
+    tol : float
+        Requested absolute accuracy of each event probability.
+    progress : callable(done, total), optional
+        Called by Monte Carlo as it goes.
+    setup_seconds : float
+        Time already spent building the distribution, added to ``seconds``.
+    """
+    names = list(BOUNDS) if bounds is None else list(dict.fromkeys(bounds))
+    unknown = [n for n in names if n not in BOUNDS]
+    if unknown:
+        raise ValueError(f"bounds: unknown bound {unknown[0]!r} (expected some of {', '.join(BOUNDS)})")
+    if isinstance(samples, bool) or not isinstance(samples, (int, np.integer)) or samples < 0:
+        raise ValueError(f"samples: expected a non-negative integer, got {samples!r}")
+    t_start = time.perf_counter()
+    by_level: dict[str, tuple[EventProbabilities, float]] = {}
+    results: dict[str, BoundResult] = {}
+    for name in names:
+        bound = BOUNDS[name]
+        level = pairs_needed([name])
+        if level not in by_level:
+            t0 = time.perf_counter()
+            ev = event_probabilities(distribution, environment, pairs=level, tol=tol)
+            by_level[level] = (ev, time.perf_counter() - t0)
+        ev, ev_seconds = by_level[level]
+        t0 = time.perf_counter()
+        value = float(bound.func(ev))
+        results[name] = BoundResult(name, bound.kind, value, ev_seconds + time.perf_counter() - t0)
+    if not by_level:  # no bound asked: still report p
+        by_level["none"] = (event_probabilities(distribution, environment, pairs="none", tol=tol), 0.0)
+    seconds = setup_seconds + time.perf_counter() - t_start
+    richest = max(by_level, key=lambda lv: {"none": 0, "consecutive": 1, "all": 2}[lv])
+    estimates: dict[str, Estimate] = {}
+    if samples:
+        estimates["monte_carlo"] = monte_carlo(distribution, environment, samples=samples, rng=rng, progress=progress)
+    return RiskReport(
+        steps=distribution.steps, seconds=seconds, events=by_level[richest][0], bounds=results, estimates=estimates
+    )
+
+
+def evaluate(
+    scenario,
+    bounds: Iterable[str] | None = None,
+    samples: int | None = None,
+    rng=None,
+    tol: float = 1e-10,
+    progress: Callable[[int, int], None] | None = None,
+) -> RiskReport:
+    """Evaluate a :class:`~trajrisk.scenario.Scenario`: every bound, and Monte Carlo.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        From :func:`trajrisk.load_scenario`.
+    bounds : iterable of str, optional
+        Bound names; all by default.
+    samples : int, optional
+        Monte Carlo samples; the scenario's ``monte_carlo.samples`` by default,
+        0 skips Monte Carlo.
+    rng : None, int or numpy.random.Generator
+        Monte Carlo seed; the scenario's ``monte_carlo.seed`` by default.
+    tol : float
+        Requested accuracy of each event probability.
+    progress : callable(done, total), optional
+    """
+    if samples is None:
+        samples = scenario.monte_carlo.samples
+    if rng is None:
+        rng = scenario.monte_carlo.seed
+    t0 = time.perf_counter()
+    distribution = scenario.distribution()
+    return evaluate_distribution(
+        distribution,
+        scenario.environment,
+        bounds=bounds,
+        samples=samples,
+        rng=rng,
+        tol=tol,
+        progress=progress,
+        setup_seconds=time.perf_counter() - t0,
+    )

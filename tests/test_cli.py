@@ -1,0 +1,104 @@
+"""The command line: exit codes, one-line errors, JSON contract, demo figure."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from trajrisk.cli import Progress, main
+
+BAD = sorted((Path(__file__).parent / "data" / "bad").glob("*.yaml"))
+BOUND_NAMES = ["boole", "kwerel", "kounias", "hunter", "hunter_chain", "frechet", "bonferroni", "dawson_sankoff"]
+
+
+@pytest.mark.parametrize("path", BAD, ids=lambda p: p.stem)
+def test_bad_scenarios_exit_2_with_one_line(path, capsys):
+    code = main(["evaluate", str(path), "--samples", "0"])
+    out, err = capsys.readouterr()
+    assert code == 2
+    assert out == ""
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("trajrisk: error: ")
+    expected = path.read_text().splitlines()[0][len("# expect: ") :]
+    assert expected in lines[0]
+    assert "Traceback" not in err
+
+
+def test_evaluate_json_contract(capsys):
+    from trajrisk.scenario import bundled_path
+
+    assert main(["evaluate", str(bundled_path("demo")), "--json", "--samples", "2000", "--seed", "1"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert set(d) == {"steps", "seconds", "event_probabilities", "bounds", "estimates"}
+    assert set(BOUND_NAMES) <= set(d["bounds"])
+    for name, b in d["bounds"].items():
+        assert set(b) == {"kind", "value", "seconds"}
+        assert b["kind"] in ("upper", "lower") and 0 <= b["value"] <= 1 and b["seconds"] >= 0
+    assert len(d["event_probabilities"]["p"]) == d["steps"]
+    mc = d["estimates"]["monte_carlo"]
+    assert mc["samples"] == 2000 and mc["ci95"][0] <= mc["value"] <= mc["ci95"][1]
+
+
+def test_evaluate_selected_bounds(capsys):
+    from trajrisk.scenario import bundled_path
+
+    assert main(["evaluate", str(bundled_path("demo")), "--json", "--bounds", "hunter_chain,boole", "--samples", "0"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert list(d["bounds"]) == ["hunter_chain", "boole"]
+    assert d["estimates"] == {}
+
+
+def test_unknown_bound_is_a_usage_error(capsys):
+    from trajrisk.scenario import bundled_path
+
+    assert main(["evaluate", str(bundled_path("demo")), "--bounds", "nope", "--samples", "0"]) == 2
+    assert "bounds: unknown bound 'nope'" in capsys.readouterr().err
+
+
+def test_demo_prints_table_and_writes_figure(tmp_path, capsys):
+    out = tmp_path / "demo.png"
+    assert main(["demo", "--out", str(out), "--samples", "1000"]) == 0
+    text = capsys.readouterr().out
+    for name in BOUND_NAMES:
+        assert name in text
+    assert "monte_carlo" in text and f"figure: {out}" in text
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_help_as_a_process():
+    r = subprocess.run([sys.executable, "-m", "trajrisk.cli", "--help"], capture_output=True, text=True)
+    assert r.returncode == 0 and "evaluate" in r.stdout and "demo" in r.stdout
+
+
+def test_progress_bar_draws_only_on_terminals():
+    class Tty:
+        def __init__(self):
+            self.text = ""
+
+        def isatty(self):
+            return True
+
+        def write(self, s):
+            self.text += s
+
+        def flush(self):
+            pass
+
+    tty = Tty()
+    bar = Progress("work", stream=tty, delay=0.0)
+    bar(5, 10)
+    bar(10, 10)
+    bar.close()
+    assert "10/10" in tty.text and tty.text.endswith("\n")
+
+    class Pipe(Tty):
+        def isatty(self):
+            return False
+
+    pipe = Pipe()
+    bar = Progress("work", stream=pipe, delay=0.0)
+    bar(10, 10)
+    bar.close()
+    assert pipe.text == ""
