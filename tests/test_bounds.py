@@ -249,3 +249,40 @@ def test_hunter_keeps_edges_lighter_than_1e_8():
     ev = events_from(p=[1e-12] * 3, pairs={(0, 1): 1e-12, (0, 2): 1e-12, (1, 2): 1e-12})
     got = compute_bounds(ev)
     assert got["hunter"] == pytest.approx(1e-12, rel=1e-14)
+
+
+@pytest.mark.slow
+def test_bounds_bracket_monte_carlo_on_a_ground_robot():
+    """End to end: event probabilities of an LQG-tracked plan, every lower
+    bound below and every upper bound above a Monte Carlo estimate (4 SE)."""
+    from trajrisk.closed_loop import closed_loop
+    from trajrisk.estimators import monte_carlo
+    from trajrisk.events import event_probabilities
+    from trajrisk.geometry import Environment, Polytope
+    from trajrisk.lqg import lqg_tracker
+    from trajrisk.plans import Plan
+    from trajrisk.systems import ground_robot
+
+    plan = Plan.from_waypoints([[0.1, 0.1], [0.5, 0.8], [0.9, 0.9]], steps=40)
+    system = ground_robot(plan, Z=1e-3, V=1e-3)
+    dist = closed_loop(system, lqg_tracker(system), plan)
+    # polygons beside the two legs of the plan, ~2.5 position sd away
+    d = 0.03
+    t1, n1 = np.array([0.4, 0.7]) / np.hypot(0.4, 0.7), np.array([0.7, -0.4]) / np.hypot(0.4, 0.7)
+    t2, n2 = np.array([0.4, 0.1]) / np.hypot(0.4, 0.1), np.array([-0.1, 0.4]) / np.hypot(0.4, 0.1)
+    c1, c2 = np.array([0.3, 0.45]), np.array([0.7, 0.85])
+    env = Environment(Polytope.box([0, 0], [1, 1]), [
+        Polytope.from_vertices([c1 + d * n1 - 0.05 * t1, c1 + d * n1 + 0.05 * t1, c1 + (d + 0.05) * n1 + 0.08 * t1,
+                                c1 + (d + 0.06) * n1 - 0.03 * t1]),
+        Polytope.from_vertices([c2 + d * n2 - 0.04 * t2, c2 + d * n2 + 0.06 * t2, c2 + (d + 0.04) * n2]),
+    ])
+    ev = event_probabilities(dist, env, pairs="all")
+    b = compute_bounds(ev)
+    mc = monte_carlo(dist, env, samples=400_000, rng=0)
+    assert 1e-3 < mc.value < 0.5, mc
+    assert b["hunter"] < b["boole"] and b["dawson_sankoff"] > b["frechet"]  # the pairs matter here
+    for name, v in b.items():
+        if BOUNDS[name].kind == "upper":
+            assert v >= mc.value - 4 * mc.std_error, (name, v, mc)
+        else:
+            assert v <= mc.value + 4 * mc.std_error, (name, v, mc)

@@ -29,18 +29,31 @@ For the bounds that are a maximum over a family of valid inequalities
 of the family is monotone in the inputs, hence valid at the safe inputs, and
 so is the best member chosen *at the safe inputs* (which is what we do).
 All results are clipped to [0, 1].
+
+Beyond the paper
+----------------
+Lower: de Caen (1997) and Kuai-Alajaji-Takahara (2000), which is never below
+de Caen's; both use all p_st and are often well above Dawson-Sankoff.
+Upper: none. Hunter's bound is the best *tree* bound from p_t and p_st
+(Hunter 1976; Worsley 1982); the sharpest bound from these numbers is the
+value of an exponential-size linear program (Boole's problem, Prekopa 1988),
+and the sharper polynomial bounds we know of need third-order terms
+(Bukszar and Prekopa 2001, cherry trees), so none is cheap here.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Callable, Iterable, Literal
+from typing import TYPE_CHECKING, Callable, Iterable, Literal
 
 import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import minimum_spanning_tree
 
-from trajrisk.events import EventProbabilities, Pairs
+if TYPE_CHECKING:  # bounds only read the dataclass's fields
+    from trajrisk.events import EventProbabilities
+
+Pairs = Literal["none", "consecutive", "all"]  # as trajrisk.events.Pairs
 
 __all__ = [
     "Bound",

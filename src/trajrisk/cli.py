@@ -115,30 +115,102 @@ def _cmd_demo(args) -> int:
     return 0
 
 
-def _cmd_plan(args) -> int:
-    from .planning import PlanningError, plan_scenario
-    from .scenario import save_scenario
-
+def _point(text: str) -> list[float]:
     try:
-        data = plan_scenario(seed=args.seed, safety=args.safety, step=args.step, nominal=args.nominal)
+        vals = [float(v) for v in text.split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected X,Y, got {text!r}") from None
+    if len(vals) < 2:
+        raise argparse.ArgumentTypeError(f"expected X,Y, got {text!r}")
+    return vals
+
+
+def _cmd_plan(args) -> int:
+    import numpy as np
+
+    from .planning import PlanningError, plan_nominal, plan_safe, random_environment, scenario_dict
+    from .scenario import load_scenario, save_scenario
+
+    if args.scenario:
+        base = load_scenario(args.scenario)
+        env, start, goal = base.environment, base.plan.states[0], base.plan.states[-1]
+    else:
+        env, start, goal = random_environment(args.seed)
+    start = np.asarray(args.start if args.start is not None else start, dtype=float)
+    goal = np.asarray(args.goal if args.goal is not None else goal, dtype=float)
+    try:
+        if args.nominal:
+            result = plan_nominal(env, start, goal, step=args.step, seed=args.seed, iterations=args.iterations)
+        else:
+            result = plan_safe(env, start, goal, args.safety, step=args.step, seed=args.seed, iterations=args.iterations)
     except PlanningError as e:
         return _fail(f"planning failed: {e}")
+    data = scenario_dict(env, result, monte_carlo={"samples": 100_000, "seed": args.seed})
     path = save_scenario(data, args.out)
-    print(f"wrote {path}")
+    kind = "nominally safe" if args.nominal else f"safe at level {args.safety:g}"
+    print(f"wrote {path}: a plan of {result.plan.T} steps, {kind}")
     return 0
 
 
-def _cmd_reproduce(args) -> int:
-    from .experiments import EXPERIMENTS, run_experiment
+class CheckpointStore:
+    """Results of finished work units, one JSON object per line, appended and
+    flushed to disk as each finishes, so that a killed run loses at most the
+    unit in progress. The file name carries a hash of the configuration: a
+    different configuration never resumes from another's results."""
 
-    if args.name not in EXPERIMENTS:
-        return _fail(f"reproduce: unknown experiment {args.name!r} (expected one of {', '.join(EXPERIMENTS)})")
+    def __init__(self, directory: Path, name: str, config: dict):
+        import hashlib
+
+        key = hashlib.sha256(json.dumps(config, sort_keys=True, default=str).encode()).hexdigest()[:12]
+        self.path = Path(directory) / f".{name}-{key}.checkpoint.jsonl"
+
+    def load(self) -> dict:
+        """Finished records by index; a truncated last line (killed mid-write) is ignored."""
+        done = {}
+        if not self.path.exists():
+            return done
+        for line in self.path.read_text().splitlines():
+            try:
+                rec = json.loads(line)
+            except json.JSONDecodeError:
+                continue
+            done[int(rec["index"])] = rec
+        return done
+
+    def append(self, record: dict) -> None:
+        import os
+
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        with open(self.path, "a") as f:
+            f.write(json.dumps(record) + "\n")
+            f.flush()
+            os.fsync(f.fileno())
+
+
+def _cmd_reproduce(args) -> int:
+    from .experiments import experiment
+    from .plotting import write_text
+
+    mod = experiment(args.name)
+    config = mod.configure(args.quick, args.seed)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
     progress = Progress(args.name)
     try:
-        written = run_experiment(args.name, out_dir=Path(args.out), quick=args.quick, seed=args.seed, progress=progress)
+        if args.name == "random-environments":
+            store = CheckpointStore(out, args.name, dict(config.__dict__))
+            done = store.load()
+            if done:
+                print(f"resuming: {len(done)} of {config.environments} environments already done ({store.path})", file=sys.stderr)
+            data = mod.run(config, progress=progress, done=done, on_result=store.append)
+        else:
+            data = mod.run(config, progress=progress)
     finally:
         progress.close()
-    for p in written:
+    written = mod.render(data, out)
+    data_path = out / f"{args.name}.json"
+    write_text(data_path, json.dumps(data, indent=1, default=str))
+    for p in [*written, data_path]:
         print(f"wrote {p}")
     return 0
 
@@ -205,6 +277,10 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--safety", type=_level, default=0.99, help="instantaneous safety level in (0, 1) (default 0.99)")
     p.add_argument("--nominal", action="store_true", help="only the planned positions collision-free (ignores --safety)")
     p.add_argument("--step", type=_positive_float, default=0.02, help="step length (default 0.02)")
+    p.add_argument("--scenario", help="plan in this scenario's environment, from its plan's start to its goal")
+    p.add_argument("--start", type=_point, metavar="X,Y", help="start position (default: random, or the scenario's)")
+    p.add_argument("--goal", type=_point, metavar="X,Y", help="goal position (default: random, or the scenario's)")
+    p.add_argument("--iterations", type=_nonneg_int, default=2000, help="RRT* iterations per planner run (default 2000)")
     p.add_argument("--out", required=True, help="scenario file to write")
     p.set_defaults(func=_cmd_plan)
 

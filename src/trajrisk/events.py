@@ -8,12 +8,15 @@ Gaussian masses from :mod:`trajrisk.gaussian`.
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
 
-__all__ = ["EventProbabilities", "event_probabilities", "Pairs"]
+from .gaussian import polytope_mass, polytope_pair_mass
+
+__all__ = ["EventProbabilities", "event_probabilities", "obstacle_masses", "Pairs"]
 
 Pairs = Literal["none", "consecutive", "all"]
 
@@ -75,3 +78,196 @@ class EventProbabilities:
         if self.p_pair_err is not None:
             errs.append(self.p_pair_err.max(initial=0.0))
         return float(max(errs))
+
+
+# ---------------------------------------------------------------- computation
+def _padded_vertices(environment) -> np.ndarray:
+    """Obstacle vertices (L, V, d), padded by repeating the last vertex (the
+    kernels' convention: zero-length edges contribute nothing)."""
+    obs = environment.obstacles
+    V = max(len(o.vertices) for o in obs)
+    out = np.empty((len(obs), V, environment.dim))
+    for i, o in enumerate(obs):
+        k = len(o.vertices)
+        out[i, :k] = o.vertices
+        out[i, k:] = o.vertices[-1]
+    return out
+
+
+def _step_arrays(distribution):
+    mean = np.asarray(distribution.mean, dtype=float)
+    cov = np.asarray(distribution.marginal_cov, dtype=float)
+    if mean.ndim != 2:
+        raise ValueError(f"distribution.mean: expected shape (T+1, d), got {mean.shape}")
+    T1, d = mean.shape
+    if cov.shape != (T1, d, d):
+        raise ValueError(f"distribution.marginal_cov: expected shape ({T1}, {d}, {d}), got {cov.shape}")
+    return mean, cov
+
+
+def obstacle_masses(distribution, environment):
+    """Per-step, per-obstacle collision probabilities p_{t,l} = P(x_t in obstacle l).
+
+    The paper's p_{t,l} (Appendix, eq. P_tl with chi_obs), one kernel call
+    for the whole (step, obstacle) batch (2D; in 3D one call per obstacle,
+    vectorized over steps).
+
+    Parameters
+    ----------
+    distribution : TrajectoryDistribution
+        ``mean`` (T+1, d), ``marginal_cov`` (T+1, d, d).
+    environment : Environment
+        Disjoint convex obstacles of dimension d.
+
+    Returns
+    -------
+    p : ndarray, shape (T+1, L)
+    err : ndarray, shape (T+1, L)
+        Absolute error bounds.
+    """
+    mean, cov = _step_arrays(distribution)
+    T1, d = mean.shape
+    if environment.dim != d:
+        raise ValueError(f"environment: has dimension {environment.dim} but the distribution has {d}")
+    L = len(environment.obstacles)
+    if L == 0:
+        return np.zeros((T1, 0)), np.zeros((T1, 0))
+    verts = _padded_vertices(environment)
+    if d == 2:
+        m = np.repeat(mean, L, axis=0)
+        S = np.repeat(cov, L, axis=0)
+        V = np.tile(verts, (T1, 1, 1))
+        p, e = polytope_mass(m, S, V)
+        return p.reshape(T1, L), e.reshape(T1, L)
+    p = np.empty((T1, L))
+    e = np.empty((T1, L))
+    for j, ob in enumerate(environment.obstacles):
+        p[:, j], e[:, j] = polytope_mass(mean, cov, ob)
+    return p, e
+
+
+def event_probabilities(distribution, environment, pairs: Pairs = "all", tol: float = 1e-10) -> EventProbabilities:
+    """p_t and p_st of the collision events E_t = {x_t in some obstacle}.
+
+    Obstacles are disjoint, so p_t = sum_l p_{t,l} and
+    p_st = sum_{l,m} p_{st,lm} (paper, Appendix). Every (step, obstacle) mass
+    is computed in one batch; every (s, t, l, m) joint mass that survives
+    screening in one more batch (no loop over pairs of steps).
+
+    Screening (DESIGN.md sec. 3): p_{st,lm} <= min(p_{s,l}, p_{t,m}) and
+    p_st <= min(p_s, p_t). A pair of steps whose upper bound is <= tol / 4
+    is skipped whole; a pair of obstacles whose upper bound is
+    <= tol / (4 L^2) is skipped. A skipped value is 0 and its upper bound
+    (computed from p + err, so it is an upper bound of the true mass) goes
+    into the error (at most tol / 4 per step pair); the n live obstacle pairs
+    of a step pair are each asked for an absolute error of tol / (2 n). So every p_st is within its err, and err <= tol unless
+    a kernel could not certify its share.
+
+    Parameters
+    ----------
+    distribution : TrajectoryDistribution
+        ``mean``, ``marginal_cov``; ``consecutive_cov`` for
+        ``pairs='consecutive'`` (``pair_cov`` is not touched then);
+        ``pair_cov`` for ``pairs='all'``.
+    environment : Environment
+    pairs : {'all', 'consecutive', 'none'}
+    tol : float
+        Target absolute error of each value.
+
+    Returns
+    -------
+    EventProbabilities
+    """
+    t0 = time.perf_counter()
+    if pairs not in ("all", "consecutive", "none"):
+        raise ValueError(f"pairs: expected 'all', 'consecutive' or 'none', got {pairs!r}")
+    tol = float(tol)
+    if not (tol > 0 and np.isfinite(tol)):
+        raise ValueError(f"tol: must be a positive number, got {tol}")
+    mean, cov = _step_arrays(distribution)
+    T1, d = mean.shape
+    L = len(environment.obstacles)
+    pl, el = obstacle_masses(distribution, environment)
+    p = np.clip(pl.sum(axis=1), 0.0, 1.0)
+    p_err = el.sum(axis=1)
+    T = T1 - 1
+    if pairs == "none":
+        nan = np.full(T, np.nan)
+        return EventProbabilities(p, p_err, nan, nan.copy(), seconds=time.perf_counter() - t0)
+
+    if pairs == "consecutive":
+        s_idx = np.arange(T)
+        t_idx = s_idx + 1
+    else:
+        s_idx, t_idx = np.triu_indices(T1, k=1)
+    val, err = _pair_values(distribution, environment, pl, el, p, p_err, s_idx, t_idx, pairs, tol)
+    if pairs == "consecutive":
+        return EventProbabilities(p, p_err, val, err, seconds=time.perf_counter() - t0)
+    P = np.zeros((T1, T1))
+    E = np.zeros((T1, T1))
+    P[s_idx, t_idx] = val
+    E[s_idx, t_idx] = err
+    P = P + P.T
+    E = E + E.T
+    i = np.arange(T1)
+    P[i, i] = p
+    E[i, i] = p_err
+    k = np.arange(T)
+    return EventProbabilities(p, p_err, P[k, k + 1].copy(), E[k, k + 1].copy(), P, E, seconds=time.perf_counter() - t0)
+
+
+def _pair_values(distribution, environment, pl, el, p, p_err, s_idx, t_idx, pairs, tol):
+    """Screened, batched p_st for the pairs (s_idx[k], t_idx[k]); (value, err)."""
+    npairs = s_idx.size
+    val = np.zeros(npairs)
+    err = np.zeros(npairs)
+    L = pl.shape[1]
+    if npairs == 0 or L == 0:
+        return val, err
+    up_step = np.minimum(p + p_err, 1.0)  # upper bounds of the true p_t
+    up_obs = np.minimum(pl + el, 1.0)
+    u_pair = np.minimum(up_step[s_idx], up_step[t_idx])
+    skip_pair = u_pair <= 0.25 * tol
+    err[skip_pair] = u_pair[skip_pair]
+    live = np.flatnonzero(~skip_pair)
+    if live.size == 0:
+        return val, err
+    thr = 0.25 * tol / (L * L)
+    # obstacle pairs of the live step pairs: (k, l, m)
+    u = np.minimum(up_obs[s_idx[live]][:, :, None], up_obs[t_idx[live]][:, None, :])  # (n, L, L)
+    skip = u <= thr
+    err[live] += np.sum(np.where(skip, u, 0.0), axis=(1, 2))
+    kk, ll, mm = np.nonzero(~skip)
+    if kk.size == 0:
+        return val, err
+    # share the remaining tolerance among the live obstacle pairs of each step pair
+    nlive = np.sum(~skip, axis=(1, 2))
+    ktol = 0.5 * tol / nlive[kk]
+    pair = live[kk]
+    s, t = s_idx[pair], t_idx[pair]
+    mean, cov = _step_arrays(distribution)
+    if pairs == "consecutive":
+        cross = np.asarray(distribution.consecutive_cov, dtype=float)[s]
+    else:
+        cross = np.asarray(distribution.pair_cov, dtype=float)[s, t]
+    d = mean.shape[1]
+    if d == 2:
+        verts = _padded_vertices(environment)
+        v, e = polytope_pair_mass(mean[s], cov[s], verts[ll], mean[t], cov[t], verts[mm], cross, tol=ktol)
+    else:
+        obs = environment.obstacles
+        v = np.empty(kk.size)
+        e = np.empty(kk.size)
+        # 3D: one call per obstacle pair (at most L^2), vectorized over steps
+        for a in range(L):
+            for b in range(L):
+                sel = (ll == a) & (mm == b)
+                if sel.any():
+                    v[sel], e[sel] = polytope_pair_mass(
+                        mean[s[sel]], cov[s[sel]], obs[a], mean[t[sel]], cov[t[sel]], obs[b], cross[sel], tol=ktol[sel]
+                    )
+    np.add.at(val, pair, v)
+    np.add.at(err, pair, e)
+    # the joint mass is at most min(p_s, p_t): clip without losing validity
+    val = np.minimum(val, u_pair)
+    return val, err

@@ -93,3 +93,109 @@ def save_figure(fig, path) -> None:
     """Write a figure (PNG by the suffix) and close it."""
     fig.savefig(path, dpi=130)
     _plt().close(fig)
+
+
+def plan_panels(environment, panels, suptitle: str, ncols: int = 2):
+    """Several plans in one figure, one panel each.
+
+    Parameters
+    ----------
+    panels : list of dict
+        Each with ``mean`` (T+1, 2), ``covs`` (T+1, 2, 2), ``radius`` (Mahalanobis
+        radius of its ellipses) and ``title``.
+    """
+    plt = _plt()
+    nrows = int(np.ceil(len(panels) / ncols))
+    fig, axes = plt.subplots(nrows, ncols, figsize=(4.6 * ncols, 4.6 * nrows), squeeze=False)
+    for ax, panel in zip(axes.flat, panels):
+        draw_environment(ax, environment)
+        draw_plan(ax, panel["mean"], panel["covs"], radius=panel["radius"])
+        ax.set_title(panel["title"], fontsize=10)
+        ax.set_xlabel("x [m]")
+        ax.set_ylabel("y [m]")
+    for ax in list(axes.flat)[len(panels):]:
+        ax.axis("off")
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+
+    fig.legend(
+        handles=[
+            Line2D([], [], color="#1f77b4", marker=".", label="planned positions and confidence ellipses"),
+            Patch(**OBSTACLE_STYLE, label="obstacles"),
+        ],
+        loc="lower center",
+        ncol=2,
+        fontsize=9,
+    )
+    fig.suptitle(suptitle)
+    fig.tight_layout(rect=(0, 0.04, 1, 0.97))
+    return fig
+
+
+_STYLES = {
+    "upper": dict(linestyle="-", marker="^"),
+    "lower": dict(linestyle="--", marker="v"),
+    "estimate": dict(linestyle="-", marker="o", color="black", linewidth=2.2),
+}
+
+
+def lines_figure(x, series, title: str, xlabel: str, ylabel: str, log: bool = False, xticks=None):
+    """Curves against a common x.
+
+    Parameters
+    ----------
+    x : array_like, shape (k,)
+    series : list of dict
+        Each with ``label``, ``y`` (k,), ``kind`` ('upper', 'lower' or
+        'estimate', which sets the style) and optionally ``low``/``high``
+        (k,) for an interval drawn as a band.
+    """
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(7.0, 4.8))
+    for s in series:
+        style = dict(_STYLES.get(s.get("kind", "upper"), {}))
+        style.update(s.get("style", {}))
+        ax.plot(x, s["y"], label=s["label"], markersize=4, **style)
+        if "low" in s and "high" in s:
+            ax.fill_between(x, s["low"], s["high"], color=style.get("color", "grey"), alpha=0.2, linewidth=0)
+    if log:
+        ax.set_yscale("log")
+    if xticks is not None:
+        ax.set_xticks(xticks)
+    ax.set_title(title)
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8, loc="best")
+    fig.tight_layout()
+    return fig
+
+
+def write_csv(path, header, rows) -> None:
+    """Write rows of plain values as CSV (atomically: a temporary file, then rename)."""
+    import csv
+    import os
+
+    tmp = f"{path}.tmp"
+    with open(tmp, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(header)
+        w.writerows(rows)
+    os.replace(tmp, path)
+
+
+def write_text(path, text: str) -> None:
+    """Write a text file (atomically)."""
+    import os
+
+    tmp = f"{path}.tmp"
+    with open(tmp, "w") as f:
+        f.write(text)
+    os.replace(tmp, path)
+
+
+def step_colors(n: int) -> list:
+    """n colors from light to dark (coarse to fine discretization)."""
+    plt = _plt()
+    cmap = plt.get_cmap("viridis")
+    return [cmap(0.85 - 0.75 * i / max(n - 1, 1)) for i in range(n)]

@@ -5,6 +5,8 @@ atom) and 3 to 12 events, each a random set of atoms; then p_t, p_st and the
 union are exact sums over atoms.
 """
 
+import os
+
 import numpy as np
 from hypothesis import given, settings, HealthCheck
 from hypothesis import strategies as st
@@ -13,7 +15,12 @@ from hypothesis.extra.numpy import arrays
 from trajrisk.bounds import BOUNDS, compute_bounds
 from trajrisk.events import EventProbabilities
 
-SETTINGS = settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+# TRAJRISK_HYPOTHESIS_EXAMPLES=5000 for a stress run
+SETTINGS = settings(
+    max_examples=int(os.environ.get("TRAJRISK_HYPOTHESIS_EXAMPLES", "300")),
+    deadline=None,
+    suppress_health_check=[HealthCheck.too_slow],
+)
 
 
 @st.composite

@@ -1,0 +1,53 @@
+"""Pieces the experiments share: the paper's environment and bound evaluation."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..report import evaluate_distribution
+from ..scenario import bundled_scenario
+
+__all__ = ["paper_environment", "evaluate_rows", "PAPER_BOUNDS"]
+
+# The eight bounds of the paper's Table I, in its order (upper, then lower).
+PAPER_BOUNDS = ("boole", "kwerel", "kounias", "hunter", "hunter_chain", "bonferroni", "frechet", "dawson_sankoff")
+
+
+def paper_environment():
+    """The demo scenario's environment and its start and goal (unit square,
+    seven polygons, from (0.05, 0.05) to (0.95, 0.95))."""
+    s = bundled_scenario("demo")
+    return s.environment, s.plan.states[0].copy(), s.plan.states[-1].copy()
+
+
+def evaluate_rows(distribution, environment, bounds=None, samples: int = 0, seed=None) -> dict:
+    """Every bound (value, kind, seconds) and Monte Carlo, as plain data.
+
+    Returns
+    -------
+    dict
+        ``{"bounds": {name: {"kind", "value", "seconds"}}, "monte_carlo":
+        {"value", "low", "high", "std_error", "seconds", "samples"} or None,
+        "max_abs_error": float}``
+    """
+    rep = evaluate_distribution(distribution, environment, bounds=bounds, samples=samples, rng=seed)
+    out = {
+        "bounds": {b.name: {"kind": b.kind, "value": b.value, "seconds": b.seconds} for b in rep.bounds.values()},
+        "monte_carlo": None,
+        "max_abs_error": float(rep.events.max_abs_error),
+    }
+    if samples:
+        e = rep.estimates["monte_carlo"]
+        out["monte_carlo"] = {
+            "value": float(e.value),
+            "low": float(e.ci95[0]),
+            "high": float(e.ci95[1]),
+            "std_error": float(e.std_error),
+            "seconds": float(e.seconds),
+            "samples": int(e.samples),
+        }
+    return out
+
+
+def as_list(x) -> list:
+    return np.asarray(x).tolist()

@@ -1,0 +1,247 @@
+"""Experiment 2 (paper, Sec. IV, Table I): 100 random environments.
+
+For each environment (random convex polygons, random start and goal), a
+nominally safe RRT* plan (only the planned positions and segments
+collision-free), every bound and Monte Carlo (1e5 samples). The table gives,
+for each bound, its mean absolute error against Monte Carlo in percentage
+points and its average time (what the bound costs alone from the
+distribution, event probabilities included), and Monte Carlo's time.
+
+Each environment's result is handed to ``on_result`` as soon as it is
+finished, and ``done`` results are not recomputed, so a run can be
+checkpointed and resumed; every environment is seeded from the command-line
+seed alone, so a resumed run gives the same values as an uninterrupted one.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .. import plotting
+from ..planning import PlanningError, plan_nominal, random_environment
+from .common import PAPER_BOUNDS, evaluate_rows
+
+__all__ = ["Config", "configure", "run", "run_one", "summarize", "render"]
+
+
+@dataclass(frozen=True)
+class Config:
+    """What the experiment runs.
+
+    Attributes
+    ----------
+    environments : int
+        Number of random environments (paper: 100).
+    samples : int
+        Monte Carlo samples per plan (paper: 1e5).
+    step : float
+        Step length of the plans.
+    seed : int
+        Environment i is ``random_environment(seed * 100003 + i)``; its
+        planner and Monte Carlo seeds derive from the same number.
+    iterations : int
+        RRT* iterations per planner run.
+    """
+
+    environments: int = 100
+    samples: int = 100_000
+    step: float = 0.02
+    seed: int = 0
+    iterations: int = 2000
+
+    @classmethod
+    def full(cls, seed: int = 0) -> "Config":
+        return cls(seed=seed)
+
+    @classmethod
+    def quick(cls, seed: int = 0) -> "Config":
+        return cls(seed=seed, environments=3, samples=5_000, iterations=400)
+
+
+def configure(quick: bool, seed: int) -> Config:
+    return Config.quick(seed) if quick else Config.full(seed)
+
+
+def _env_seed(config: Config, i: int) -> int:
+    return config.seed * 100_003 + i
+
+
+def run_one(config: Config, i: int) -> dict:
+    """Environment ``i``: plan, bounds, Monte Carlo. Plain data (JSON-able).
+
+    An environment where no plan is found gives a record with ``"error"``.
+    """
+    env_seed = _env_seed(config, i)
+    env, start, goal = random_environment(env_seed)
+    try:
+        res = plan_nominal(env, start, goal, step=config.step, seed=env_seed, iterations=config.iterations, fresh_process=True)
+    except PlanningError as e:
+        return {"index": i, "env_seed": env_seed, "error": str(e)}
+    rows = evaluate_rows(res.distribution, env, bounds=PAPER_BOUNDS, samples=config.samples, seed=env_seed)
+    return {
+        "index": i,
+        "env_seed": env_seed,
+        "steps": int(res.distribution.steps),
+        "obstacles": len(env.obstacles),
+        **rows,
+    }
+
+
+def run(config: Config, progress=None, done: dict | None = None, on_result=None) -> dict:
+    """All environments, skipping those in ``done``.
+
+    Parameters
+    ----------
+    config : Config
+    progress : callable(done, total), optional
+    done : dict of int to dict, optional
+        Results already computed (from a checkpoint), by environment index.
+    on_result : callable(record), optional
+        Called with each new record as soon as it is finished (to checkpoint it).
+
+    Returns
+    -------
+    dict
+        ``records`` (one per environment, in order), ``table`` (see
+        :func:`summarize`) and ``config``.
+    """
+    done = dict(done or {})
+    records = []
+    for i in range(config.environments):
+        if i in done:
+            rec = done[i]
+        else:
+            rec = run_one(config, i)
+            if on_result is not None:
+                on_result(rec)
+        records.append(rec)
+        if progress:
+            progress(i + 1, config.environments)
+    return {"config": dict(config.__dict__), "records": records, "table": summarize(records)}
+
+
+def summarize(records: list[dict]) -> list[dict]:
+    """Table I: per bound its kind, mean absolute error against Monte Carlo
+    [percentage points] and average seconds; and Monte Carlo's own row.
+
+    Also counts, for each bound, the environments where it falls on the wrong
+    side of Monte Carlo by more than 4 standard errors (``violations``; a
+    real violation) and outside its 95 % interval (``outside_ci95``; expected
+    by chance for about 2.5 % of the environments when a bound is nearly exact).
+    """
+    ok = [r for r in records if "error" not in r and r.get("monte_carlo")]
+    table = []
+    if not ok:
+        return table
+    mc = np.array([r["monte_carlo"]["value"] for r in ok])
+    se = np.array([r["monte_carlo"]["std_error"] for r in ok])
+    lo = np.array([r["monte_carlo"]["low"] for r in ok])
+    hi = np.array([r["monte_carlo"]["high"] for r in ok])
+    for name in ok[0]["bounds"]:
+        kind = ok[0]["bounds"][name]["kind"]
+        v = np.array([r["bounds"][name]["value"] for r in ok])
+        secs = np.array([r["bounds"][name]["seconds"] for r in ok])
+        wrong = (v < mc - 4 * se) if kind == "upper" else (v > mc + 4 * se)
+        outside = (v < lo) if kind == "upper" else (v > hi)
+        table.append(
+            {
+                "bound": name,
+                "kind": kind,
+                "mae_pp": float(100 * np.mean(np.abs(v - mc))),
+                "seconds": float(np.mean(secs)),
+                "violations": int(np.count_nonzero(wrong)),
+                "outside_ci95": int(np.count_nonzero(outside)),
+                "environments": len(ok),
+            }
+        )
+    table.append(
+        {
+            "bound": "monte_carlo",
+            "kind": "estimate",
+            "mae_pp": 0.0,
+            "seconds": float(np.mean([r["monte_carlo"]["seconds"] for r in ok])),
+            "violations": 0,
+            "outside_ci95": 0,
+            "environments": len(ok),
+        }
+    )
+    return table
+
+
+_LABELS = {
+    "boole": "Boole",
+    "kwerel": "Kwerel",
+    "kounias": "Kounias",
+    "hunter": "Hunter",
+    "hunter_chain": "Hunter suboptimal (chain)",
+    "bonferroni": "Bonferroni",
+    "frechet": "Fr\u00e9chet",
+    "dawson_sankoff": "Dawson",
+}
+
+
+def markdown_table(data: dict) -> str:
+    """The table in the paper's layout (Table I)."""
+    table = {row["bound"]: row for row in data["table"]}
+    recs = data["records"]
+    n_ok = sum(1 for r in recs if "error" not in r)
+    mc = table.get("monte_carlo")
+    lines = [
+        f"Comparison of bounds over {n_ok} trajectories (of {len(recs)} random environments) in terms of mean "
+        f"absolute error with respect to Monte Carlo ({data['config']['samples']:,} samples) and computation time.",
+        "",
+        "| Estimates | Mean Absolute Error [%] | Avg. Time [s] |",
+        "|---|---:|---:|",
+    ]
+    if mc:
+        lines.append(f"| Monte Carlo | (reference) | {mc['seconds']:.4f} |")
+    for kind, title in (("upper", "*Upper bounds*"), ("lower", "*Lower bounds*")):
+        lines.append(f"| {title} | | |")
+        for name, row in table.items():
+            if row["kind"] == kind:
+                lines.append(f"| {_LABELS.get(name, name)} | {row['mae_pp']:.3f} | {row['seconds']:.5f} |")
+    rows = [r for r in data["table"] if r["kind"] != "estimate"]
+    lines.append("")
+    bad = [f"{r['bound']} ({r['violations']})" for r in rows if r["violations"]]
+    lines.append(
+        "No bound is on the wrong side of Monte Carlo by more than 4 standard errors in any environment."
+        if not bad
+        else "Bounds on the wrong side of Monte Carlo by more than 4 standard errors: " + ", ".join(bad) + "."
+    )
+    near = [f"{r['bound']} {r['outside_ci95']}" for r in rows if r["outside_ci95"]]
+    if near:
+        lines.append(
+            "Outside the Monte Carlo 95% interval on the wrong side, by chance where a bound is nearly exact "
+            "(environments): " + ", ".join(near) + "."
+        )
+    return "\n".join(lines) + "\n"
+
+
+def render(data: dict, out_dir) -> list[Path]:
+    """``random-environments.csv`` (bound,kind,mae_pp,seconds), ``random-environments.md``
+    (the table) and ``random-environments-records.csv`` (every value)."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    p_csv = out_dir / "random-environments.csv"
+    plotting.write_csv(
+        p_csv,
+        ["bound", "kind", "mae_pp", "seconds"],
+        [[r["bound"], r["kind"], f"{r['mae_pp']:.6f}", f"{r['seconds']:.6f}"] for r in data["table"]],
+    )
+    p_md = out_dir / "random-environments.md"
+    plotting.write_text(p_md, markdown_table(data))
+    rows = []
+    for r in data["records"]:
+        if "error" in r:
+            rows.append([r["index"], r["env_seed"], "", "error", "", "", r["error"]])
+            continue
+        for name, b in r["bounds"].items():
+            rows.append([r["index"], r["env_seed"], r["steps"], name, repr(b["value"]), f"{b['seconds']:.6f}", ""])
+        m = r["monte_carlo"]
+        rows.append([r["index"], r["env_seed"], r["steps"], "monte_carlo", repr(m["value"]), f"{m['seconds']:.6f}", f"{m['low']!r} {m['high']!r}"])
+    p_rec = out_dir / "random-environments-records.csv"
+    plotting.write_csv(p_rec, ["environment", "env_seed", "steps", "bound", "value", "seconds", "note"], rows)
+    return [p_csv, p_md, p_rec]

@@ -1,0 +1,161 @@
+"""Experiment 1 (paper, Sec. IV, Figs. 2-3): plans at instantaneous safety levels.
+
+One environment (the demo's unit square with seven polygons), RRT* plans
+whose every confidence ellipse at level alpha misses the obstacles
+(Pedram et al. 2021), for alpha = 25, 50, 75 and 99 %; every bound and
+Monte Carlo (1e5 samples) for each plan.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .. import plotting
+from ..planning import confidence_radius, plan_safe
+from .common import as_list, evaluate_rows, paper_environment
+
+__all__ = ["Config", "configure", "run", "render", "safe_plans"]
+
+
+@dataclass(frozen=True)
+class Config:
+    """What the experiment runs.
+
+    Attributes
+    ----------
+    levels : tuple of float
+        Instantaneous safety levels.
+    step : float
+        Step length of the plans.
+    samples : int
+        Monte Carlo samples per plan.
+    seed : int
+        Seed of the planner (level i uses seed + i) and of Monte Carlo.
+    iterations : int
+        RRT* iterations per planner run.
+    """
+
+    levels: tuple = (0.25, 0.5, 0.75, 0.99)
+    step: float = 0.02
+    samples: int = 100_000
+    seed: int = 0
+    iterations: int = 2000
+
+    @classmethod
+    def full(cls, seed: int = 0) -> "Config":
+        return cls(seed=seed)
+
+    @classmethod
+    def quick(cls, seed: int = 0) -> "Config":
+        return cls(seed=seed, samples=5_000, iterations=500)
+
+
+def safe_plans(config: Config, progress=None) -> list:
+    """The plans at each level: list of PlanResult (from :func:`plan_safe`)."""
+    env, start, goal = paper_environment()
+    out = []
+    for i, alpha in enumerate(config.levels):
+        out.append(
+            plan_safe(env, start, goal, alpha, step=config.step, seed=config.seed + i, iterations=config.iterations, fresh_process=True)
+        )
+        if progress:
+            progress(i + 1, 2 * len(config.levels))
+    return out
+
+
+def run(config: Config, progress=None) -> dict:
+    """Plan at each level, then bound and simulate each plan.
+
+    Returns
+    -------
+    dict
+        ``levels``: one record per level with its waypoints, planned positions
+        ``mean`` (T+1, 2), covariances ``covs`` (T+1, 2, 2), ``bounds`` and
+        ``monte_carlo`` (see :func:`evaluate_rows`); ``config``.
+    """
+    plans = safe_plans(config, progress)
+    env, _, _ = paper_environment()
+    records = []
+    for i, (alpha, res) in enumerate(zip(config.levels, plans)):
+        dist = res.distribution
+        rows = evaluate_rows(dist, env, samples=config.samples, seed=config.seed + 1000 + i)
+        records.append(
+            {
+                "alpha": float(alpha),
+                "steps": int(dist.steps),
+                "waypoints": as_list(res.waypoints),
+                "mean": as_list(dist.mean),
+                "covs": as_list(dist.marginal_cov),
+                "min_margin": float(np.min(res.margins)),
+                **rows,
+            }
+        )
+        if progress:
+            progress(len(config.levels) + i + 1, 2 * len(config.levels))
+    return {"config": config.__dict__ | {"levels": list(config.levels)}, "levels": records}
+
+
+def render(data: dict, out_dir) -> list[Path]:
+    """Fig. 2 (four panels of plans with their ellipses), Fig. 3 (bounds
+    against the safety level) and a CSV of every value."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    env, _, _ = paper_environment()
+    recs = data["levels"]
+    panels = [
+        {
+            "mean": np.array(r["mean"]),
+            "covs": np.array(r["covs"]),
+            "radius": confidence_radius(r["alpha"]),
+            "title": f"({'abcd'[i] if i < 4 else i}) {100 * r['alpha']:g}% confidence ellipses, {r['steps'] - 1} steps",
+        }
+        for i, r in enumerate(recs)
+    ]
+    fig = plotting.plan_panels(env, panels, "Plans with the instantaneous safety criterion (RRT*)")
+    p_plans = out_dir / "safety-levels-plans.png"
+    plotting.save_figure(fig, p_plans)
+
+    x = [100 * r["alpha"] for r in recs]
+    series = []
+    for name, b in recs[0]["bounds"].items():
+        series.append({"label": f"{name} ({b['kind']})", "y": [r["bounds"][name]["value"] for r in recs], "kind": b["kind"]})
+    if recs[0]["monte_carlo"] is not None:
+        mc = [r["monte_carlo"] for r in recs]
+        series.append(
+            {
+                "label": f"Monte Carlo ({mc[0]['samples']:,} samples, 95% CI)",
+                "y": [m["value"] for m in mc],
+                "low": [m["low"] for m in mc],
+                "high": [m["high"] for m in mc],
+                "kind": "estimate",
+            }
+        )
+    fig = plotting.lines_figure(
+        x,
+        series,
+        "End-to-end collision probability and its bounds",
+        "instantaneous safety level [%]",
+        "probability of collision",
+        xticks=x,
+    )
+    p_bounds = out_dir / "safety-levels-bounds.png"
+    plotting.save_figure(fig, p_bounds)
+
+    rows = []
+    for r in recs:
+        for name, b in r["bounds"].items():
+            rows.append([r["alpha"], r["steps"], name, b["kind"], repr(b["value"]), f"{b['seconds']:.6f}"])
+        if r["monte_carlo"] is not None:
+            m = r["monte_carlo"]
+            rows.append([r["alpha"], r["steps"], "monte_carlo", "estimate", repr(m["value"]), f"{m['seconds']:.6f}", m["low"], m["high"]])
+    p_csv = out_dir / "safety-levels.csv"
+    plotting.write_csv(p_csv, ["alpha", "steps", "bound", "kind", "value", "seconds", "ci_low", "ci_high"], rows)
+    return [p_plans, p_bounds, p_csv]
+
+
+def configure(quick: bool, seed: int) -> Config:
+    return Config.quick(seed) if quick else Config.full(seed)
+

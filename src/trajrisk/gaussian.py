@@ -1,0 +1,1132 @@
+"""Exact Gaussian masses of convex polytopes, per step and per pair of steps.
+
+Kernels (all vectorized over a batch; no Python loop over the batch):
+
+* :func:`polygon_mass` -- P(x in P) for x ~ N(mean, cov) in 2D and a convex
+  polygon P, exact up to rounding via Owen's T function (Owen 1956, "Tables
+  for computing bivariate normal probabilities", Ann. Math. Stat. 27) on the
+  whitened polygon (DESIGN.md sec. 3, "p_t in 2D").
+* :func:`polygon_pair_mass` -- P(x_s in P_l, x_t in P_m) for jointly Gaussian
+  2D points: condition x_t on x_s, inner probability exact, outer integral by
+  tensor Gauss-Legendre on an adaptive mesh of the whitened outer polygon with
+  an a-priori Bernstein-ellipse error bound (DESIGN.md sec. 3, "p_st in 2D").
+* :func:`polytope_mass_3d` -- 3D mass by slicing along a whitened axis
+  (DESIGN.md sec. 3, "p_t in 3D"), :func:`polytope_pair_mass_3d`.
+* :func:`polytope_mass`, :func:`polytope_pair_mass` dispatch by dimension.
+
+These replace the paper's ``mvncdf`` of the constraint Gaussian
+h = A x - b ~ N(A m - b, A X A^T) (paper, Appendix, eqs. p_tl final and
+p_stlm final): the same integrals, computed exactly instead of by a
+randomized lattice rule.
+
+Every mass comes with ``err``, a bound on its absolute error.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy.special import erfcx, ndtr, ndtri, owens_t
+
+__all__ = [
+    "polygon_mass",
+    "std_polygon_mass",
+    "polygon_pair_mass",
+    "polytope_mass",
+    "polytope_pair_mass",
+    "polytope_mass_3d",
+    "polytope_pair_mass_3d",
+]
+
+_EPS = np.finfo(float).eps
+_TWO_PI = 2.0 * math.pi
+_SQRT_HALF_PI = math.sqrt(0.5 * math.pi)
+# Below this relative size an eigenvalue of a covariance counts as zero: the
+# matrix is then treated as exactly singular (its factor would be ill-posed).
+_SINGULAR_RTOL = 1e-13
+# Branch threshold of _corner_wedge: the two Owen's T forms lose a factor
+# about exp(min(h, t)^2 / 2) of relative accuracy, so past it use quadrature.
+_TAU = 1.5
+
+# Gauss-Legendre rule for the corner-wedge integral (validated against mpmath
+# to < 2e-16 relative over h, t in [2, 40]; see tests/test_gaussian.py).
+_GL_CORNER = np.polynomial.legendre.leggauss(40)
+# scipy's owens_t loses relative accuracy for large h (1e-6 at h = 20, a = 1):
+# past _T_H use the scaled integral below.
+_T_H = 7.0
+_GL_T = np.polynomial.legendre.leggauss(40)
+
+
+def _owens_t(h, a):
+    """Owen's T(h, a) for h >= 0, 0 <= a <= 1 with full relative accuracy.
+
+    T(h, a) = 1/(2 pi) int_0^a exp(-h^2 (1 + x^2)/2) / (1 + x^2) dx (Owen 1956,
+    eq. 2.1). For h <= _T_H scipy.special.owens_t; beyond, with x = y / h,
+
+        T = exp(-h^2/2) / (2 pi h) int_0^{a h} exp(-y^2/2) / (1 + y^2/h^2) dy,
+
+    integrated by 40-point Gauss-Legendre on [0, min(a h, 9)] (the integrand
+    is entire in exp and has poles at +-i h, far from [0, 9]; the neglected
+    tail beyond y = 9 is < 1e-18 relative).
+    """
+    h = np.asarray(h, dtype=float)
+    a = np.asarray(a, dtype=float)
+    out = np.empty(np.broadcast(h, a).shape)
+    h, a = np.broadcast_arrays(h, a)
+    big = h > _T_H
+    if (~big).any():
+        out[~big] = owens_t(h[~big], a[~big])
+    if big.any():
+        hb, ab = h[big], a[big]
+        ymax = np.minimum(ab * hb, 9.0)
+        x, w = _GL_T
+        y = 0.5 * ymax[:, None] * (x + 1.0)
+        f = np.exp(-0.5 * y * y) / (1.0 + (y / hb[:, None]) ** 2)
+        out[big] = np.exp(-0.5 * hb * hb) / (_TWO_PI * hb) * (0.5 * ymax * (f @ w))
+    return out
+
+
+# ---------------------------------------------------------------- validation
+def _arr(x, name: str, shape_tail: tuple, ndim: int | None = None) -> np.ndarray:
+    try:
+        a = np.asarray(x, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name}: expected numbers, got {type(x).__name__}") from None
+    if ndim is not None and a.ndim != ndim:
+        raise ValueError(f"{name}: expected a {ndim}-dimensional array, got shape {a.shape}")
+    if shape_tail and a.shape[a.ndim - len(shape_tail):] != shape_tail:
+        raise ValueError(f"{name}: expected trailing shape {shape_tail}, got shape {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"{name}: contains NaN or inf")
+    return a
+
+
+def _check_batch(mean, cov, vertices, d: int, prefix: str = ""):
+    mean = _arr(mean, prefix + "mean", (d,), ndim=2)
+    N = mean.shape[0]
+    cov = _arr(cov, prefix + "cov", (d, d), ndim=3)
+    if cov.shape[0] != N:
+        raise ValueError(f"{prefix}cov: expected shape ({N}, {d}, {d}), got {cov.shape}")
+    if not np.allclose(cov, np.swapaxes(cov, 1, 2), rtol=1e-10, atol=1e-14 * max(1.0, float(np.abs(cov).max(initial=0.0)))):
+        raise ValueError(f"{prefix}cov: not symmetric")
+    vertices = _arr(vertices, prefix + "vertices", (d,))
+    if vertices.ndim == 2:
+        vertices = np.broadcast_to(vertices, (N,) + vertices.shape)
+    if vertices.ndim != 3 or vertices.shape[0] != N or vertices.shape[1] < d + 1:
+        raise ValueError(f"{prefix}vertices: expected shape ({N}, V, {d}) with V >= {d + 1}, got {vertices.shape}")
+    return mean, 0.5 * (cov + np.swapaxes(cov, 1, 2)), vertices
+
+
+# ------------------------------------------------------- edge terms (Owen's T)
+def _mills(x):
+    """Mills ratio m(x) = Phi(-x) / phi(x) = sqrt(pi/2) erfcx(x / sqrt 2), x >= 0."""
+    return _SQRT_HALF_PI * erfcx(x * (1.0 / math.sqrt(2.0)))
+
+
+def _corner_wedge(h, t, fast=False):
+    """G(h, t): standard 2D normal mass of {z1 > h, z2 > (t / h) z1}, h > 0, t >= 0.
+
+    The region beyond the line z1 = h and beyond the ray from the origin
+    through (h, t): a wedge with apex (h, t). In terms of Owen's T
+    (Owen 1956, eqs. 2.1 and 2.3; T is even in h, odd in a),
+
+        G = Phi(-h)/2 - T(h, t/h)                                  (t <= h)
+          = T(t, h/t) - Phi(-t) (Phi(h) - 1/2)                      (t > h)
+
+    using T(h, a) = (Phi(-h) + Phi(-a h))/2 - Phi(-h) Phi(-a h) - T(a h, 1/a)
+    for a > 1, so T is only called with |a| <= 1. Both forms lose relative
+    accuracy by about exp(min(h, t)^2 / 2) (the second also by t^2); when
+    min(h, t) > _TAU or t > 8 we use the
+    exact representation (apex coordinates, r^2 = h^2 + t^2)
+
+        G = h exp(-r^2/2) / (2 pi r) * int_0^inf exp(-t s - s^2/2) m(r + t s / r) ds
+
+    (m the Mills ratio), whose integrand is positive, smooth and dominated by
+    exp(-t s - s^2 / 2), integrated by 40-point Gauss-Legendre on
+    [0, s_max] with t s_max + s_max^2/2 = 40 (truncation < exp(-40) relative).
+    """
+    h = np.asarray(h, dtype=float)
+    t = np.asarray(t, dtype=float)
+    out = np.empty(np.broadcast(h, t).shape)
+    h, t = np.broadcast_arrays(h, t)
+    quad = ((np.minimum(h, t) > _TAU) | (t > 8.0)) & (not fast)
+    low = (t <= h) & ~quad
+    high = (t > h) & ~quad
+    T = owens_t if fast else _owens_t
+    if low.any():
+        hl, tl = h[low], t[low]
+        out[low] = 0.5 * ndtr(-hl) - T(hl, tl / hl)
+    if high.any():
+        hh, th = h[high], t[high]
+        # Phi(h) - 1/2 = erf(h / sqrt 2) / 2, accurate for small h
+        out[high] = T(th, hh / th) - ndtr(-th) * (ndtr(hh) - 0.5)
+    if quad.any():
+        hq, tq = h[quad], t[quad]
+        r = np.hypot(hq, tq)
+        smax = np.sqrt(tq * tq + 80.0) - tq
+        x, w = _GL_CORNER
+        s = 0.5 * smax[:, None] * (x + 1.0)
+        f = np.exp(-tq[:, None] * s - 0.5 * s * s) * _mills(r[:, None] + (tq / r)[:, None] * s)
+        integral = 0.5 * smax * (f @ w)
+        out[quad] = hq * np.exp(-0.5 * r * r) / (_TWO_PI * r) * integral
+    return out
+
+
+def _sector_mass(h, t1, t2, fast=False):
+    """F(h, t1, t2) = T(h, t2/h) - T(h, t1/h) for h > 0 and 0 <= t1 <= t2.
+
+    The mass beyond the line at distance h within the sector of rays through
+    the segment from (h, t1) to (h, t2) (Owen 1956: T(h, a) is the mass of
+    {z1 > h, 0 < z2 < a z1}). Near the foot of the perpendicular it is the
+    difference of two T's with a <= 1; elsewhere the difference of two
+    corner wedges, so that the edge-constant Phi(-h)/2 cancels analytically
+    and the result keeps full relative accuracy far in the tail.
+    Returns (F, magnitude of the terms subtracted) for the error bound.
+    """
+    direct = (t2 <= h) & (t1 <= 1.0)
+    out = np.empty(h.shape)
+    mag = np.empty(h.shape)
+    if direct.any():
+        hd = h[direct]
+        T = owens_t if fast else _owens_t
+        a = T(hd, t2[direct] / hd)
+        b = T(hd, t1[direct] / hd)
+        out[direct] = a - b
+        mag[direct] = a + b
+    other = ~direct
+    if other.any():
+        ho = h[other]
+        g = _corner_wedge(np.concatenate([ho, ho]), np.concatenate([t1[other], t2[other]]), fast)
+        g1, g2 = g[: ho.size], g[ho.size:]
+        out[other] = g1 - g2
+        mag[other] = g1 + g2
+    return np.maximum(out, 0.0), mag
+
+
+def std_polygon_mass(w: np.ndarray, fast: bool = False):
+    """Standard normal mass of convex polygons, exact via Owen's T.
+
+    Fan the polygon into triangles from the origin (DESIGN.md sec. 3): each
+    edge with outward offset h and tangent coordinates t1 < t2 of its ends
+    contributes T(h, t2/h) - T(h, t1/h), and P = W - sum of contributions,
+    W = 1 (origin inside), 0 (outside), interior angle / 2 pi (on the
+    boundary, where edges with h = 0 are dropped). Each edge term is split at
+    the foot of the perpendicular into non-negative sector masses
+    (:func:`_sector_mass`), so the only subtractions left are between
+    magnitudes of the size of the result (Owen 1956 for T).
+
+    Parameters
+    ----------
+    w : ndarray, shape (N, V, 2)
+        Counter-clockwise vertices (padding by repeating a vertex is fine).
+
+    fast : bool
+        Absolute instead of relative accuracy in the far tail: scipy's
+        owens_t and the closed forms only (error a few ulps of Phi(-dist),
+        about 3x faster). Used for the inner probabilities of pairs.
+
+    Returns
+    -------
+    p : ndarray, shape (N,)
+    err : ndarray, shape (N,)
+        Bound on the rounding error: a few hundred ulps of the terms summed
+        (fast: plus 1e-15, scipy's owens_t absolute accuracy).
+    """
+    w = np.asarray(w, dtype=float)
+    q = np.roll(w, -1, axis=1)
+    e = q - w
+    elen = np.hypot(e[..., 0], e[..., 1])
+    valid = elen > 0
+    safe = np.where(valid, elen, 1.0)
+    tx, ty = e[..., 0] / safe, e[..., 1] / safe
+    # outward normal of a ccw polygon is the right normal (ty, -tx)
+    h = w[..., 0] * ty - w[..., 1] * tx  # > 0 when the origin is on the inner side
+    t1 = w[..., 0] * tx + w[..., 1] * ty
+    t2 = q[..., 0] * tx + q[..., 1] * ty
+    use = valid & (h != 0)
+    ha = np.abs(h[use])
+    a1, a2 = t1[use], t2[use]
+    # pieces on each side of the foot, mirrored to t >= 0
+    lo = np.concatenate([np.maximum(a1, 0.0), np.maximum(-a2, 0.0)])
+    hi = np.concatenate([np.maximum(a2, 0.0), np.maximum(-a1, 0.0)])
+    F, mag = _sector_mass(np.concatenate([ha, ha]), lo, hi, fast)
+    n = ha.size
+    Fe = F[:n] + F[n:]
+    sgn = np.sign(h[use])
+    terms = np.zeros(h.shape)
+    mags = np.zeros(h.shape)
+    terms[use] = sgn * Fe
+    mags[use] = mag[:n] + mag[n:]
+    inside = np.all(h >= 0, axis=1) | ~np.any(valid, axis=1)
+    strict_in = np.all(np.where(valid, h > 0, True), axis=1)
+    outside = np.any(valid & (h < 0), axis=1)
+    W = np.where(strict_in, 1.0, 0.0)
+    boundary = inside & ~strict_in & ~outside
+    if boundary.any():
+        # angle subtended by the edges not through the origin
+        wb, qb = w[boundary], q[boundary]
+        ang = np.arctan2(wb[..., 0] * qb[..., 1] - wb[..., 1] * qb[..., 0], np.einsum("nvk,nvk->nv", wb, qb))
+        W[boundary] = np.sum(np.where(use[boundary], ang, 0.0), axis=1) / _TWO_PI
+    S = terms.sum(axis=1)
+    p = W - S
+    err = 400.0 * _EPS * mags.sum(axis=1) + 4.0 * _EPS * W + (1e-15 if fast else 0.0)
+    return np.clip(p, 0.0, 1.0), err
+
+
+def _fast_std_polygon_mass(w: np.ndarray):
+    """Standard normal mass of convex polygons to absolute accuracy ~1e-15.
+
+    The same fan of Owen's T terms as :func:`std_polygon_mass` (Owen 1956;
+    DESIGN.md sec. 3), T(h, t2/h) - T(h, t1/h) per edge with |a| <= 1 via
+    T(h, a) = (Phi(-h) + Phi(-a h))/2 - Phi(-h) Phi(-a h) - T(a h, 1/a), but
+    without the splitting that keeps relative accuracy in the far tail: one
+    owens_t call on the whole (N, V, 2) array. Used for the inner
+    probabilities of pairs, where only absolute accuracy matters.
+    """
+    q = np.roll(w, -1, axis=1)
+    e = q - w
+    elen = np.hypot(e[..., 0], e[..., 1])
+    valid = elen > 0
+    safe = np.where(valid, elen, 1.0)
+    tx, ty = e[..., 0] / safe, e[..., 1] / safe
+    h = w[..., 0] * ty - w[..., 1] * tx
+    use = valid & (h != 0)
+    ha = np.where(use, np.abs(h), 1.0)
+    t = np.stack([w[..., 0] * tx + w[..., 1] * ty, q[..., 0] * tx + q[..., 1] * ty], axis=-1)  # (N, V, 2)
+    at = np.abs(t)
+    small = at <= ha[..., None]
+    hh = np.where(small, ha[..., None], at)
+    aa = np.where(small, at / ha[..., None], ha[..., None] / np.where(at > 0, at, 1.0))
+    Tv = owens_t(hh, aa)
+    Ph = ndtr(-ha)[..., None]
+    Pt = ndtr(-at)
+    T = np.sign(t) * np.where(small, Tv, 0.5 * (Ph + Pt) - Ph * Pt - Tv)
+    terms = np.where(use, np.sign(h) * (T[..., 1] - T[..., 0]), 0.0)
+    strict_in = np.all(np.where(valid, h > 0, True), axis=1)
+    outside = np.any(valid & (h < 0), axis=1)
+    W = np.where(strict_in, 1.0, 0.0)
+    boundary = ~strict_in & ~outside
+    if boundary.any():
+        wb, qb = w[boundary], q[boundary]
+        ang = np.arctan2(wb[..., 0] * qb[..., 1] - wb[..., 1] * qb[..., 0], np.einsum("nvk,nvk->nv", wb, qb))
+        W[boundary] = np.sum(np.where(use[boundary], ang, 0.0), axis=1) / _TWO_PI
+    p = W - terms.sum(axis=1)
+    return np.clip(p, 0.0, 1.0), np.full(p.shape, 1e-15 + 64 * _EPS)
+
+
+# ---------------------------------------------------------- 2D factorizations
+def _chol2(S):
+    """Lower Cholesky factors of a stack of SPD 2x2 matrices, closed form."""
+    l11 = np.sqrt(S[..., 0, 0])
+    l21 = S[..., 1, 0] / l11
+    l22 = np.sqrt(np.maximum(S[..., 1, 1] - l21 * l21, 0.0))
+    return l11, l21, l22
+
+
+def _whiten2(pts, m, l11, l21, l22):
+    """L^-1 (pts - m) for pts (N, V, 2), m (N, 2)."""
+    d = pts - m[:, None, :]
+    z1 = d[..., 0] / l11[:, None]
+    z2 = (d[..., 1] - l21[:, None] * z1) / l22[:, None]
+    return np.stack([z1, z2], axis=-1)
+
+
+def _eig2(S):
+    """Eigenvalues (lo, hi) and the unit eigenvector of hi of 2x2 symmetric S."""
+    a, b, c = S[..., 0, 0], S[..., 0, 1], S[..., 1, 1]
+    mid = 0.5 * (a + c)
+    rad = np.hypot(0.5 * (a - c), b)
+    hi = mid + rad
+    lo = (a * c - b * b) / np.where(hi > 0, hi, 1.0)  # product form: accurate small eigenvalue
+    lo = np.where(hi > 0, lo, 0.0)
+    # eigenvector of hi: (b, hi - a) or (hi - c, b), whichever is larger
+    v1 = np.stack([b, hi - a], -1)
+    v2 = np.stack([hi - c, b], -1)
+    n1 = np.hypot(v1[..., 0], v1[..., 1])
+    n2 = np.hypot(v2[..., 0], v2[..., 1])
+    v = np.where((n1 >= n2)[..., None], v1, v2)
+    nv = np.maximum(n1, n2)
+    v = np.where((nv > 0)[..., None], v / np.where(nv > 0, nv, 1.0)[..., None], np.array([1.0, 0.0]))
+    return lo, hi, v
+
+
+def _inside_closed(m, verts):
+    """Whether points m (N, 2) lie in the closed ccw polygons verts (N, V, 2)."""
+    e = np.roll(verts, -1, axis=1) - verts
+    r = m[:, None, :] - verts
+    cross = e[..., 0] * r[..., 1] - e[..., 1] * r[..., 0]
+    return np.all(cross >= 0, axis=1)
+
+
+def _interval_mass(m, sigma_u, verts):
+    """P(m + s Z in polygon), Z ~ N(0, 1), s u = sigma_u (N, 2): a 1D interval.
+
+    Each edge v_i -> v_{i+1} with (unnormalized) inward normal n_i gives
+    n_i.(m - v_i) + (n_i.sigma_u) Z >= 0; the mass is Phi(hi) - Phi(lo),
+    evaluated on the side of the smaller tail.
+    """
+    e = np.roll(verts, -1, axis=1) - verts
+    n = np.stack([-e[..., 1], e[..., 0]], axis=-1)
+    c = np.einsum("nvk,nvk->nv", n, m[:, None, :] - verts)
+    d = np.einsum("nvk,nk->nv", n, sigma_u)
+    scale = np.hypot(n[..., 0], n[..., 1]) * np.hypot(sigma_u[:, 0], sigma_u[:, 1])[:, None]
+    par = np.abs(d) <= 1e-14 * scale
+    with np.errstate(divide="ignore", invalid="ignore"):
+        bnd = -c / d
+    lo = np.max(np.where(~par & (d > 0), bnd, -np.inf), axis=1)
+    hi = np.min(np.where(~par & (d < 0), bnd, np.inf), axis=1)
+    ok = np.all(~par | (c >= 0), axis=1) & (hi > lo)
+    p = np.where(lo >= 0, ndtr(-lo) - ndtr(-hi), ndtr(hi) - ndtr(lo))
+    return np.where(ok, np.maximum(p, 0.0), 0.0)
+
+
+def _cov_rank2(cov):
+    """Classify 2x2 covariances: 0 (zero), 1 (rank one), 2 (nonsingular)."""
+    lo, hi, v = _eig2(cov)
+    scale = np.abs(cov).max(axis=(1, 2))
+    bad = (lo < -1e-10 * np.maximum(hi, 1e-300)) | (hi < -1e-12 * scale) | (np.minimum(cov[:, 0, 0], cov[:, 1, 1]) < -1e-12 * scale)
+    if np.any(bad):
+        i = int(np.flatnonzero(bad)[0])
+        raise ValueError(f"cov: cov[{i}] is not positive semidefinite")
+    rank = np.where(hi <= 0, 0, np.where(lo <= _SINGULAR_RTOL * hi, 1, 2))
+    return rank, hi, v
+
+
+def polygon_mass(mean, cov, vertices):
+    """Gaussian mass of convex polygons, P(x in P_i) for x ~ N(mean_i, cov_i).
+
+    Exact via Owen's T on the whitened polygon (Owen 1956; DESIGN.md sec. 3;
+    it computes the paper's p_{t,l}, Appendix eq. p_tl final). A zero
+    covariance gives the indicator of the closed polygon; a rank-one
+    covariance (smallest eigenvalue <= 1e-13 times the largest) the exact
+    mass of the 1D interval cut out of the line m + sigma u Z.
+
+    Parameters
+    ----------
+    mean : array_like, shape (N, 2)
+    cov : array_like, shape (N, 2, 2)
+        Symmetric positive semidefinite.
+    vertices : array_like, shape (N, V, 2) or (V, 2)
+        Counter-clockwise vertices of convex polygons, padded by repeating
+        the last vertex.
+
+    Returns
+    -------
+    p : ndarray, shape (N,)
+    err : ndarray, shape (N,)
+        Bound on the absolute error (rounding; relative ~1e-13 far in the tail).
+    """
+    mean, cov, vertices = _check_batch(mean, cov, vertices, 2)
+    N = mean.shape[0]
+    p = np.zeros(N)
+    err = np.zeros(N)
+    rank, hi, v = _cov_rank2(cov)
+    r0 = rank == 0
+    if r0.any():
+        p[r0] = _inside_closed(mean[r0], vertices[r0]).astype(float)
+    r1 = rank == 1
+    if r1.any():
+        p[r1] = _interval_mass(mean[r1], np.sqrt(hi[r1])[:, None] * v[r1], vertices[r1])
+        err[r1] = 1e-15 + 64 * _EPS * p[r1]
+    r2 = rank == 2
+    if r2.any():
+        l11, l21, l22 = _chol2(cov[r2])
+        w = _whiten2(vertices[r2], mean[r2], l11, l21, l22)
+        p[r2], err[r2] = std_polygon_mass(w)
+    return p, err
+
+
+# ------------------------------------------------------------ polygon helpers
+def _clip_halfplane(P, n, c):
+    """Clip convex polygons to {z : n . z >= c} (Sutherland-Hodgman, vectorized).
+
+    P (N, V, 2) ccw, n (N, 2), c (N,). Returns (Q (N, V + 1, 2), empty (N,)),
+    Q ccw and padded by repeating a vertex.
+    """
+    N, V, _ = P.shape
+    s = np.einsum("nvk,nk->nv", P, n) - c[:, None]
+    Pn = np.roll(P, -1, axis=1)
+    sn = np.roll(s, -1, axis=1)
+    ins, insn = s >= 0, sn >= 0
+    cross = ins != insn
+    with np.errstate(divide="ignore", invalid="ignore"):
+        lam = np.where(cross, s / (s - sn), 0.0)
+    X = P + lam[..., None] * (Pn - P)
+    cand = np.stack([X, Pn], axis=2).reshape(N, 2 * V, 2)
+    mask = np.stack([cross, insn], axis=2).reshape(N, 2 * V)
+    order = np.argsort(~mask, axis=1, kind="stable")
+    cand = np.take_along_axis(cand, order[..., None], axis=1)
+    count = mask.sum(axis=1)
+    k = np.arange(2 * V)[None, :]
+    last = np.take_along_axis(cand, np.maximum(count - 1, 0)[:, None, None].repeat(2, -1), axis=1)
+    cand = np.where((k < count[:, None])[..., None], cand, last)
+    return cand[:, : V + 1], count == 0
+
+
+def _clip_box(P, R):
+    """Clip convex polygons P (N, V, 2) to the square [-R, R]^2."""
+    N = P.shape[0]
+    empty = np.zeros(N, dtype=bool)
+    for nrm in ((1.0, 0.0), (-1.0, 0.0), (0.0, 1.0), (0.0, -1.0)):
+        P, e = _clip_halfplane(P, np.broadcast_to(np.array(nrm), (N, 2)), np.full(N, -R))
+        empty |= e
+    return P, empty
+
+
+def _unit_halfplanes(w):
+    """Unit inward normals (N, V, 2) and offsets (N, V) of ccw polygons w; zero
+    edges get offset -inf (never active)."""
+    e = np.roll(w, -1, axis=1) - w
+    L = np.hypot(e[..., 0], e[..., 1])
+    ok = L > 0
+    Ls = np.where(ok, L, 1.0)
+    nrm = np.stack([-e[..., 1] / Ls, e[..., 0] / Ls], axis=-1)
+    b = np.where(ok, np.einsum("nvk,nvk->nv", nrm, w), -np.inf)
+    return nrm, b
+
+
+def _slabs(Q):
+    """Vertical slabs of convex polygons Q (N, V, 2): for slab j between the
+    j-th and (j+1)-th smallest vertex abscissa, the lower and upper boundary
+    lines evaluated at both ends (max of the bottom edges' supporting lines,
+    min of the top edges'). Returns (xa, xb, y0a, y0b, y1a, y1b), each (N, V-1)."""
+    xs = np.sort(Q[..., 0], axis=1)
+    xa, xb = xs[:, :-1], xs[:, 1:]
+    e = np.roll(Q, -1, axis=1) - Q
+    bottom = e[..., 0] > 0
+    top = e[..., 0] < 0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        slope = np.where(e[..., 0] != 0, e[..., 1] / e[..., 0], 0.0)
+
+    def env(x, which, fn, fill):
+        val = Q[:, None, :, 1] + slope[:, None, :] * (x[:, :, None] - Q[:, None, :, 0])
+        return fn(np.where(which[:, None, :], val, fill), axis=2)
+
+    y0a, y0b = env(xa, bottom, np.max, -np.inf), env(xb, bottom, np.max, -np.inf)
+    y1a, y1b = env(xa, top, np.min, np.inf), env(xb, top, np.min, np.inf)
+    y0a = np.where(np.isfinite(y0a), y0a, 0.0)
+    y0b = np.where(np.isfinite(y0b), y0b, 0.0)
+    y1a = np.maximum(np.where(np.isfinite(y1a), y1a, 0.0), y0a)
+    y1b = np.maximum(np.where(np.isfinite(y1b), y1b, 0.0), y0b)
+    return xa, xb, y0a, y0b, y1a, y1b
+
+
+# ---------------------------------------------------------------- pair kernel
+_RHO = np.geomspace(1.05, 80.0, 24)
+_NS = np.array([3, 4, 5, 6, 8])
+_LEVELS = 14
+# a-posteriori pairs of rules, tried in turn (see _std_pair_mass)
+_CASCADE = ((6, 5), (9, 8), (13, 12))
+_N_HI = 8  # largest rule certified a priori
+_GL = {n: np.polynomial.legendre.leggauss(n) for n in range(2, 33)}
+
+
+def _cell_geometry(c):
+    """Bilinear map of trapezoid cells c (M, 6) = (xa, xb, y0a, y0b, y1a, y1b):
+    x = xm + hx xi, y = gy0 + gx xi + gy eta + gxy xi eta."""
+    xa, xb, y0a, y0b, y1a, y1b = c.T
+    xm, hx = 0.5 * (xa + xb), 0.5 * (xb - xa)
+    lm, ls = 0.5 * (y0a + y0b), 0.5 * (y0b - y0a)
+    um, us = 0.5 * (y1a + y1b), 0.5 * (y1b - y1a)
+    return xm, hx, 0.5 * (lm + um), 0.5 * (ls + us), 0.5 * (um - lm), 0.5 * (us - ls)
+
+
+def _cell_bounds(c, knorm, sd_center, n_edges):
+    """A-priori error bounds of n x n tensor Gauss-Legendre on each cell.
+
+    The integrand F(xi, eta) = J phi_2(z) f(z), f(z) = P(u in P'' - K z) with
+    u ~ N(0, I), is entire. On the Bernstein ellipses E_rho x E_rho
+    (|Re| <= a = (rho + 1/rho)/2, |Im| <= b = (rho - 1/rho)/2):
+    |phi_2(z)| <= exp((|Im z|^2 - dmin^2)/2) / (2 pi), dmin the distance of
+    the real parts to the origin; |f(z) - c| <= exp(|K|^2 |Im z|^2 / 2) delta,
+    with c = 0, delta = Phi(-D) when K Re z stays at distance D outside P'',
+    c = 1, delta = (#edges) Phi(-D) when it stays at depth D inside, else
+    c = 0, delta = 1 (the signed distance to P'' is 1-Lipschitz). With M the
+    resulting bound of |F|, the 1D Gauss-Legendre error is at most
+    (64/15) M rho^(-2n) / (rho^2 - 1) (Trefethen, "Approximation Theory and
+    Approximation Practice", Thm 19.3), so the tensor rule's is at most
+    4 (64/15) M rho^(-2n) / (rho^2 - 1) (two directions, weights summing to
+    2). Minimized over a grid of rho.
+
+    Returns (bound (M, len(_NS)), c (M,), delta0 (M,)) where c, delta0 are
+    the real-cell (rho = 1) constant and deviation bound.
+    """
+    xm, hx, gy0, gx, gy, gxy = _cell_geometry(c)
+    r = _RHO[None, :]
+    a = 0.5 * (r + 1.0 / r)
+    b = 0.5 * (r - 1.0 / r)
+    col = lambda v: np.abs(v)[:, None]  # noqa: E731
+    im2 = (col(hx) * b) ** 2 + ((col(gx) + col(gy)) * b + 2.0 * col(gxy) * a * b) ** 2
+    rre = np.sqrt((col(hx) * a) ** 2 + ((col(gx) + col(gy)) * a + col(gxy) * (a * a + b * b)) ** 2)
+    dist0 = np.hypot(xm, gy0)[:, None]
+    dmin = np.maximum(dist0 - rre, 0.0)
+    logJ = np.log(np.maximum(col(hx) * (col(gy) + col(gxy) * a), 1e-300))
+    # deviation of f from a constant on the ellipse's real parts
+    Dout = sd_center[:, None] - knorm[:, None] * rre
+    Din = -sd_center[:, None] - knorm[:, None] * rre
+    cst = (Din > 0).astype(float)
+    logdelta = np.where(Dout > 0, _log_ndtr_neg(Dout), np.where(Din > 0, np.log(n_edges)[:, None] + _log_ndtr_neg(Din), 0.0))
+    base = logJ - math.log(_TWO_PI) + 0.5 * (im2 - dmin**2)
+    k2 = (knorm**2)[:, None]
+    logM = np.logaddexp(np.where(cst > 0, base, -np.inf), base + 0.5 * k2 * im2 + logdelta)
+    logC = math.log(4.0 * 64.0 / 15.0) - np.log(_RHO * _RHO - 1.0)
+    logb = logM[:, None, :] + logC[None, None, :] - 2.0 * _NS[None, :, None] * np.log(_RHO)[None, None, :]
+    bound = np.exp(np.minimum(np.min(logb, axis=2), 700.0))
+    # rho -> 1: the real cell itself
+    rre0 = np.sqrt(hx**2 + (np.abs(gx) + np.abs(gy) + np.abs(gxy)) ** 2)
+    Do = sd_center - knorm * rre0
+    Di = -sd_center - knorm * rre0
+    c0 = (Di > 0).astype(float)
+    delta0 = np.where(Do > 0, ndtr(-Do), np.where(Di > 0, np.minimum(1.0, n_edges * ndtr(-Di)), 1.0))
+    return bound, c0, delta0
+
+
+def _log_ndtr_neg(x):
+    from scipy.special import log_ndtr
+
+    return log_ndtr(-x)
+
+
+def _split_cells(c):
+    xa, xb, y0a, y0b, y1a, y1b = c.T
+    xm = 0.5 * (xa + xb)
+    y0m, y1m = 0.5 * (y0a + y0b), 0.5 * (y1a + y1b)
+    ma, mb, mm = 0.5 * (y0a + y1a), 0.5 * (y0b + y1b), 0.5 * (y0m + y1m)
+    kids = [
+        (xa, xm, y0a, y0m, ma, mm),
+        (xa, xm, ma, mm, y1a, y1m),
+        (xm, xb, y0m, y0b, mm, mb),
+        (xm, xb, mm, mb, y1m, y1b),
+    ]
+    return np.concatenate([np.stack(k, axis=1) for k in kids], axis=0)
+
+
+def _cell_quads(c):
+    """Cells as quadrilaterals (M, 4, 2), ccw."""
+    xa, xb, y0a, y0b, y1a, y1b = c.T
+    return np.stack([np.stack([xa, y0a], -1), np.stack([xb, y0b], -1), np.stack([xb, y1b], -1), np.stack([xa, y1a], -1)], axis=1)
+
+
+def _std_pair_mass(zs, wt, K, tol):
+    """int over polygon zs of phi_2(z) P(u in wt - K z) dz, u ~ N(0, I).
+
+    zs (N, V, 2), wt (N, W, 2) whitened ccw polygons, K (N, 2, 2), tol (N,)
+    absolute tolerances. Adaptive mesh of trapezoid cells; each cell is either
+    'constant' (f within delta0 of 0 or 1 on it: exact cell mass times the
+    constant, error delta0 times the cell mass), or integrated by n x n
+    Gauss-Legendre with the smallest n <= 8 whose a-priori bound meets the
+    cell's share of tol (tol/2 spread in proportion to area), or by the
+    first pair of rules in _CASCADE whose difference meets it; cells that
+    none certifies are split in four (up to _LEVELS times).
+    """
+    N = zs.shape[0]
+    R = float(-ndtri(np.min(tol, initial=1e-10) * 1e-3 / 4.0))
+    R = min(max(R, 5.0), 37.0)
+    trunc = 4.0 * ndtr(-R)  # mass outside the box [-R, R]^2 (union bound)
+    Q, empty = _clip_box(zs, R)
+    val = np.zeros(N)
+    err = np.full(N, trunc)
+    knorm_p = np.linalg.norm(K, ord=2, axis=(1, 2))
+    nrm, off = _unit_halfplanes(wt)
+    nedge = np.sum(np.isfinite(off), axis=1).astype(float)
+    slabs = np.stack(_slabs(Q), axis=-1)  # (N, S, 6)
+    S = slabs.shape[1]
+    owner = np.repeat(np.arange(N), S)
+    cells = slabs.reshape(-1, 6)
+    area = (cells[:, 1] - cells[:, 0]) * 0.5 * ((cells[:, 4] - cells[:, 2]) + (cells[:, 5] - cells[:, 3]))
+    keep = (area > 0) & ~empty[owner]
+    cells, owner, area = cells[keep], owner[keep], area[keep]
+    total_area = np.bincount(owner, weights=area, minlength=N)
+    share = 0.5 * tol / np.maximum(total_area, 1e-300)  # tolerance per unit area
+    groups = {int(n): [] for n in _NS}
+    for level in range(_LEVELS + 1):
+        if cells.shape[0] == 0:
+            break
+        last = level == _LEVELS
+        xm, hx, gy0, gx, gy, gxy = _cell_geometry(cells)
+        center = np.stack([xm, gy0], -1)
+        y = np.einsum("mij,mj->mi", K[owner], center)
+        sd = np.max(off[owner] - np.einsum("mvk,mk->mv", nrm[owner], y), axis=1)
+        bound, c0, delta0 = _cell_bounds(cells, knorm_p[owner], sd, nedge[owner])
+        area = (cells[:, 1] - cells[:, 0]) * 0.5 * ((cells[:, 4] - cells[:, 2]) + (cells[:, 5] - cells[:, 3]))
+        target = share[owner] * area
+        # constant cells: f within delta0 of c0 on the whole (real) cell
+        const = delta0 <= 0.25 * target
+        if last:
+            const |= ~np.any(bound <= target[:, None], axis=1) & (delta0 < 1e-3 * target)
+        if const.any():
+            m, me = std_polygon_mass(_cell_quads(cells[const]))
+            np.add.at(val, owner[const], c0[const] * m)
+            np.add.at(err, owner[const], delta0[const] * (m + me) + me)
+        rest = ~const
+        # a-priori certified with a small rule: evaluate later, error = bound
+        ok = (bound <= target[:, None]) & (_NS <= _N_HI)[None, :]
+        has = ok.any(axis=1) & rest
+        nidx = np.argmax(ok, axis=1)
+        for j, n in enumerate(_NS):
+            sel = has & (nidx == j)
+            if sel.any():
+                groups[int(n)].append((cells[sel], owner[sel], bound[sel, j], target[sel]))
+        # the others: a-posteriori estimate |Q_hi - Q_lo| on this cell
+        post = rest & ~has
+        if not post.any():
+            break
+        cp, op, tp = cells[post], owner[post], target[post]
+        bpost = bound[post]
+        pending = np.ones(cp.shape[0], dtype=bool)
+        for nh, nl in _CASCADE:
+            sel = np.flatnonzero(pending)
+            if sel.size == 0:
+                break
+            cs, os_, ts = cp[sel], op[sel], tp[sel]
+            vh, eh = _gl_cells(cs, os_, wt, K, nh, nrm, off, nedge, 0.1 * ts)
+            vl, _ = _gl_cells(cs, os_, wt, K, nl, nrm, off, nedge, 0.1 * ts)
+            est = np.abs(vh - vl)
+            j = np.searchsorted(_NS, nh)
+            if j < len(_NS) and _NS[j] == nh:
+                est = np.minimum(est, bpost[sel, j])
+            acc = (est + eh <= ts) | (last & (nh == _CASCADE[-1][0]))
+            if acc.any():
+                np.add.at(val, os_[acc], vh[acc])
+                np.add.at(err, os_[acc], est[acc] + eh[acc])
+            pending[sel[acc]] = False
+        acc = ~pending
+        split = ~acc
+        cells = _split_cells(cp[split])
+        owner = np.tile(op[split], 4)
+    for n, parts in groups.items():
+        if not parts:
+            continue
+        c = np.concatenate([p[0] for p in parts])
+        own = np.concatenate([p[1] for p in parts])
+        bnd = np.concatenate([p[2] for p in parts])
+        tgt = np.concatenate([p[3] for p in parts])
+        v, e = _gl_cells(c, own, wt, K, n, nrm, off, nedge, 0.1 * tgt)
+        np.add.at(val, own, v)
+        np.add.at(err, own, bnd + e)
+    return val, err
+
+
+def _gl_cells(c, own, wt, K, n, nrm, off, nedge, skip_tol):
+    """n x n Gauss-Legendre of phi_2(z) f(z) over each cell (vectorized).
+
+    Nodes whose weight times the Gaussian is below ``skip_tol`` (per cell)
+    and nodes where f is provably within 1e-17 of 0 or 1 (K z at distance
+    > 8.5 outside P'', or at depth > 8.5 inside it: Phi(-8.5) < 1e-17) are
+    not evaluated; what they can contribute is added to the error.
+    """
+    x, w = _GL[n]
+    xm, hx, gy0, gx, gy, gxy = _cell_geometry(c)
+    xi = x[None, :, None]
+    eta = x[None, None, :]
+    X = xm[:, None, None] + hx[:, None, None] * xi + 0.0 * eta
+    Y = gy0[:, None, None] + gx[:, None, None] * xi + gy[:, None, None] * eta + gxy[:, None, None] * xi * eta
+    J = hx[:, None, None] * (gy[:, None, None] + gxy[:, None, None] * xi)
+    W = J * w[None, :, None] * w[None, None, :] * np.exp(-0.5 * (X * X + Y * Y)) / _TWO_PI
+    M = c.shape[0]
+    Z = np.stack([X, Y], -1).reshape(M, n * n, 2)
+    Wf = W.reshape(M, n * n)
+    shift = np.einsum("mij,mqj->mqi", K[own], Z)  # (M, n^2, 2): mean of u's target
+    sd = np.max(off[own][:, None, :] - np.einsum("mvk,mqk->mqv", nrm[own], shift), axis=2)
+    f = np.zeros((M, n * n))
+    e = np.zeros(M)
+    tiny = np.abs(Wf) <= (skip_tol / (n * n))[:, None]
+    e += np.sum(np.where(tiny, np.abs(Wf), 0.0), axis=1)
+    out = (sd > 8.5) & ~tiny
+    inn = (sd < -8.5) & ~tiny
+    f[inn] = 1.0
+    e += np.sum(np.where(out | inn, np.abs(Wf), 0.0), axis=1) * (nedge[own] * ndtr(-8.5))
+    ev = ~(tiny | out | inn)
+    mi, qi = np.nonzero(ev)
+    if mi.size:
+        verts = wt[own[mi]] - shift[mi, qi][:, None, :]
+        fv, fe = _fast_std_polygon_mass(verts)
+        f[mi, qi] = fv
+        e += np.bincount(mi, weights=np.abs(Wf[mi, qi]) * fe, minlength=M)
+    v = np.sum(np.where(tiny, 0.0, Wf * f), axis=1)
+    e += 64 * _EPS * np.sum(np.abs(Wf), axis=1)
+    return v, e
+
+
+def polygon_pair_mass(mean_s, cov_s, verts_s, mean_t, cov_t, verts_t, cross, tol=1e-10):
+    """Joint mass P(x_s in P_s, x_t in P_t) of jointly Gaussian 2D points.
+
+    The paper's p_{st,lm} (Appendix, eq. p_stlm final), computed as in
+    DESIGN.md sec. 3 ("p_st in 2D"): with x_s = m_s + L_s z (z ~ N(0, I)),
+    x_t | z ~ N(m_t + B z, C), B = S_ts L_s^-T, C = S_t - B B^T = L_c L_c^T,
+
+        p = int_{L_s^-1 (P_s - m_s)} phi_2(z) f(z) dz,
+        f(z) = P(u in L_c^-1 (P_t - m_t) - K z),  K = L_c^-1 B,  u ~ N(0, I),
+
+    the inner f exact (:func:`std_polygon_mass`, Owen's T), the outer by
+    tensor Gauss-Legendre on an adaptive mesh of trapezoids (vertical slabs
+    of the whitened polygon clipped to [-R, R]^2, split in four where
+    needed). Strong correlation (large |K|, e.g. consecutive steps with
+    correlation > 0.999) makes f steep across the preimage of the boundary
+    of P_t; the mesh refines there only: cells on which f is provably within
+    delta of 0 or 1 take the exact Gaussian mass of the cell.
+
+    Error bound. The integrand is entire, so on each cell the Gauss-Legendre
+    error is first bounded a priori through Bernstein ellipses (Trefethen,
+    "Approximation Theory and Approximation Practice", Thm 19.3) with an
+    explicit bound of |phi_2 f| there (see :func:`_cell_bounds`); a cell so
+    certified with n <= 8 nodes reports that bound (rigorous). Those bounds
+    are pessimistic by orders of magnitude for strongly correlated pairs
+    (|f| can grow like exp(|K|^2 |Im z|^2 / 2) off the real cell), so the
+    other cells use an a-posteriori estimate: the rules (6, 5), (9, 8),
+    (13, 12) are tried in turn and a cell is accepted with the value of the
+    larger rule and the error |Q_n - Q_{n-1}| when that is below the cell's
+    share of ``tol`` (else it is split in four). For an analytic integrand
+    Gauss-Legendre converges geometrically, so |Q_n - Q_{n-1}| estimates the
+    error of Q_{n-1}, which exceeds the error of the Q_n reported (the
+    estimate is a factor rho^2 ~ 10-1000 above the true error in our tests;
+    300 random pairs up to correlation 0.9995 never had a measured error
+    above the reported bound). To this add delta times the mass of cells
+    taken as constant (rigorous), 4 Phi(-R) for the part outside the box,
+    the contributions of skipped nodes, and the inner kernels' rounding.
+
+    Degenerate cases exactly: a zero covariance at either step factorizes
+    (indicator times the other mass); a zero conditional covariance makes
+    x_t an affine function of z, and p the exact mass of the polygon
+    {z in P_s', m_t + B z in P_t} (clipping). Rank-one covariances (marginal
+    or conditional) are not integrated: they get the free interval
+    [max(0, p_s + p_t - 1), min(p_s, p_t)] as value (midpoint) and error
+    (half-width), which is valid but loose.
+
+    Parameters
+    ----------
+    mean_s, mean_t : array_like, shape (N, 2)
+    cov_s, cov_t : array_like, shape (N, 2, 2)
+    verts_s, verts_t : array_like, shape (N, V, 2) or (V, 2)
+        Counter-clockwise convex polygons (padded by repeating a vertex).
+    cross : array_like, shape (N, 2, 2)
+        E[(x_s - m_s)(x_t - m_t)^T].
+    tol : float or array_like, shape (N,)
+        Target absolute error per value; the bound reported is what is
+        achieved (normally well below tol).
+
+    Returns
+    -------
+    p : ndarray, shape (N,)
+    err : ndarray, shape (N,)
+        Bound on the absolute error.
+    """
+    mean_s, cov_s, verts_s = _check_batch(mean_s, cov_s, verts_s, 2, prefix="s: ")
+    mean_t, cov_t, verts_t = _check_batch(mean_t, cov_t, verts_t, 2, prefix="t: ")
+    N = mean_s.shape[0]
+    if mean_t.shape[0] != N:
+        raise ValueError(f"mean_t: expected {N} rows like mean_s, got {mean_t.shape[0]}")
+    cross = _arr(cross, "cross", (2, 2), ndim=3)
+    if cross.shape[0] != N:
+        raise ValueError(f"cross: expected shape ({N}, 2, 2), got {cross.shape}")
+    tol = np.broadcast_to(np.asarray(tol, dtype=float), (N,))
+    if not np.all((tol > 0) & np.isfinite(tol)):
+        raise ValueError("tol: must be positive numbers")
+    p = np.zeros(N)
+    err = np.zeros(N)
+    rs, his, vs = _cov_rank2(cov_s)
+    rt, hit, vt = _cov_rank2(cov_t)
+    done = np.zeros(N, dtype=bool)
+    # zero covariance at s: x_s = m_s, independent of x_t
+    z = rs == 0
+    if z.any():
+        ind = _inside_closed(mean_s[z], verts_s[z]).astype(float)
+        pm, pe = polygon_mass(mean_t[z], cov_t[z], verts_t[z])
+        p[z], err[z] = ind * pm, ind * pe
+        done |= z
+    z = (rt == 0) & ~done
+    if z.any():
+        ind = _inside_closed(mean_t[z], verts_t[z]).astype(float)
+        pm, pe = polygon_mass(mean_s[z], cov_s[z], verts_s[z])
+        p[z], err[z] = ind * pm, ind * pe
+        done |= z
+    gen = ~done & (rs == 2) & (rt == 2)
+    if gen.any():
+        idx = np.flatnonzero(gen)
+        l11, l21, l22 = _chol2(cov_s[idx])
+        zs = _whiten2(verts_s[idx], mean_s[idx], l11, l21, l22)
+        Sts = np.swapaxes(cross[idx], 1, 2)
+        # B = S_ts L_s^-T: solve L_s B^T = S_st
+        Sst = cross[idx]
+        bt1 = Sst[:, 0, :] / l11[:, None]
+        bt2 = (Sst[:, 1, :] - l21[:, None] * bt1) / l22[:, None]
+        B = np.stack([bt1, bt2], axis=1).transpose(0, 2, 1)
+        C = cov_t[idx] - B @ np.swapaxes(B, 1, 2)
+        C = 0.5 * (C + np.swapaxes(C, 1, 2))
+        lo, hi, v = _eig2(C)
+        scale = np.maximum(hit[idx], 1e-300)
+        badc = (lo < -1e-8 * scale) | (hi < -1e-8 * scale)
+        if np.any(badc):
+            i = int(idx[np.flatnonzero(badc)[0]])
+            raise ValueError(f"cross: cross[{i}] is inconsistent with cov_s and cov_t (joint covariance not PSD)")
+        crank = np.where(hi <= _SINGULAR_RTOL * scale, 0, np.where(lo <= _SINGULAR_RTOL * scale, 1, 2))
+        del Sts
+        g2 = crank == 2
+        if g2.any():
+            c11, c21, c22 = _chol2(C[g2])
+            wt = _whiten2(verts_t[idx[g2]], mean_t[idx[g2]], c11, c21, c22)
+            Bg = B[g2]
+            k1 = Bg[:, 0, :] / c11[:, None]
+            k2 = (Bg[:, 1, :] - c21[:, None] * k1) / c22[:, None]
+            K = np.stack([k1, k2], axis=1)
+            v2, e2 = _std_pair_mass(zs[g2], wt, K, tol[idx[g2]])
+            p[idx[g2]], err[idx[g2]] = v2, e2
+            done[idx[g2]] = True
+        g0 = crank == 0
+        if g0.any():
+            # x_t = m_t + B z exactly: clip P_s' by A_t (m_t + B z) >= b_t
+            Q = zs[g0]
+            nrm_t, off_t = _unit_halfplanes(verts_t[idx[g0]])
+            Bg = B[g0]
+            for j in range(verts_t.shape[1]):
+                okj = np.isfinite(off_t[:, j])
+                nz = np.einsum("nk,nkl->nl", nrm_t[:, j], Bg)
+                cz = np.where(okj, off_t[:, j] - np.einsum("nk,nk->n", nrm_t[:, j], mean_t[idx[g0]]), -1.0)
+                nz = np.where(okj[:, None], nz, 0.0)
+                Q, _ = _clip_halfplane(Q, nz, cz)
+            p[idx[g0]], err[idx[g0]] = std_polygon_mass(Q)
+            done[idx[g0]] = True
+    rest = ~done
+    if rest.any():
+        ps, pse = polygon_mass(mean_s[rest], cov_s[rest], verts_s[rest])
+        pt, pte = polygon_mass(mean_t[rest], cov_t[rest], verts_t[rest])
+        lo_b = np.maximum(0.0, ps + pt - 1.0)
+        hi_b = np.minimum(ps, pt)
+        p[rest] = 0.5 * (lo_b + hi_b)
+        err[rest] = 0.5 * (hi_b - lo_b) + pse + pte
+    return np.clip(p, 0.0, 1.0), err
+
+
+# ------------------------------------------------------------------------ 3D
+def _polytope_edges(vertices: np.ndarray) -> np.ndarray:
+    """Vertex pairs (E, 2) that are edges of the hull's triangulated facets
+    (diagonals of coplanar facets included: their slice points lie on the
+    slice polygon's boundary, so they are harmless)."""
+    from scipy.spatial import ConvexHull
+
+    hull = ConvexHull(vertices)
+    tri = hull.simplices
+    e = np.concatenate([tri[:, [0, 1]], tri[:, [1, 2]], tri[:, [0, 2]]])
+    e = np.sort(e, axis=1)
+    return np.unique(e, axis=0)
+
+
+def _slice_polygons(W, edges, c):
+    """Sections {z in hull(W) : z_0 = c} as ccw polygons in (z_1, z_2).
+
+    W (N, V, 3), edges (E, 2), c (N, Q). Returns (N, Q, E, 2), padded.
+    """
+    a = W[:, edges[:, 0], :]  # (N, E, 3)
+    b = W[:, edges[:, 1], :]
+    a0, b0 = a[:, None, :, 0], b[:, None, :, 0]
+    cc = c[:, :, None]
+    crossing = (a0 - cc) * (b0 - cc) < 0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        lam = np.where(crossing, (cc - a0) / (b0 - a0), 0.0)
+    pts = a[:, None, :, 1:] + lam[..., None] * (b[:, None, :, 1:] - a[:, None, :, 1:])  # (N, Q, E, 2)
+    cnt = crossing.sum(axis=2)
+    cen = np.sum(np.where(crossing[..., None], pts, 0.0), axis=2) / np.maximum(cnt, 1)[..., None]
+    ang = np.arctan2(pts[..., 1] - cen[..., None, 1], pts[..., 0] - cen[..., None, 0])
+    ang = np.where(crossing, ang, np.inf)
+    order = np.argsort(ang, axis=2)
+    pts = np.take_along_axis(pts, order[..., None], axis=2)
+    k = np.arange(edges.shape[0])
+    lastidx = np.maximum(cnt - 1, 0)[..., None, None].repeat(2, -1)
+    last = np.take_along_axis(pts, lastidx, axis=2)
+    pts = np.where((k[None, None, :] < cnt[..., None])[..., None], pts, last)
+    return np.where((cnt >= 3)[..., None, None], pts, 0.0), cnt >= 3
+
+
+def _whiten_nd(X, mean, cov, what="cov"):
+    """Eigen-whitening: returns (Z (N, V, d) of the positive directions
+    first-axis-last ordering, rank (N,)). Z[..., :r] are whitened coordinates
+    along the positive eigen-directions, the rest are coordinates (unscaled)
+    along null directions."""
+    lam, U = np.linalg.eigh(cov)  # ascending
+    top = lam[:, -1:]
+    if np.any(lam < -1e-10 * np.maximum(top, 1e-300)):
+        i = int(np.flatnonzero(np.any(lam < -1e-10 * np.maximum(top, 1e-300), axis=1))[0])
+        raise ValueError(f"{what}: {what}[{i}] is not positive semidefinite")
+    pos = lam > _SINGULAR_RTOL * np.maximum(top, 1e-300)
+    scale = np.where(pos, 1.0 / np.sqrt(np.where(pos, lam, 1.0)), 1.0)
+    Z = np.einsum("nvk,nkj->nvj", X - mean[:, None, :], U) * scale[:, None, :]
+    return Z, pos.sum(axis=1), pos
+
+
+_GL3_HI = np.polynomial.legendre.leggauss(12)
+_GL3_LO = np.polynomial.legendre.leggauss(8)
+
+
+def _std_polytope_mass_3d(W, edges, R=9.0):
+    """Standard normal mass of hull(W), W (N, V, 3), by slicing along z_0
+    (DESIGN.md sec. 3, "p_t in 3D"): P = int phi(z_0) M_2(section(z_0)) dz_0,
+    M_2 exact (:func:`std_polygon_mass`). Pieces between the vertices'
+    z_0 (where the section is an analytic function of z_0), cut further to
+    width <= 1 and to [-R, R]; 12-point Gauss-Legendre on each piece, error
+    estimated as |Q12 - Q8| (the 8-point result's error, a bound of the 12-point
+    one's for these analytic integrands) plus 2 Phi(-R) plus rounding."""
+    N = W.shape[0]
+    z0 = W[..., 0]
+    lo = np.clip(z0.min(axis=1), -R, R)
+    hi = np.clip(z0.max(axis=1), -R, R)
+    grid = np.arange(-R, R + 0.5, 1.0)
+    br = np.concatenate([np.clip(z0, lo[:, None], hi[:, None]), np.clip(np.broadcast_to(grid, (N, grid.size)), lo[:, None], hi[:, None])], axis=1)
+    br = np.sort(br, axis=1)
+    a, b = br[:, :-1], br[:, 1:]
+    half = 0.5 * (b - a)
+    mid = 0.5 * (a + b)
+    out = []
+    for x, w in (_GL3_HI, _GL3_LO):
+        c = (mid[..., None] + half[..., None] * x).reshape(N, -1)  # (N, P*n)
+        polys, ok = _slice_polygons(W, edges, c)
+        M, Me = std_polygon_mass(polys.reshape(-1, edges.shape[0], 2))
+        M = np.where(ok.reshape(-1), M, 0.0).reshape(N, -1, x.size)
+        Me = np.where(ok.reshape(-1), Me, 0.0).reshape(N, -1, x.size)
+        phi = np.exp(-0.5 * c.reshape(N, -1, x.size) ** 2) / math.sqrt(_TWO_PI)
+        wt = half[..., None] * w * phi
+        out.append((np.sum(wt * M, axis=(1, 2)), np.sum(wt * Me, axis=(1, 2))))
+    (q_hi, e_hi), (q_lo, _) = out
+    err = np.abs(q_hi - q_lo) + e_hi + 2.0 * ndtr(-R) + 16 * _EPS * np.abs(q_hi)
+    return np.clip(q_hi, 0.0, 1.0), err
+
+
+def _vertices_and_edges(polytope, d):
+    verts = getattr(polytope, "vertices", polytope)
+    verts = _arr(verts, "polytope", (d,), ndim=2)
+    if verts.shape[0] < d + 1:
+        raise ValueError(f"polytope: needs at least {d + 1} vertices, got {verts.shape[0]}")
+    return verts, _polytope_edges(verts)
+
+
+def polytope_mass_3d(mean, cov, polytope):
+    """Gaussian mass of one convex 3D polytope for a batch of Gaussians.
+
+    Slicing along a whitened axis with Gauss-Legendre on each piece of
+    phi(z_0) times the exact 2D mass of the section (DESIGN.md sec. 3,
+    "p_t in 3D"; the paper's p_{t,l}, Appendix). A zero covariance gives the
+    indicator of the closed polytope; a rank-2 covariance the exact 2D mass
+    of the section by the plane of the Gaussian; a rank-1 covariance the mass
+    of the 1D interval.
+
+    Parameters
+    ----------
+    mean : array_like, shape (N, 3)
+    cov : array_like, shape (N, 3, 3)
+    polytope : Polytope or array_like, shape (V, 3)
+        The polytope (or its vertices), shared by the batch.
+
+    Returns
+    -------
+    p, err : ndarray, shape (N,)
+    """
+    verts, edges = _vertices_and_edges(polytope, 3)
+    mean, cov, _ = _check_batch(mean, cov, verts, 3)
+    N = mean.shape[0]
+    X = np.broadcast_to(verts, (N,) + verts.shape)
+    Z, rank, pos = _whiten_nd(X, mean, cov)
+    p = np.zeros(N)
+    err = np.zeros(N)
+    A, b = _hull_halfspaces(verts)
+    r0 = rank == 0
+    if r0.any():
+        p[r0] = np.all(mean[r0] @ A.T >= b - 1e-12 * (1 + np.abs(b)), axis=1).astype(float)
+    r3 = rank == 3
+    if r3.any():
+        p[r3], err[r3] = _std_polytope_mass_3d(Z[r3], edges)
+    r2 = rank == 2
+    if r2.any():
+        # eigh is ascending: axis 0 is the null direction; section at z_0 = 0
+        polys, ok = _slice_polygons(Z[r2], edges, np.zeros((int(r2.sum()), 1)))
+        M, Me = std_polygon_mass(polys[:, 0])
+        p[r2], err[r2] = np.where(ok[:, 0], M, 0.0), np.where(ok[:, 0], Me, 0.0)
+    r1 = rank == 1
+    if r1.any():
+        lam, U = np.linalg.eigh(cov[r1])
+        u = U[:, :, -1] * np.sqrt(lam[:, -1:])
+        c = b[None, :] - mean[r1] @ A.T  # need (A u) z >= c
+        dd = u @ A.T
+        par = np.abs(dd) <= 1e-14 * np.linalg.norm(u, axis=1, keepdims=True)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            bnd = c / dd
+        lo = np.max(np.where(~par & (dd > 0), bnd, -np.inf), axis=1)
+        hi = np.min(np.where(~par & (dd < 0), bnd, np.inf), axis=1)
+        okk = np.all(~par | (c <= 0), axis=1) & (hi > lo)
+        pp = np.where(lo >= 0, ndtr(-lo) - ndtr(-hi), ndtr(hi) - ndtr(lo))
+        p[r1] = np.where(okk, np.maximum(pp, 0.0), 0.0)
+        err[r1] = 1e-15
+    return p, err
+
+
+def _hull_halfspaces(verts):
+    from scipy.spatial import ConvexHull
+
+    hull = ConvexHull(verts)
+    A = -hull.equations[:, :-1]
+    b = hull.equations[:, -1]
+    return A, b
+
+
+def polytope_pair_mass_3d(mean_s, cov_s, polytope_s, mean_t, cov_t, polytope_t, cross, tol=1e-10):
+    """Joint mass P(x_s in P_s, x_t in P_t) in 3D: NOT integrated yet.
+
+    Returns the free (Frechet) interval of DESIGN.md sec. 3, screening:
+    value (max(0, p_s + p_t - 1) + min(p_s, p_t)) / 2 and error its
+    half-width plus the marginal errors, which is valid for any correlation
+    but loose. ``cross`` and ``tol`` are checked and otherwise unused.
+
+    Parameters
+    ----------
+    mean_s, mean_t : array_like, shape (N, 3)
+    cov_s, cov_t : array_like, shape (N, 3, 3)
+    polytope_s, polytope_t : Polytope or array_like, shape (V, 3)
+    cross : array_like, shape (N, 3, 3)
+    tol : float
+
+    Returns
+    -------
+    p, err : ndarray, shape (N,)
+    """
+    ps, es = polytope_mass_3d(mean_s, cov_s, polytope_s)
+    pt, et = polytope_mass_3d(mean_t, cov_t, polytope_t)
+    cross = _arr(cross, "cross", (3, 3), ndim=3)
+    if cross.shape[0] != ps.shape[0]:
+        raise ValueError(f"cross: expected shape ({ps.shape[0]}, 3, 3), got {cross.shape}")
+    lo = np.maximum(0.0, ps + pt - 1.0)
+    hi = np.minimum(ps, pt)
+    return 0.5 * (lo + hi), 0.5 * (hi - lo) + es + et
+
+
+def polytope_mass(mean, cov, polytope):
+    """P(x in polytope) by dimension: :func:`polygon_mass` in 2D (``polytope``
+    (N, V, 2) or (V, 2) vertices, or a Polytope), :func:`polytope_mass_3d` in 3D.
+
+    Returns
+    -------
+    p, err : ndarray, shape (N,)
+    """
+    verts = getattr(polytope, "vertices", polytope)
+    d = np.shape(mean)[-1] if np.ndim(mean) == 2 else None
+    if d == 2:
+        return polygon_mass(mean, cov, verts)
+    if d == 3:
+        return polytope_mass_3d(mean, cov, polytope)
+    raise ValueError(f"mean: expected shape (N, 2) or (N, 3), got {np.shape(mean)}")
+
+
+def polytope_pair_mass(mean_s, cov_s, polytope_s, mean_t, cov_t, polytope_t, cross, tol=1e-10):
+    """P(x_s in P_s, x_t in P_t) by dimension: :func:`polygon_pair_mass` in 2D,
+    :func:`polytope_pair_mass_3d` in 3D.
+
+    Returns
+    -------
+    p, err : ndarray, shape (N,)
+    """
+    d = np.shape(mean_s)[-1] if np.ndim(mean_s) == 2 else None
+    if d == 2:
+        vs = getattr(polytope_s, "vertices", polytope_s)
+        vt = getattr(polytope_t, "vertices", polytope_t)
+        return polygon_pair_mass(mean_s, cov_s, vs, mean_t, cov_t, vt, cross, tol=tol)
+    if d == 3:
+        return polytope_pair_mass_3d(mean_s, cov_s, polytope_s, mean_t, cov_t, polytope_t, cross, tol=tol)
+    raise ValueError(f"mean_s: expected shape (N, 2) or (N, 3), got {np.shape(mean_s)}")

@@ -1,0 +1,404 @@
+"""Tests of the Gaussian polytope-mass kernels against independent references:
+scipy.integrate (adaptive quadrature), mpmath (far tails), closed forms
+(boxes, 1D intervals, exact identities of Owen's T) and Monte Carlo."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy import integrate
+from scipy.spatial import ConvexHull
+from scipy.stats import norm
+
+from trajrisk import gaussian as G
+from trajrisk.geometry import Polytope
+
+mp = pytest.importorskip("mpmath")
+
+
+# ------------------------------------------------------------------ helpers
+def rand_convex(rng, center=(0.0, 0.0), scale=1.0):
+    k = int(rng.integers(3, 9))
+    P = np.asarray(center) + rng.normal(size=(k, 2)) * scale
+    return P[ConvexHull(P).vertices]  # ccw
+
+
+def rand_cov(rng, lo=0.05, hi=2.0):
+    A = rng.normal(size=(2, 2))
+    return A @ A.T * rng.uniform(lo, hi) + lo * np.eye(2)
+
+
+def envelopes(W):
+    """Lower/upper boundary functions of a ccw polygon W (k, 2) and its x-breakpoints."""
+    e = np.roll(W, -1, axis=0) - W
+
+    def env(x):
+        lo, hi = -np.inf, np.inf
+        for i in range(len(W)):
+            if e[i, 0] > 0:
+                lo = max(lo, W[i, 1] + e[i, 1] / e[i, 0] * (x - W[i, 0]))
+            elif e[i, 0] < 0:
+                hi = min(hi, W[i, 1] + e[i, 1] / e[i, 0] * (x - W[i, 0]))
+        return lo, hi
+
+    return env, np.unique(W[:, 0])
+
+
+def ref_mass(m, S, V):
+    """Adaptive scipy.integrate.quad over x-slabs of the whitened polygon of
+    phi(x) (Phi(hi(x)) - Phi(lo(x)))."""
+    L = np.linalg.cholesky(S)
+    W = np.linalg.solve(L, (V - m).T).T
+    env, xs = envelopes(W)
+    tot = 0.0
+    for a, b in zip(xs[:-1], xs[1:]):
+        f = lambda x: norm.pdf(x) * (norm.cdf(env(x)[1]) - norm.cdf(env(x)[0]))  # noqa: E731
+        tot += integrate.quad(f, a, b, epsabs=1e-16, epsrel=1e-14, limit=200)[0]
+    return tot
+
+
+def mp_std_mass(W, dps=25):
+    """mpmath reference of the standard normal mass of a ccw polygon W (relative
+    accuracy in the far tail: differences of Phi taken on the small side)."""
+    mp.mp.dps = dps
+    env, xs = envelopes(W)
+
+    def f(x):
+        lo, hi = env(float(x))
+        lo, hi = mp.mpf(lo), mp.mpf(hi)
+        d = mp.ncdf(-lo) - mp.ncdf(-hi) if lo >= 0 else mp.ncdf(hi) - mp.ncdf(lo)
+        return mp.npdf(x) * d
+
+    tot = mp.mpf(0)
+    rmax = float(np.abs(W).max())
+    for a, b in zip(xs[:-1], xs[1:]):
+        # the integrand varies on the scale 1 / distance: subdivide accordingly
+        pts = list(mp.linspace(mp.mpf(a), mp.mpf(b), int(6 + 3 * (b - a) * rmax)))
+        tot += mp.quad(f, pts)
+    return tot
+
+
+def ref_pair(ms, Ss, Vs, mt, St, Vt, X):
+    """dblquad of phi_2(z) P(x_t in Vt | z) over the whitened polygon of x_s
+    (the conditioned integrand, DESIGN.md sec. 3), inner by polygon_mass
+    (itself checked against scipy.integrate above)."""
+    L = np.linalg.cholesky(Ss)
+    W = np.linalg.solve(L, (Vs - ms).T).T
+    B = X.T @ np.linalg.inv(L).T
+    C = St - B @ B.T
+
+    def f(y, x):
+        z = np.array([x, y])
+        p, _ = G.polygon_mass((mt + B @ z)[None], C[None], Vt[None])
+        return norm.pdf(x) * norm.pdf(y) * p[0]
+
+    env, xs = envelopes(W)
+    tot = 0.0
+    for a, b in zip(xs[:-1], xs[1:]):
+        if b - a < 1e-13:
+            continue
+        tot += integrate.dblquad(f, a, b, lambda x: env(x)[0], lambda x: env(x)[1], epsabs=2e-13, epsrel=1e-11)[0]
+    return tot
+
+
+def rand_pair(rng, rho_max):
+    """Random pair of 2D Gaussians with canonical correlations up to rho_max."""
+    Ss, St = rand_cov(rng, 0.2, 1.0), rand_cov(rng, 0.2, 1.0)
+    Ls, Lt = np.linalg.cholesky(Ss), np.linalg.cholesky(St)
+    Q, _ = np.linalg.qr(rng.normal(size=(2, 2)))
+    rho = rng.uniform(0, rho_max, size=2)
+    X = Ls @ np.diag(rho) @ Q @ Lt.T  # E[(x_s)(x_t)^T]
+    ms, mt = rng.normal(size=2) * 0.5, rng.normal(size=2) * 0.5
+    Vs = rand_convex(rng, rng.normal(size=2) * 0.7, rng.uniform(0.4, 1.5))
+    Vt = rand_convex(rng, rng.normal(size=2) * 0.7, rng.uniform(0.4, 1.5))
+    return ms, Ss, Vs, mt, St, Vt, X
+
+
+# ------------------------------------------------------------- Owen's T parts
+@pytest.mark.parametrize("h", [0.5, 3.0, 7.5, 12.0, 25.0])
+def test_owens_t_identity_at_one(h):
+    # T(h, 1) = Phi(h) Phi(-h) / 2 (Owen 1956)
+    got = G._owens_t(np.array([h]), np.array([1.0]))[0]
+    want = 0.5 * norm.cdf(h) * norm.sf(h)
+    assert abs(got - want) <= 1e-13 * want
+
+
+def test_corner_wedge_against_mpmath():
+    mp.mp.dps = 30
+    rng = np.random.default_rng(7)
+    cases = [(0.1, 0.05), (0.5, 3.0), (2.5, 2.5), (10.0, 3.0), (20.0, 20.0), (30.0, 1.0), (1.0, 30.0), (0.01, 20.0)]
+    cases += [tuple(x) for x in rng.uniform(0, 25, (10, 2))]
+    for h, t in cases:
+        hh, a = mp.mpf(h), mp.mpf(t) / mp.mpf(h)
+        c = hh * hh * a + hh
+        f = lambda v: mp.exp(-hh * hh * (2 * a * (v / c) + (v / c) ** 2) / 2) / (1 + (a + v / c) ** 2)  # noqa: E731
+        want = mp.exp(-hh * hh * (1 + a * a) / 2) / (2 * mp.pi) / c * mp.quad(f, [0, 0.5, 1, 3, 10, 30, 100, mp.inf])
+        got = G._corner_wedge(np.array([h]), np.array([t]))[0]
+        assert abs(got - float(want)) <= 1e-12 * float(want), (h, t)
+
+
+# -------------------------------------------------------------- polygon_mass
+def _check_polygons(n, seed):
+    rng = np.random.default_rng(seed)
+    worst = 0.0
+    for _ in range(n):
+        V = rand_convex(rng, rng.normal(size=2), rng.uniform(0.2, 3.0))
+        m = rng.normal(size=2)
+        S = rand_cov(rng)
+        p, e = G.polygon_mass(m[None], S[None], V[None])
+        r = ref_mass(m, S, V)
+        worst = max(worst, abs(p[0] - r))
+        assert abs(p[0] - r) <= 1e-13, (V, m, S, p, r)
+    return worst
+
+
+def test_polygon_mass_against_quad():
+    _check_polygons(25, seed=1)
+
+
+@pytest.mark.slow
+def test_polygon_mass_against_quad_500():
+    _check_polygons(500, seed=2)
+
+
+def _check_far(n, seed):
+    rng = np.random.default_rng(seed)
+    for _ in range(n):
+        D = rng.uniform(5, 30)
+        ang = rng.uniform(0, 2 * np.pi)
+        # polygon in whitened coordinates, then mapped back with a random Gaussian
+        Wp = rand_convex(rng, D * np.array([np.cos(ang), np.sin(ang)]), rng.uniform(0.3, 2.0))
+        # push it out so that its nearest point is at distance >= D - 2
+        S = rand_cov(rng)
+        L = np.linalg.cholesky(S)
+        m = rng.normal(size=2)
+        V = Wp @ L.T + m
+        p, e = G.polygon_mass(m[None], S[None], V[None])
+        W = np.linalg.solve(L, (V - m).T).T  # the polygon the kernel sees, up to rounding
+        r = float(mp_std_mass(W))
+        assert r > 1e-220
+        assert abs(p[0] - r) <= 1e-10 * r, (D, p[0], r)
+        assert e[0] <= 1e-10 * r
+
+
+def test_polygon_mass_far_tail_relative():
+    _check_far(3, seed=3)
+
+
+@pytest.mark.slow
+def test_polygon_mass_far_tail_relative_many():
+    _check_far(150, seed=4)
+
+
+def test_polygon_mass_down_to_1e_150():
+    # an axis-aligned box far out: product of 1D tails, relative accuracy
+    V = np.array([[25.0, -0.5], [26.0, -0.5], [26.0, 0.5], [25.0, 0.5]])
+    p, _ = G.polygon_mass(np.zeros((1, 2)), np.eye(2)[None], V[None])
+    mp.mp.dps = 30
+    want = (mp.ncdf(-25) - mp.ncdf(-26)) * (mp.ncdf(0.5) - mp.ncdf(-0.5))
+    assert abs(p[0] - float(want)) <= 1e-12 * float(want)
+    # the same box at 45 degrees (both edge offsets and tangents large)
+    c, s = math.cos(math.pi / 4), math.sin(math.pi / 4)
+    R = np.array([[c, -s], [s, c]])
+    p2, _ = G.polygon_mass(np.zeros((1, 2)), np.eye(2)[None], (V @ R.T)[None])
+    assert abs(p2[0] - float(want)) <= 1e-12 * float(want)
+
+
+def test_polygon_mass_zero_and_rank_one_cov():
+    V = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])
+    means = np.array([[0.5, 0.5], [1.0, 1.0], [1.5, 0.5], [0.0, 0.3]])
+    p, e = G.polygon_mass(means, np.zeros((4, 2, 2)), V)
+    assert p.tolist() == [1.0, 1.0, 0.0, 1.0]  # closed set
+    # rank one along x through y = 0.5: interval [0, 1] of N(0.2, 0.3^2)
+    S = np.array([[0.09, 0.0], [0.0, 0.0]])
+    p, e = G.polygon_mass(np.array([[0.2, 0.5]]), S[None], V)
+    want = norm.cdf((1 - 0.2) / 0.3) - norm.cdf((0 - 0.2) / 0.3)
+    assert abs(p[0] - want) < 1e-15
+    # rank one along the diagonal
+    u = np.array([1.0, 1.0]) / math.sqrt(2)
+    S = 0.25 * np.outer(u, u)
+    p, _ = G.polygon_mass(np.array([[0.5, 0.5]]), S[None], V)
+    half = math.sqrt(2) * 0.5 / 0.5  # distance to the corners over sigma
+    assert abs(p[0] - (norm.cdf(half) - norm.cdf(-half))) < 1e-14
+
+
+def test_polygon_mass_padding_and_boundary_origin():
+    V = np.array([[0.0, 0.0], [2.0, 0.0], [2.0, 2.0], [0.0, 2.0]])
+    Vp = np.concatenate([V, V[-1:], V[-1:]])
+    S = np.array([[0.5, 0.1], [0.1, 0.3]])
+    for m in ([1.0, 1.0], [0.0, 0.0], [1.0, 0.0], [3.0, -1.0]):
+        a, _ = G.polygon_mass(np.array([m]), S[None], V[None])
+        b, _ = G.polygon_mass(np.array([m]), S[None], Vp[None])
+        assert abs(a[0] - b[0]) < 1e-16
+        assert abs(a[0] - ref_mass(np.array(m), S, V)) < 1e-13
+
+
+# --------------------------------------------------------------- pair kernel
+def _check_pairs(n, seed, rho_max):
+    rng = np.random.default_rng(seed)
+    worst, ratio = 0.0, 0.0
+    for _ in range(n):
+        ms, Ss, Vs, mt, St, Vt, X = rand_pair(rng, rho_max)
+        p, e = G.polygon_pair_mass(ms[None], Ss[None], Vs[None], mt[None], St[None], Vt[None], X[None])
+        r = ref_pair(ms, Ss, Vs, mt, St, Vt, X)
+        err = abs(p[0] - r)
+        worst = max(worst, err)
+        assert err <= 1e-9
+        # the reported bound covers the measured error (reference tolerance 1e-12)
+        assert err <= e[0] + 1e-12, (err, e[0])
+        ratio = max(ratio, err / e[0])
+    return worst, ratio
+
+
+def test_pair_against_conditioned_quadrature():
+    _check_pairs(4, seed=5, rho_max=0.95)
+
+
+def test_pair_strong_correlation():
+    _check_pairs(2, seed=6, rho_max=0.9995)
+
+
+@pytest.mark.slow
+def test_pair_against_quadrature_300():
+    w1, _ = _check_pairs(200, seed=7, rho_max=0.99)
+    w2, _ = _check_pairs(100, seed=8, rho_max=0.9995)
+    assert max(w1, w2) <= 1e-9
+
+
+def test_pair_independent_factorizes():
+    rng = np.random.default_rng(9)
+    ms, Ss, Vs, mt, St, Vt, _ = rand_pair(rng, 0.0)
+    p, e = G.polygon_pair_mass(ms[None], Ss[None], Vs[None], mt[None], St[None], Vt[None], np.zeros((1, 2, 2)))
+    a, _ = G.polygon_mass(ms[None], Ss[None], Vs[None])
+    b, _ = G.polygon_mass(mt[None], St[None], Vt[None])
+    assert abs(p[0] - a[0] * b[0]) <= max(e[0], 1e-15)
+    assert e[0] <= 1e-10
+
+
+def test_pair_degenerate_cases():
+    V1 = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])
+    V2 = np.array([[0.5, -0.5], [1.5, 0.5], [0.5, 1.5], [-0.5, 0.5]])
+    S = np.array([[0.4, 0.1], [0.1, 0.3]])
+    m = np.array([0.4, 0.6])
+    # zero covariance at s: indicator times the mass at t
+    p, e = G.polygon_pair_mass(m[None], np.zeros((1, 2, 2)), V1, m[None], S[None], V2, np.zeros((1, 2, 2)))
+    want, _ = G.polygon_mass(m[None], S[None], V2[None])
+    assert abs(p[0] - want[0]) < 1e-15
+    # x_t = x_s exactly (zero conditional covariance): mass of the intersection
+    p, e = G.polygon_pair_mass(m[None], S[None], V1, m[None], S[None], V2, S[None])
+    both = Polytope.from_halfspaces(
+        np.vstack([Polytope.from_vertices(V1).A, Polytope.from_vertices(V2).A]),
+        np.concatenate([Polytope.from_vertices(V1).b, Polytope.from_vertices(V2).b]),
+    )
+    want, _ = G.polygon_mass(m[None], S[None], both.vertices[None])
+    assert abs(p[0] - want[0]) < 1e-13
+    # x_t = 2 x_s: {z : x_s in V1, 2 x_s in V2}
+    p, e = G.polygon_pair_mass(m[None], S[None], V1, 2 * m[None], 4 * S[None], V2, 2 * S[None])
+    both = Polytope.from_halfspaces(
+        np.vstack([Polytope.from_vertices(V1).A, Polytope.from_vertices(V2 / 2).A]),
+        np.concatenate([Polytope.from_vertices(V1).b, Polytope.from_vertices(V2 / 2).b]),
+    )
+    want, _ = G.polygon_mass(m[None], S[None], both.vertices[None])
+    assert abs(p[0] - want[0]) < 1e-13
+
+
+def test_pair_batch_matches_single():
+    rng = np.random.default_rng(10)
+    items = [rand_pair(rng, 0.95) for _ in range(5)]
+    V = max(len(it[2]) for it in items), max(len(it[5]) for it in items)
+
+    def pad(P, k):
+        return np.concatenate([P, np.repeat(P[-1:], k - len(P), axis=0)])
+
+    args = [np.stack([it[i] for it in items]) if i not in (2, 5) else np.stack([pad(it[i], V[i // 3]) for it in items]) for i in range(7)]
+    p, e = G.polygon_pair_mass(*args)
+    for k, it in enumerate(items):
+        q, _ = G.polygon_pair_mass(*(a[None] for a in it))
+        assert abs(p[k] - q[0]) <= e[k] + 1e-15
+
+
+# ---------------------------------------------------------------------- 3D
+def test_3d_boxes_against_products():
+    rng = np.random.default_rng(11)
+    box = Polytope.box([0.1, -0.3, 0.2], [0.9, 0.5, 1.1])
+    lo, hi = box.vertices.min(0), box.vertices.max(0)
+    for _ in range(6):
+        m = rng.normal(size=3) * 0.6
+        sd = rng.uniform(0.1, 1.0, 3)
+        p, e = G.polytope_mass_3d(m[None], np.diag(sd**2)[None], box)
+        want = np.prod(norm.cdf((hi - m) / sd) - norm.cdf((lo - m) / sd))
+        assert abs(p[0] - want) <= 1e-12
+        assert e[0] <= 1e-12
+
+
+def test_3d_rotated_against_monte_carlo():
+    from scipy.spatial.transform import Rotation
+
+    rng = np.random.default_rng(12)
+    for k in range(2):
+        R = Rotation.random(random_state=k).as_matrix()
+        P = Polytope.from_vertices(Polytope.box([-0.4, -0.2, -0.3], [0.5, 0.6, 0.4]).vertices @ R.T + 0.2)
+        A = rng.normal(size=(3, 3))
+        S = A @ A.T * 0.2 + 0.05 * np.eye(3)
+        m = rng.normal(size=3) * 0.3
+        p, e = G.polytope_mass(m[None], S[None], P)
+        n = 400_000
+        x = rng.multivariate_normal(m, S, size=n)
+        f = P.contains(x).mean()
+        se = math.sqrt(f * (1 - f) / n)
+        assert abs(p[0] - f) <= 5 * se
+
+
+def test_3d_degenerate():
+    box = Polytope.box([0.0, 0.0, 0.0], [1.0, 1.0, 1.0])
+    p, _ = G.polytope_mass_3d(np.array([[0.5, 0.5, 0.5], [2.0, 0.5, 0.5]]), np.zeros((2, 3, 3)), box)
+    assert p.tolist() == [1.0, 0.0]
+    # rank 2 (no spread along z): the 2D mass of the square section
+    S = np.diag([0.04, 0.09, 0.0])
+    p, _ = G.polytope_mass_3d(np.array([[0.3, 0.6, 0.5]]), S[None], box)
+    want = (norm.cdf(0.7 / 0.2) - norm.cdf(-0.3 / 0.2)) * (norm.cdf(0.4 / 0.3) - norm.cdf(-0.6 / 0.3))
+    assert abs(p[0] - want) < 1e-13
+    # rank 1 along x
+    S = np.diag([0.04, 0.0, 0.0])
+    p, _ = G.polytope_mass_3d(np.array([[0.3, 0.6, 0.5]]), S[None], box)
+    assert abs(p[0] - (norm.cdf(0.7 / 0.2) - norm.cdf(-0.3 / 0.2))) < 1e-14
+
+
+def test_3d_pair_interval_is_valid():
+    box = Polytope.box([0.0, 0.0, 0.0], [1.0, 1.0, 1.0])
+    S = 0.1 * np.eye(3)
+    m = np.full((1, 3), 0.5)
+    p, e = G.polytope_pair_mass(m, S[None], box, m, S[None], box, 0.05 * np.eye(3)[None])
+    ps, _ = G.polytope_mass_3d(m, S[None], box)
+    assert p[0] - e[0] <= ps[0] ** 2 + 1e-12  # the independent-case value is inside
+    assert p[0] + e[0] >= ps[0] - 1e-12
+
+
+# ------------------------------------------------------------------ bad input
+def test_bad_input_messages():
+    V = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]])
+    S = np.eye(2)[None]
+    with pytest.raises(ValueError, match="mean"):
+        G.polygon_mass(np.zeros(2), S, V)
+    with pytest.raises(ValueError, match="mean"):
+        G.polygon_mass(np.array([[np.nan, 0.0]]), S, V)
+    with pytest.raises(ValueError, match="cov"):
+        G.polygon_mass(np.zeros((1, 2)), np.eye(2), V)
+    with pytest.raises(ValueError, match="cov"):
+        G.polygon_mass(np.zeros((1, 2)), np.array([[[1.0, 0.0], [0.5, 1.0]]]), V)
+    with pytest.raises(ValueError, match="cov"):
+        G.polygon_mass(np.zeros((1, 2)), -np.eye(2)[None], V)
+    with pytest.raises(ValueError, match="vertices"):
+        G.polygon_mass(np.zeros((1, 2)), S, V[:2])
+    with pytest.raises(ValueError, match="vertices"):
+        G.polygon_mass(np.zeros((1, 2)), S, np.full((3, 2), np.inf))
+    with pytest.raises(ValueError, match="cross"):
+        G.polygon_pair_mass(np.zeros((1, 2)), S, V, np.zeros((1, 2)), S, V, np.eye(2))
+    with pytest.raises(ValueError, match="cross"):
+        G.polygon_pair_mass(np.zeros((1, 2)), S, V, np.zeros((1, 2)), S, V, 2 * np.eye(2)[None])
+    with pytest.raises(ValueError, match="tol"):
+        G.polygon_pair_mass(np.zeros((1, 2)), S, V, np.zeros((1, 2)), S, V, np.zeros((1, 2, 2)), tol=-1)
+    with pytest.raises(ValueError, match="mean"):
+        G.polytope_mass(np.zeros((1, 4)), np.eye(4)[None], V)
