@@ -17,6 +17,9 @@ from trajrisk.geometry import Polytope
 
 mp = pytest.importorskip("mpmath")
 
+# the adaptive references sometimes warn that rounding limits them (at 1e-16)
+pytestmark = pytest.mark.filterwarnings("ignore::scipy.integrate.IntegrationWarning")
+
 
 # ------------------------------------------------------------------ helpers
 def rand_convex(rng, center=(0.0, 0.0), scale=1.0):
@@ -80,6 +83,9 @@ def mp_std_mass(W, dps=25):
     return tot
 
 
+EPSABS = 2e-13
+
+
 def ref_pair(ms, Ss, Vs, mt, St, Vt, X):
     """dblquad of phi_2(z) P(x_t in Vt | z) over the whitened polygon of x_s
     (the conditioned integrand, DESIGN.md sec. 3), inner by polygon_mass
@@ -99,7 +105,7 @@ def ref_pair(ms, Ss, Vs, mt, St, Vt, X):
     for a, b in zip(xs[:-1], xs[1:]):
         if b - a < 1e-13:
             continue
-        tot += integrate.dblquad(f, a, b, lambda x: env(x)[0], lambda x: env(x)[1], epsabs=2e-13, epsrel=1e-11)[0]
+        tot += integrate.dblquad(f, a, b, lambda x: env(x)[0], lambda x: env(x)[1], epsabs=EPSABS, epsrel=1e-12)[0]
     return tot
 
 
@@ -163,7 +169,41 @@ def test_polygon_mass_against_quad_500():
     _check_polygons(500, seed=2)
 
 
-def _check_far(n, seed):
+def scaled_std_mass(W):
+    """Log-domain reference: the standard normal mass of a ccw polygon W far
+    from the origin as exp(-D^2/2) times an adaptive scipy.integrate.quad of
+    the rescaled integrand phi(x) (Phi(-lo(x)) - Phi(-hi(x))) exp(D^2/2),
+    the difference of tails taken through log_ndtr and log1p (relative
+    accuracy ~1e-13 however small the mass)."""
+    from scipy.special import log_ndtr
+
+    env, xs = envelopes(W)
+    D2 = float(np.min(np.sum(W**2, axis=1)))  # any scale near the minimum works
+
+    def logdiff(lo, hi):  # log(Phi(hi) - Phi(lo)), lo < hi
+        if lo >= 0:  # Phi(-lo) - Phi(-hi)
+            a, b = log_ndtr(-lo), log_ndtr(-hi)
+        elif hi <= 0:
+            a, b = log_ndtr(hi), log_ndtr(lo)
+        else:
+            return math.log(norm.cdf(hi) - norm.cdf(lo))
+        return a + math.log1p(-math.exp(b - a)) if b < a else -math.inf
+
+    def f(x):
+        lo, hi = env(x)
+        if not hi > lo:
+            return 0.0
+        return math.exp(-0.5 * x * x - 0.5 * math.log(2 * math.pi) + logdiff(lo, hi) + 0.5 * D2)
+
+    tot = 0.0
+    for a, b in zip(xs[:-1], xs[1:]):
+        pts = np.linspace(a, b, 12)
+        for u, v in zip(pts[:-1], pts[1:]):
+            tot += integrate.quad(f, u, v, epsabs=0.0, epsrel=1e-13, limit=200)[0]
+    return tot * math.exp(-0.5 * D2)
+
+
+def _check_far(n, seed, reference=scaled_std_mass):
     rng = np.random.default_rng(seed)
     for _ in range(n):
         D = rng.uniform(5, 30)
@@ -177,19 +217,24 @@ def _check_far(n, seed):
         V = Wp @ L.T + m
         p, e = G.polygon_mass(m[None], S[None], V[None])
         W = np.linalg.solve(L, (V - m).T).T  # the polygon the kernel sees, up to rounding
-        r = float(mp_std_mass(W))
+        r = float(reference(W))
         assert r > 1e-220
         assert abs(p[0] - r) <= 1e-10 * r, (D, p[0], r)
         assert e[0] <= 1e-10 * r
 
 
 def test_polygon_mass_far_tail_relative():
-    _check_far(3, seed=3)
+    _check_far(12, seed=3)
+
+
+def test_polygon_mass_far_tail_relative_mpmath():
+    _check_far(1, seed=13, reference=mp_std_mass)
 
 
 @pytest.mark.slow
 def test_polygon_mass_far_tail_relative_many():
     _check_far(150, seed=4)
+    _check_far(10, seed=14, reference=mp_std_mass)
 
 
 def test_polygon_mass_down_to_1e_150():
@@ -402,3 +447,34 @@ def test_bad_input_messages():
         G.polygon_pair_mass(np.zeros((1, 2)), S, V, np.zeros((1, 2)), S, V, np.zeros((1, 2, 2)), tol=-1)
     with pytest.raises(ValueError, match="mean"):
         G.polytope_mass(np.zeros((1, 4)), np.eye(4)[None], V)
+
+
+def _large_cell_case():
+    # a large whitened polygon far in a corner with |K| = 4.4 (like a
+    # fine-step consecutive pair of the ground robot), where two neighbouring
+    # Gauss-Legendre rules once agreed by accident below the true error
+    Vs = np.array([[-23.08, 3.48], [-2.91, 3.48], [-2.91, 23.64], [-23.08, 23.64]])
+    b, c = 0.88, 0.2
+    X = b * np.eye(2)
+    St = (b * b + c * c) * np.eye(2)
+    Vt = b * Vs + np.array([0.05, -0.03])
+    z = np.zeros(2)
+    return z, np.eye(2), Vs, z, St, Vt, X
+
+
+def test_pair_large_cell_sharp_feature():
+    case = _large_cell_case()
+    p, e = G.polygon_pair_mass(*(a[None] for a in case))
+    # a much tighter run takes a different mesh and rules: must agree within the bounds
+    q, f = G.polygon_pair_mass(*(a[None] for a in case), tol=1e-14)
+    assert f[0] <= 1e-13
+    assert abs(p[0] - q[0]) <= e[0] + f[0]
+    assert e[0] <= 1e-10
+
+
+@pytest.mark.slow
+def test_pair_large_cell_sharp_feature_quadrature():
+    case = _large_cell_case()
+    p, e = G.polygon_pair_mass(*(a[None] for a in case))
+    r = ref_pair(*case)
+    assert abs(p[0] - r) <= e[0] + 1e-13

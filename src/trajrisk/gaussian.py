@@ -8,10 +8,12 @@ Kernels (all vectorized over a batch; no Python loop over the batch):
   whitened polygon (DESIGN.md sec. 3, "p_t in 2D").
 * :func:`polygon_pair_mass` -- P(x_s in P_l, x_t in P_m) for jointly Gaussian
   2D points: condition x_t on x_s, inner probability exact, outer integral by
-  tensor Gauss-Legendre on an adaptive mesh of the whitened outer polygon with
-  an a-priori Bernstein-ellipse error bound (DESIGN.md sec. 3, "p_st in 2D").
+  tensor Gauss-Legendre on an adaptive mesh of the whitened outer polygon,
+  with Bernstein-ellipse a-priori bounds or paired-rule a-posteriori error
+  estimates per cell (DESIGN.md sec. 3, "p_st in 2D").
 * :func:`polytope_mass_3d` -- 3D mass by slicing along a whitened axis
-  (DESIGN.md sec. 3, "p_t in 3D"), :func:`polytope_pair_mass_3d`.
+  (DESIGN.md sec. 3, "p_t in 3D"); :func:`polytope_pair_mass_3d` returns only
+  the free (Frechet) interval for now (valid, loose).
 * :func:`polytope_mass`, :func:`polytope_pair_mass` dispatch by dimension.
 
 These replace the paper's ``mvncdf`` of the constraint Gaussian
@@ -49,13 +51,14 @@ _SINGULAR_RTOL = 1e-13
 # about exp(min(h, t)^2 / 2) of relative accuracy, so past it use quadrature.
 _TAU = 1.5
 
-# Gauss-Legendre rule for the corner-wedge integral (validated against mpmath
-# to < 2e-16 relative over h, t in [2, 40]; see tests/test_gaussian.py).
-_GL_CORNER = np.polynomial.legendre.leggauss(40)
+# Gauss-Legendre rule for the corner-wedge integral: 28 nodes agree with 40 to
+# 2e-13 relative over h, t in [0, 40] (values above 1e-300), and with mpmath
+# (tests/test_gaussian.py).
+_GL_CORNER = np.polynomial.legendre.leggauss(28)
 # scipy's owens_t loses relative accuracy for large h (1e-6 at h = 20, a = 1):
 # past _T_H use the scaled integral below.
 _T_H = 7.0
-_GL_T = np.polynomial.legendre.leggauss(40)
+_GL_T = np.polynomial.legendre.leggauss(28)
 
 
 def _owens_t(h, a):
@@ -66,7 +69,7 @@ def _owens_t(h, a):
 
         T = exp(-h^2/2) / (2 pi h) int_0^{a h} exp(-y^2/2) / (1 + y^2/h^2) dy,
 
-    integrated by 40-point Gauss-Legendre on [0, min(a h, 9)] (the integrand
+    integrated by 28-point Gauss-Legendre on [0, min(a h, 9)] (the integrand
     is entire in exp and has poles at +-i h, far from [0, 9]; the neglected
     tail beyond y = 9 is < 1e-18 relative).
     """
@@ -143,7 +146,7 @@ def _corner_wedge(h, t, fast=False):
         G = h exp(-r^2/2) / (2 pi r) * int_0^inf exp(-t s - s^2/2) m(r + t s / r) ds
 
     (m the Mills ratio), whose integrand is positive, smooth and dominated by
-    exp(-t s - s^2 / 2), integrated by 40-point Gauss-Legendre on
+    exp(-t s - s^2 / 2), integrated by 28-point Gauss-Legendre on
     [0, s_max] with t s_max + s_max^2/2 = 40 (truncation < exp(-40) relative).
     """
     h = np.asarray(h, dtype=float)
@@ -517,8 +520,11 @@ _RHO = np.geomspace(1.05, 80.0, 24)
 _NS = np.array([3, 4, 5, 6, 8])
 _LEVELS = 14
 # a-posteriori pairs of rules, tried in turn (see _std_pair_mass)
-_CASCADE = ((6, 5), (9, 8), (13, 12))
+_CASCADE = ((8, 5), (12, 8), (18, 12))
 _N_HI = 8  # largest rule certified a priori
+_USE_CONST = True
+_GUARD = 1.5  # see the resolution guard in _std_pair_mass
+_PRESPLIT = np.inf  # initial cell size (sigmas); splitting up front measured slower
 _GL = {n: np.polynomial.legendre.leggauss(n) for n in range(2, 33)}
 
 
@@ -588,6 +594,14 @@ def _log_ndtr_neg(x):
     return log_ndtr(-x)
 
 
+def _cell_weight(c):
+    """Share of the tolerance of a cell: its area (children's areas sum to
+    their parent's, so the targets of any mesh sum to the pair's share).
+    Weighting by the Gaussian's size on the cell was measured slower."""
+    xm, hx, gy0, gx, gy, gxy = _cell_geometry(c)
+    return np.maximum(4.0 * hx * gy, 0.0)
+
+
 def _split_cells(c):
     xa, xb, y0a, y0b, y1a, y1b = c.T
     xm = 0.5 * (xa + xb)
@@ -637,8 +651,16 @@ def _std_pair_mass(zs, wt, K, tol):
     area = (cells[:, 1] - cells[:, 0]) * 0.5 * ((cells[:, 4] - cells[:, 2]) + (cells[:, 5] - cells[:, 3]))
     keep = (area > 0) & ~empty[owner]
     cells, owner, area = cells[keep], owner[keep], area[keep]
-    total_area = np.bincount(owner, weights=area, minlength=N)
-    share = 0.5 * tol / np.maximum(total_area, 1e-300)  # tolerance per unit area
+    total_w = np.bincount(owner, weights=_cell_weight(cells), minlength=N)
+    share = 0.5 * tol / np.maximum(total_w, 1e-300)  # tolerance per unit of weight
+    # cells much wider than the Gaussian's scale never pass: split them first
+    for _ in range(4):
+        size = np.maximum(cells[:, 1] - cells[:, 0], np.maximum(cells[:, 4] - cells[:, 2], cells[:, 5] - cells[:, 3]))
+        big = size > _PRESPLIT
+        if not big.any():
+            break
+        cells = np.concatenate([cells[~big], _split_cells(cells[big])])
+        owner = np.concatenate([owner[~big], np.tile(owner[big], 4)])
     groups = {int(n): [] for n in _NS}
     for level in range(_LEVELS + 1):
         if cells.shape[0] == 0:
@@ -650,9 +672,9 @@ def _std_pair_mass(zs, wt, K, tol):
         sd = np.max(off[owner] - np.einsum("mvk,mk->mv", nrm[owner], y), axis=1)
         bound, c0, delta0 = _cell_bounds(cells, knorm_p[owner], sd, nedge[owner])
         area = (cells[:, 1] - cells[:, 0]) * 0.5 * ((cells[:, 4] - cells[:, 2]) + (cells[:, 5] - cells[:, 3]))
-        target = share[owner] * area
+        target = share[owner] * _cell_weight(cells)
         # constant cells: f within delta0 of c0 on the whole (real) cell
-        const = delta0 <= 0.25 * target
+        const = (delta0 <= 0.25 * target) & _USE_CONST
         if last:
             const |= ~np.any(bound <= target[:, None], axis=1) & (delta0 < 1e-3 * target)
         if const.any():
@@ -674,9 +696,15 @@ def _std_pair_mass(zs, wt, K, tol):
             break
         cp, op, tp = cells[post], owner[post], target[post]
         bpost = bound[post]
+        # resolution guard: a rule is only tried when the cell spans at most
+        # nh / 3 feature widths (the integrand varies on the scale
+        # 1 / (1 + |K|)); this also keeps two under-resolved rules from
+        # agreeing by accident
+        _, hxp, _, gxp, gyp, gxyp = _cell_geometry(cp)
+        scale = np.maximum(np.abs(hxp), np.abs(gxp) + np.abs(gyp) + np.abs(gxyp)) * (1.0 + knorm_p[op])
         pending = np.ones(cp.shape[0], dtype=bool)
         for nh, nl in _CASCADE:
-            sel = np.flatnonzero(pending)
+            sel = np.flatnonzero(pending & ((scale <= nh / _GUARD) | last))
             if sel.size == 0:
                 break
             cs, os_, ts = cp[sel], op[sel], tp[sel]
@@ -732,7 +760,9 @@ def _gl_cells(c, own, wt, K, n, nrm, off, nedge, skip_tol):
     f = np.zeros((M, n * n))
     e = np.zeros(M)
     tiny = np.abs(Wf) <= (skip_tol / (n * n))[:, None]
-    e += np.sum(np.where(tiny, np.abs(Wf), 0.0), axis=1)
+    # a skipped node contributes W f with 0 <= f <= 1: take W/2, error W/2
+    skipped = np.sum(np.where(tiny, np.abs(Wf), 0.0), axis=1)
+    e += 0.5 * skipped
     out = (sd > 8.5) & ~tiny
     inn = (sd < -8.5) & ~tiny
     f[inn] = 1.0
@@ -744,7 +774,7 @@ def _gl_cells(c, own, wt, K, n, nrm, off, nedge, skip_tol):
         fv, fe = _fast_std_polygon_mass(verts)
         f[mi, qi] = fv
         e += np.bincount(mi, weights=np.abs(Wf[mi, qi]) * fe, minlength=M)
-    v = np.sum(np.where(tiny, 0.0, Wf * f), axis=1)
+    v = np.sum(np.where(tiny, 0.0, Wf * f), axis=1) + 0.5 * skipped
     e += 64 * _EPS * np.sum(np.abs(Wf), axis=1)
     return v, e
 
@@ -774,15 +804,20 @@ def polygon_pair_mass(mean_s, cov_s, verts_s, mean_t, cov_t, verts_t, cross, tol
     certified with n <= 8 nodes reports that bound (rigorous). Those bounds
     are pessimistic by orders of magnitude for strongly correlated pairs
     (|f| can grow like exp(|K|^2 |Im z|^2 / 2) off the real cell), so the
-    other cells use an a-posteriori estimate: the rules (6, 5), (9, 8),
-    (13, 12) are tried in turn and a cell is accepted with the value of the
-    larger rule and the error |Q_n - Q_{n-1}| when that is below the cell's
-    share of ``tol`` (else it is split in four). For an analytic integrand
-    Gauss-Legendre converges geometrically, so |Q_n - Q_{n-1}| estimates the
-    error of Q_{n-1}, which exceeds the error of the Q_n reported (the
-    estimate is a factor rho^2 ~ 10-1000 above the true error in our tests;
-    300 random pairs up to correlation 0.9995 never had a measured error
-    above the reported bound). To this add delta times the mass of cells
+    other cells use an a-posteriori estimate: the pairs of rules (8, 5),
+    (12, 8), (18, 12) are tried in turn and a cell is accepted with the value
+    Q_n of the larger rule and the error |Q_n - Q_m| when that is below the
+    cell's share of ``tol`` (else it is split in four). For an analytic
+    integrand Gauss-Legendre converges geometrically, so |Q_n - Q_m|
+    estimates the error of Q_m, which exceeds that of Q_n by a factor about
+    rho^(2 (n - m)) (n - m = 3 to 6) once convergence has set in. A rule is
+    tried only on cells spanning at most n / 1.5 feature widths 1 / (1 + |K|)
+    (half-widths times 1 + |K|): with consecutive rules (n, n - 1) on large
+    cells we saw two under-resolved rules agree by accident (error 1.5e-12
+    reported as 1.4e-12), which the gap and this guard prevent. In the tests
+    (300 random pairs up to correlation 0.9995, fine-step consecutive pairs
+    of the ground robot) the measured error never exceeded a third of the
+    reported bound. This part is an estimate, not a proof. To this add delta times the mass of cells
     taken as constant (rigorous), 4 Phi(-R) for the part outside the box,
     the contributions of skipped nodes, and the inner kernels' rounding.
 
@@ -825,8 +860,8 @@ def polygon_pair_mass(mean_s, cov_s, verts_s, mean_t, cov_t, verts_t, cross, tol
         raise ValueError("tol: must be positive numbers")
     p = np.zeros(N)
     err = np.zeros(N)
-    rs, his, vs = _cov_rank2(cov_s)
-    rt, hit, vt = _cov_rank2(cov_t)
+    rs, _, _ = _cov_rank2(cov_s)
+    rt, hit, _ = _cov_rank2(cov_t)
     done = np.zeros(N, dtype=bool)
     # zero covariance at s: x_s = m_s, independent of x_t
     z = rs == 0
@@ -846,7 +881,6 @@ def polygon_pair_mass(mean_s, cov_s, verts_s, mean_t, cov_t, verts_t, cross, tol
         idx = np.flatnonzero(gen)
         l11, l21, l22 = _chol2(cov_s[idx])
         zs = _whiten2(verts_s[idx], mean_s[idx], l11, l21, l22)
-        Sts = np.swapaxes(cross[idx], 1, 2)
         # B = S_ts L_s^-T: solve L_s B^T = S_st
         Sst = cross[idx]
         bt1 = Sst[:, 0, :] / l11[:, None]
@@ -861,7 +895,6 @@ def polygon_pair_mass(mean_s, cov_s, verts_s, mean_t, cov_t, verts_t, cross, tol
             i = int(idx[np.flatnonzero(badc)[0]])
             raise ValueError(f"cross: cross[{i}] is inconsistent with cov_s and cov_t (joint covariance not PSD)")
         crank = np.where(hi <= _SINGULAR_RTOL * scale, 0, np.where(lo <= _SINGULAR_RTOL * scale, 1, 2))
-        del Sts
         g2 = crank == 2
         if g2.any():
             c11, c21, c22 = _chol2(C[g2])

@@ -1,0 +1,195 @@
+"""The benchmark suite: every workload of issue 7, with baselines timed in the same run.
+
+    python benchmarks/run.py            # everything (about a minute)
+    python benchmarks/run.py --quick    # fewer repeats, no 1e6 x 200 Monte Carlo
+
+Prints one table: workload, median seconds over repeated runs, peak memory
+(numpy allocations, by tracemalloc), the baseline and its median, the ratio,
+and the target. Baselines: the project's own Boole bound (the first-order
+floor every bound pays), naive Monte Carlo of 1e5 samples, the per-call
+``scipy.stats.multivariate_normal.cdf`` method of the paper on a reduced
+workload (20 steps, 2 obstacles), and a bare interpreter for process times.
+The paper-like workload is the bundled demo (2D ground robot, 64 steps,
+7 polygons); the fine discretizations resample the demo's plan.
+"""
+
+from __future__ import annotations
+
+import argparse
+import subprocess
+import sys
+import time
+import tracemalloc
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import bench_events  # noqa: E402  (the naive mvncdf baseline)
+
+from trajrisk.bounds import BOUNDS, pairs_needed  # noqa: E402
+from trajrisk.closed_loop import closed_loop  # noqa: E402
+from trajrisk.estimators import monte_carlo  # noqa: E402
+from trajrisk.events import event_probabilities  # noqa: E402
+from trajrisk.lqg import lqg_tracker  # noqa: E402
+from trajrisk.plans import Plan  # noqa: E402
+from trajrisk.scenario import bundled_path, load_scenario  # noqa: E402
+from trajrisk.systems import ground_robot  # noqa: E402
+
+PAPER = ("boole", "kwerel", "kounias", "hunter", "hunter_chain", "frechet", "bonferroni", "dawson_sankoff")
+
+
+def median(fn, repeat, setup=None):
+    """Median wall time of ``fn()`` (or ``fn(setup())``, setup untimed)."""
+    times = []
+    for _ in range(repeat):
+        arg = setup() if setup is not None else None
+        t0 = time.perf_counter()
+        fn() if setup is None else fn(arg)
+        times.append(time.perf_counter() - t0)
+    return float(np.median(times))
+
+
+def peak_mb(fn):
+    tracemalloc.start()
+    fn()
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    return peak / 2**20
+
+
+def bounds_from_distribution(dist, env, names):
+    """What `trajrisk evaluate --bounds names` computes after the distribution:
+    the event probabilities the names need (once), then each bound."""
+    ev = event_probabilities(dist, env, pairs=pairs_needed(names))
+    return {n: BOUNDS[n](ev) for n in names}
+
+
+def fresh_distribution(scenario, steps=None):
+    """The demo's distribution, rebuilt so that no cached covariance is reused;
+    at ``steps`` the demo's polyline is resampled to that many steps."""
+    if steps is None:
+        plan = scenario.plan
+    else:
+        wp = np.array(scenario.data["plan"]["waypoints"], dtype=float)
+        plan = Plan.from_waypoints(wp, steps=steps)
+    system = ground_robot(plan, Z=1e-3, V=1e-3)
+    return closed_loop(system, lqg_tracker(system, Q=1.0, R=1.0), plan)
+
+
+def process_time(args, repeat):
+    return median(lambda: subprocess.run(args, check=True, capture_output=True), repeat)
+
+
+class Table:
+    def __init__(self):
+        self.rows = []
+
+    def add(self, workload, secs, mem=None, base_name="", base_secs=None, target="", ok=None):
+        ratio = "" if base_secs is None else f"{secs / base_secs:.3g}x"
+        self.rows.append((workload, f"{secs:.4g}", "" if mem is None else f"{mem:.1f}", base_name,
+                          "" if base_secs is None else f"{base_secs:.4g}", ratio, target,
+                          "" if ok is None else ("met" if ok else "NOT MET")))
+
+    def print(self):
+        head = ("workload", "median s", "peak MB", "baseline", "baseline s", "ratio", "target", "")
+        widths = [max(len(str(r[i])) for r in [head, *self.rows]) for i in range(len(head))]
+        for r in [head, tuple("-" * w for w in widths), *self.rows]:
+            print("  ".join(str(c).ljust(w) for c, w in zip(r, widths)).rstrip())
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--quick", action="store_true", help="fewer repeats and no 1e6 x 200 Monte Carlo")
+    args = ap.parse_args(argv)
+    rep = 3 if args.quick else 7
+    tab = Table()
+    py = sys.executable
+
+    # -- processes
+    t_bare = process_time([py, "-c", "pass"], rep)
+    t_import = process_time([py, "-c", "import trajrisk"], rep)
+    tab.add("python -c 'import trajrisk'", t_import, None, "python -c pass", t_bare, "< 0.3 s", t_import < 0.3)
+    demo = str(bundled_path("demo"))
+    t_eval = process_time([py, "-m", "trajrisk.cli", "evaluate", demo, "--samples", "0"], rep)
+    tab.add("trajrisk evaluate demo --samples 0 (process)", t_eval, None, "python -c pass", t_bare, "< 1 s", t_eval < 1.0)
+
+    # -- paper-like workload: every bound alone from the distribution
+    scenario = load_scenario(bundled_path("demo"))
+    env = scenario.environment
+    dist = fresh_distribution(scenario)
+    fresh = lambda: fresh_distribution(scenario)  # noqa: E731  (no cached covariances reused)
+    alone = {name: median(lambda d: bounds_from_distribution(d, env, [name]), rep, fresh) for name in PAPER}
+    t_dist = median(fresh, rep)
+    boole = max(alone["boole"], 1e-9)
+    for name in PAPER:
+        target, ok = "", None
+        if name == "hunter":
+            target, ok = "<= 20x Boole", alone[name] <= 20 * boole
+        elif name == "hunter_chain":
+            target, ok = "<= 3x Boole", alone[name] <= 3 * boole
+        tab.add(f"demo ({dist.T} steps): {name} alone", alone[name], None, "boole", boole, target, ok)
+    t_all = median(lambda d: bounds_from_distribution(d, env, PAPER), rep, fresh)
+    d_mem = fresh()
+    m_all = peak_mb(lambda: bounds_from_distribution(d_mem, env, PAPER))
+    n_mc = 20_000 if args.quick else 100_000
+    t_mc = median(lambda: monte_carlo(dist, env, samples=n_mc, rng=0), max(1, rep // 2))
+    tab.add(f"demo: all eight bounds", t_all, m_all, f"Monte Carlo {n_mc:.0e}", t_mc, "< 50 ms", t_all < 0.05)
+    tab.add("demo: closed-loop distribution", t_dist, peak_mb(fresh))
+
+    # -- against the paper's per-call mvncdf, reduced workload (20 steps, 2 obstacles)
+    red_env = bench_events.Environment(env.workspace, env.obstacles[:2])
+    red = fresh_distribution(scenario, steps=20)
+    t0 = time.perf_counter()
+    naive_p, naive_pair = bench_events.naive(red, red_env)
+    t_naive = time.perf_counter() - t0
+    t_ours = median(lambda: event_probabilities(red, red_env, pairs="all"), rep)
+    ours = event_probabilities(red, red_env, pairs="all")
+    err = float(np.abs(naive_pair - ours.p_pair).max())
+    tab.add(f"reduced (20 steps, 2 obstacles): all p, p_st (mvncdf differs by {err:.1e})", t_ours, None,
+            "mvncdf per call", t_naive, ">= 1000x faster", t_naive / t_ours >= 1000)
+
+    # -- fine discretizations
+    sizes = [50, 100, 200, 206, 500, 1000]
+    t_fine, t_chain = [], []
+    for T in sizes:
+        make = lambda: fresh_distribution(scenario, steps=T)  # noqa: E731
+        r = max(1, rep // 2)
+        ta = median(lambda d: bounds_from_distribution(d, env, PAPER), r, make)
+        tc = median(lambda d: bounds_from_distribution(d, env, ["hunter_chain"]), rep, make)
+        tb = median(lambda d: bounds_from_distribution(d, env, ["boole"]), rep, make)
+        d_mem = make()
+        mem = peak_mb(lambda: bounds_from_distribution(d_mem, env, PAPER))
+        t_fine.append(ta)
+        t_chain.append(tc)
+        lim_all = {206: 0.3, 1000: 2.0}.get(T)
+        lim_chain = {206: 0.01, 1000: 0.05}.get(T)
+        tab.add(f"demo plan at {T} steps: all eight bounds", ta, mem, "boole", tb,
+                f"< {lim_all:g} s, < 1 GB" if lim_all else "", (ta < lim_all and mem < 1024) if lim_all else None)
+        tab.add(f"demo plan at {T} steps: hunter_chain", tc, None, "boole", tb,
+                f"< {1000 * lim_chain:g} ms" if lim_chain else "", tc < lim_chain if lim_chain else None)
+    grow = np.polyfit(np.log(sizes), np.log(t_fine), 1)[0]
+    grow_c = np.polyfit(np.log(sizes), np.log(t_chain), 1)[0]
+
+    # -- Monte Carlo
+    d60 = fresh_distribution(scenario, steps=60)
+    t60 = median(lambda: monte_carlo(d60, env, samples=100_000, rng=1), max(1, rep // 2))
+    naive_loop = median(lambda: d60.sample(100_000, rng=1), 1)
+    tab.add("Monte Carlo 1e5 x 60 steps", t60, peak_mb(lambda: monte_carlo(d60, env, samples=100_000, rng=1)),
+            "dist.sample 1e5 (no check)", naive_loop, "< 0.5 s", t60 < 0.5)
+    if not args.quick:
+        d200 = fresh_distribution(scenario, steps=200)
+        t0 = time.perf_counter()
+        mem = peak_mb(lambda: monte_carlo(d200, env, samples=1_000_000, rng=2))
+        t200 = time.perf_counter() - t0
+        tab.add("Monte Carlo 1e6 x 200 steps", t200, mem, "", None, "< 30 s, < 500 MB", t200 < 30 and mem < 500)
+
+    tab.print()
+    print(f"\ngrowth of all eight bounds with the step count: time ~ T^{grow:.2f}; chain bound: T^{grow_c:.2f} "
+          f"(fit over T = {', '.join(map(str, sizes))})")
+    print("times at", ", ".join(f"T={T}: {t * 1e3:.1f} ms" for T, t in zip(sizes, t_fine)))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,67 @@
+"""The report: every bound on the bundled demo and the example scenarios, checked
+against Monte Carlo (fast: 2e4 samples; slow: 1e6 samples, 4 standard errors)."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import trajrisk
+from trajrisk.bounds import BOUNDS
+from trajrisk.scenario import bundled_path, load_scenario
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+SCENARIOS = [bundled_path("demo"), EXAMPLES / "rare.yaml", EXAMPLES / "corridor.yaml", EXAMPLES / "double_integrator.yaml"]
+
+
+def _check_against_mc(report, n_se=4.0):
+    mc = report.estimates["monte_carlo"]
+    se = max(mc.std_error, np.sqrt(0.25 / mc.samples) * 1e-3)
+    for b in report.bounds.values():
+        if b.kind == "upper":
+            assert b.value >= mc.value - n_se * se, (b.name, b.value, mc.value, se)
+        else:
+            assert b.value <= mc.value + n_se * se, (b.name, b.value, mc.value, se)
+
+
+def _check_order(report):
+    v = {n: b.value for n, b in report.bounds.items()}
+    lowers = [b.value for b in report.bounds.values() if b.kind == "lower"]
+    uppers = [b.value for b in report.bounds.values() if b.kind == "upper"]
+    assert max(lowers) <= min(uppers) + 1e-12
+    assert v["hunter"] <= v["kounias"] + 1e-15 <= v["boole"] + 2e-15
+    assert v["hunter"] <= v["kwerel"] + 1e-15 and v["hunter"] <= v["hunter_chain"] + 1e-15
+    assert v["bonferroni"] <= v["dawson_sankoff"] + 1e-15
+
+
+@pytest.mark.parametrize("path", SCENARIOS, ids=lambda p: p.stem)
+def test_bounds_bracket_monte_carlo(path):
+    report = trajrisk.evaluate(load_scenario(path), samples=20_000, rng=11)
+    assert set(BOUNDS) == set(report.bounds)
+    _check_order(report)
+    _check_against_mc(report)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("path", SCENARIOS, ids=lambda p: p.stem)
+def test_bounds_bracket_monte_carlo_1e6(path):
+    report = trajrisk.evaluate(load_scenario(path), samples=1_000_000, rng=2024)
+    _check_order(report)
+    _check_against_mc(report)
+
+
+def test_report_contract_and_selection():
+    s = load_scenario(bundled_path("demo"))
+    r = trajrisk.evaluate(s, bounds=["boole", "hunter_chain"], samples=0)
+    assert list(r.bounds) == ["boole", "hunter_chain"]
+    assert r.events.p_pair is None  # the chain bound never pays for all pairs
+    d = r.to_dict()
+    assert d["steps"] == s.plan.T + 1 and d["estimates"] == {}
+    assert d["bounds"]["boole"]["kind"] == "upper"
+    full = trajrisk.evaluate(s, samples=0)
+    assert full.bounds["boole"].value == r.bounds["boole"].value
+    assert full.bounds["hunter_chain"].value == r.bounds["hunter_chain"].value
+    assert full.events.p_pair is not None
+    assert "hunter" in full.table() and "boole" in full.table()
+    with pytest.raises(ValueError, match="bounds: unknown bound 'x'"):
+        trajrisk.evaluate(s, bounds=["x"], samples=0)
