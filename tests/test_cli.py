@@ -102,3 +102,40 @@ def test_progress_bar_draws_only_on_terminals():
     bar(10, 10)
     bar.close()
     assert pipe.text == ""
+
+
+def test_plan_writes_a_scenario_that_evaluate_reads(tmp_path, capsys):
+    out = tmp_path / "plan.yaml"
+    assert main(["plan", "--seed", "4", "--safety", "0.9", "--iterations", "300", "--out", str(out)]) == 0
+    assert f"wrote {out}" in capsys.readouterr().out
+    assert main(["evaluate", str(out), "--samples", "500", "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d["bounds"]["hunter"]["value"] <= d["bounds"]["boole"]["value"]
+
+
+@pytest.mark.parametrize(
+    "extra, message",
+    [
+        (["--start", "0.3,0.3"], "start [0.3, 0.3] is inside an obstacle"),
+        (["--goal", "0.55,0.5"], "goal [0.55, 0.5] is inside an obstacle"),
+        (["--start", "1.5,0.5"], "outside the workspace"),
+    ],
+)
+def test_plan_failures_exit_2_and_write_nothing(tmp_path, capsys, extra, message):
+    from trajrisk.scenario import bundled_path
+
+    out = tmp_path / "never.yaml"
+    code = main(["plan", "--scenario", str(bundled_path("demo")), *extra, "--out", str(out)])
+    err = capsys.readouterr().err
+    assert code == 2 and message in err and len(err.strip().splitlines()) == 1
+    assert not out.exists() and list(tmp_path.iterdir()) == []
+
+
+def test_import_is_light():
+    code = (
+        "import sys, trajrisk; s = trajrisk.load_scenario; r = trajrisk.evaluate; "
+        "import trajrisk.report; "
+        "bad = [m for m in ('matplotlib', 'ompl') if m in sys.modules]; print(bad)"
+    )
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert r.stdout.strip() == "[]"

@@ -25,12 +25,17 @@ def _check_against_mc(report, n_se=4.0):
 
 
 def _check_order(report):
+    """The orders that hold on one set of inputs; the chain bound comes from its
+    own (consecutive-only) computation, whose values may differ from the
+    all-pairs ones within their error bounds, hence its tolerance."""
     v = {n: b.value for n, b in report.bounds.items()}
     lowers = [b.value for b in report.bounds.values() if b.kind == "lower"]
     uppers = [b.value for b in report.bounds.values() if b.kind == "upper"]
-    assert max(lowers) <= min(uppers) + 1e-12
+    slack = 2 * report.steps * report.events.max_abs_error
+    assert max(lowers) <= min(uppers) + slack
     assert v["hunter"] <= v["kounias"] + 1e-15 <= v["boole"] + 2e-15
-    assert v["hunter"] <= v["kwerel"] + 1e-15 and v["hunter"] <= v["hunter_chain"] + 1e-15
+    assert v["hunter"] <= v["kwerel"] + 1e-15
+    assert v["hunter"] <= v["hunter_chain"] + slack
     assert v["bonferroni"] <= v["dawson_sankoff"] + 1e-15
 
 

@@ -102,7 +102,7 @@ class RiskReport:
             ci = f"[{_fmt(e.ci95[0])}, {_fmt(e.ci95[1])}]"
             rows.append(f"{name:<24}{'estimate':<8}{_fmt(e.value):>14}{e.seconds:>11.4f}  95% CI {ci}, {e.samples} samples")
         rows.append(
-            f"{self.steps} steps; event probabilities within {self.events.max_abs_error:.1e}; "
+            f"{self.steps} positions ({self.steps - 1} steps); event probabilities within {self.events.max_abs_error:.1e}; "
             f"bounds in {self.seconds:.3f} s"
         )
         return "\n".join(rows)
