@@ -139,7 +139,7 @@ _STYLES = {
 }
 
 
-def lines_figure(x, series, title: str, xlabel: str, ylabel: str, log: bool = False, xticks=None):
+def lines_figure(x, series, title: str, xlabel: str, ylabel: str, log: bool = False, xticks=None, log_panel: bool = False):
     """Curves against a common x.
 
     Parameters
@@ -148,25 +148,36 @@ def lines_figure(x, series, title: str, xlabel: str, ylabel: str, log: bool = Fa
     series : list of dict
         Each with ``label``, ``y`` (k,), ``kind`` ('upper', 'lower' or
         'estimate', which sets the style) and optionally ``low``/``high``
-        (k,) for an interval drawn as a band.
+        (k,) for an interval drawn as a band, and ``style`` overrides.
+    log : bool
+        Logarithmic y axis.
+    log_panel : bool
+        Add a second panel with the same curves on a logarithmic y axis (for
+        values spanning several decades).
     """
     plt = _plt()
-    fig, ax = plt.subplots(figsize=(7.0, 4.8))
-    for s in series:
-        style = dict(_STYLES.get(s.get("kind", "upper"), {}))
-        style.update(s.get("style", {}))
-        ax.plot(x, s["y"], label=s["label"], markersize=4, **style)
-        if "low" in s and "high" in s:
-            ax.fill_between(x, s["low"], s["high"], color=style.get("color", "grey"), alpha=0.2, linewidth=0)
-    if log:
-        ax.set_yscale("log")
-    if xticks is not None:
-        ax.set_xticks(xticks)
-    ax.set_title(title)
-    ax.set_xlabel(xlabel)
-    ax.set_ylabel(ylabel)
-    ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=8, loc="best")
+    ncols = 2 if log_panel else 1
+    fig, axes = plt.subplots(1, ncols, figsize=(7.0 * ncols, 4.8), squeeze=False)
+    for k, ax in enumerate(axes.flat):
+        logy = log or k == 1
+        for s in series:
+            style = dict(_STYLES.get(s.get("kind", "upper"), {}))
+            style.update(s.get("style", {}))
+            y = np.asarray(s["y"], dtype=float)
+            if logy:
+                y = np.where(y > 0, y, np.nan)  # zeros cannot be drawn on a log axis
+            ax.plot(x, y, label=s["label"], markersize=4, **style)
+            if "low" in s and "high" in s:
+                ax.fill_between(x, s["low"], s["high"], color=style.get("color", "grey"), alpha=0.2, linewidth=0)
+        if logy:
+            ax.set_yscale("log")
+        if xticks is not None:
+            ax.set_xticks(xticks)
+        ax.set_title(title + (" (log scale)" if log_panel and k == 1 else ""))
+        ax.set_xlabel(xlabel)
+        ax.set_ylabel(ylabel)
+        ax.grid(True, alpha=0.3, which="both" if logy else "major")
+    axes.flat[0].legend(fontsize=8, loc="best")
     fig.tight_layout()
     return fig
 

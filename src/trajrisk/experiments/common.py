@@ -7,10 +7,30 @@ import numpy as np
 from ..report import evaluate_distribution
 from ..scenario import bundled_scenario
 
-__all__ = ["paper_environment", "evaluate_rows", "PAPER_BOUNDS"]
+__all__ = ["paper_environment", "evaluate_rows", "PAPER_BOUNDS", "LABELS", "label"]
 
 # The eight bounds of the paper's Table I, in its order (upper, then lower).
 PAPER_BOUNDS = ("boole", "kwerel", "kounias", "hunter", "hunter_chain", "bonferroni", "frechet", "dawson_sankoff")
+
+
+# Display names, as in the paper's Table I.
+LABELS = {
+    "boole": "Boole",
+    "kwerel": "Kwerel",
+    "kounias": "Kounias",
+    "hunter": "Hunter",
+    "hunter_chain": "Hunter suboptimal (chain)",
+    "bonferroni": "Bonferroni",
+    "frechet": "Fr\u00e9chet",
+    "dawson_sankoff": "Dawson",
+    "de_caen": "de Caen",
+    "kuai_alajaji_takahara": "Kuai-Alajaji-Takahara",
+}
+
+
+def label(name: str) -> str:
+    """Display name of a bound."""
+    return LABELS.get(name, name)
 
 
 def paper_environment():

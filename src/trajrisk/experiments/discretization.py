@@ -38,7 +38,7 @@ from ..lqg import lqg_tracker
 from ..plans import Plan
 from ..systems import ground_robot
 from . import safety_levels
-from .common import as_list, evaluate_rows, paper_environment
+from .common import as_list, evaluate_rows, label, paper_environment
 
 __all__ = ["Config", "configure", "run", "render", "refined_distribution"]
 
@@ -139,7 +139,7 @@ def render(data: dict, out_dir) -> list[Path]:
         kind = "lower" if name == "dawson_sankoff" else "upper"
         series = [
             {
-                "label": f"{name}, {T} steps",
+                "label": f"{label(name)}, {T} steps",
                 "y": [lv["bounds"][str(T)][name] for lv in levels],
                 "kind": kind,
                 "style": {"color": c},

@@ -22,7 +22,7 @@ import numpy as np
 
 from .. import plotting
 from ..planning import PlanningError, plan_nominal, random_environment
-from .common import PAPER_BOUNDS, evaluate_rows
+from .common import PAPER_BOUNDS, evaluate_rows, label
 
 __all__ = ["Config", "configure", "run", "run_one", "summarize", "render"]
 
@@ -171,16 +171,6 @@ def summarize(records: list[dict]) -> list[dict]:
     return table
 
 
-_LABELS = {
-    "boole": "Boole",
-    "kwerel": "Kwerel",
-    "kounias": "Kounias",
-    "hunter": "Hunter",
-    "hunter_chain": "Hunter suboptimal (chain)",
-    "bonferroni": "Bonferroni",
-    "frechet": "Fr\u00e9chet",
-    "dawson_sankoff": "Dawson",
-}
 
 
 def markdown_table(data: dict) -> str:
@@ -202,7 +192,7 @@ def markdown_table(data: dict) -> str:
         lines.append(f"| {title} | | |")
         for name, row in table.items():
             if row["kind"] == kind:
-                lines.append(f"| {_LABELS.get(name, name)} | {row['mae_pp']:.3f} | {row['seconds']:.5f} |")
+                lines.append(f"| {label(name)} | {row['mae_pp']:.3f} | {row['seconds']:.5f} |")
     rows = [r for r in data["table"] if r["kind"] != "estimate"]
     lines.append("")
     bad = [f"{r['bound']} ({r['violations']})" for r in rows if r["violations"]]

@@ -15,7 +15,7 @@ import numpy as np
 
 from .. import plotting
 from ..planning import confidence_radius, plan_safe
-from .common import as_list, evaluate_rows, paper_environment
+from .common import as_list, evaluate_rows, label, paper_environment
 
 __all__ = ["Config", "configure", "run", "render", "safe_plans"]
 
@@ -121,7 +121,7 @@ def render(data: dict, out_dir) -> list[Path]:
     x = [100 * r["alpha"] for r in recs]
     series = []
     for name, b in recs[0]["bounds"].items():
-        series.append({"label": f"{name} ({b['kind']})", "y": [r["bounds"][name]["value"] for r in recs], "kind": b["kind"]})
+        series.append({"label": f"{label(name)} ({b['kind']})", "y": [r["bounds"][name]["value"] for r in recs], "kind": b["kind"]})
     if recs[0]["monte_carlo"] is not None:
         mc = [r["monte_carlo"] for r in recs]
         series.append(
@@ -140,6 +140,7 @@ def render(data: dict, out_dir) -> list[Path]:
         "instantaneous safety level [%]",
         "probability of collision",
         xticks=x,
+        log_panel=True,
     )
     p_bounds = out_dir / "safety-levels-bounds.png"
     plotting.save_figure(fig, p_bounds)
