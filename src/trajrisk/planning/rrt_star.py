@@ -355,17 +355,25 @@ def _solve_ompl(
     return path, status
 
 
-def _rrt_star_local(environment, start, goal, clearance, seed, iterations, time_limit, goal_bias, max_range, simplify):
-    start = np.asarray(start, dtype=float)
-    goal = np.asarray(goal, dtype=float)
-    checker = ClearanceChecker(environment, clearance)
-    for name, x in (("start", start), ("goal", goal)):
+def check_endpoints(checker: "ClearanceChecker", start: np.ndarray, goal: np.ndarray):
+    """Raise PlanningError unless start and goal are finite 2D points in the
+    workspace and outside every obstacle; returns ``[("start", start), ("goal", goal)]``."""
+    pts = [("start", start), ("goal", goal)]
+    for name, x in pts:
         if x.shape != (2,) or not np.all(np.isfinite(x)):
             raise PlanningError(f"{name}: expected two finite coordinates, got {x!r}")
         if not checker.in_workspace(x):
             raise PlanningError(f"{name} {x.tolist()} is outside the workspace")
         if checker.inside(x[None])[0]:
             raise PlanningError(f"{name} {x.tolist()} is inside an obstacle")
+    return pts
+
+
+def _rrt_star_local(environment, start, goal, clearance, seed, iterations, time_limit, goal_bias, max_range, simplify):
+    start = np.asarray(start, dtype=float)
+    goal = np.asarray(goal, dtype=float)
+    checker = ClearanceChecker(environment, clearance)
+    for name, x in check_endpoints(checker, start, goal):
         if clearance > 0 and checker.distance(x[None])[0] < clearance:
             raise PlanningError(
                 f"{name} {x.tolist()} is {checker.distance(x[None])[0]:.4g} from an obstacle, "

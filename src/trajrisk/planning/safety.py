@@ -26,7 +26,7 @@ from ..geometry import Environment, Polytope
 from ..lqg import lqg_tracker
 from ..plans import Plan
 from ..systems import ground_robot
-from .rrt_star import ClearanceChecker, PlanningError, rrt_star
+from .rrt_star import ClearanceChecker, PlanningError, check_endpoints, rrt_star
 
 __all__ = [
     "confidence_radius",
@@ -409,11 +409,4 @@ def _resample(waypoints: np.ndarray, step: float) -> Plan:
 
 
 def _check_endpoints(environment: Environment, start: np.ndarray, goal: np.ndarray) -> None:
-    checker = ClearanceChecker(environment, 0.0)
-    for name, x in (("start", start), ("goal", goal)):
-        if x.shape != (2,) or not np.all(np.isfinite(x)):
-            raise PlanningError(f"{name}: expected two finite coordinates, got {x!r}")
-        if not checker.in_workspace(x):
-            raise PlanningError(f"{name} {x.tolist()} is outside the workspace")
-        if checker.inside(x[None])[0]:
-            raise PlanningError(f"{name} {x.tolist()} is inside an obstacle")
+    check_endpoints(ClearanceChecker(environment, 0.0), start, goal)
