@@ -70,3 +70,16 @@ def test_report_contract_and_selection():
     assert "hunter" in full.table() and "boole" in full.table()
     with pytest.raises(ValueError, match="bounds: unknown bound 'x'"):
         trajrisk.evaluate(s, bounds=["x"], samples=0)
+
+
+def test_importance_sampling_in_the_report_agrees_with_the_bounds():
+    """On the rare scenario (about 9e-4) the mixture importance sampler lies
+    between the best lower and upper bounds, with a far narrower interval than
+    Monte Carlo of the same cost."""
+    r = trajrisk.evaluate(load_scenario(EXAMPLES / "rare.yaml"), samples=0, importance=20_000, rng=3)
+    est = r.estimates["importance_sampling"]
+    best_upper = min(b.value for b in r.bounds.values() if b.kind == "upper")
+    best_lower = max(b.value for b in r.bounds.values() if b.kind == "lower")
+    assert best_lower - 4 * est.std_error <= est.value <= best_upper + 4 * est.std_error
+    assert est.std_error < 0.05 * est.value
+    assert "importance_sampling" in r.to_dict()["estimates"]

@@ -71,7 +71,15 @@ def _report(scenario, args, label: str):
 
     progress = Progress(f"{label}: Monte Carlo")
     try:
-        return evaluate(scenario, bounds=_bound_names(args.bounds), samples=args.samples, rng=args.seed, tol=args.tol, progress=progress)
+        return evaluate(
+            scenario,
+            bounds=_bound_names(args.bounds),
+            samples=args.samples,
+            rng=args.seed,
+            tol=args.tol,
+            progress=progress,
+            importance=args.importance,
+        )
     finally:
         progress.close()
 
@@ -261,6 +269,8 @@ def _parser() -> argparse.ArgumentParser:
         p.add_argument("--samples", type=_nonneg_int, metavar="N", help=f"Monte Carlo samples, 0 skips it ({default_samples_help})")
         p.add_argument("--seed", type=_nonneg_int, help="Monte Carlo seed (default: the scenario's monte_carlo.seed)")
         p.add_argument("--tol", type=_positive_float, default=1e-10, help="accuracy of each event probability (default 1e-10)")
+        p.add_argument("--importance", type=_nonneg_int, default=0, metavar="N",
+                       help="also estimate by importance sampling with N samples, for rare collisions (default 0: off)")
 
     p = sub.add_parser("evaluate", help="bounds and Monte Carlo for a scenario file")
     p.add_argument("scenario", help="scenario YAML file")

@@ -15,8 +15,9 @@ import numpy as np
 
 from .bounds import BOUNDS, pairs_needed
 from .distribution import TrajectoryDistribution
+from .estimators.importance import importance_sampling
 from .estimators.monte_carlo import Estimate, monte_carlo
-from .events import EventProbabilities, event_probabilities
+from .events import EventProbabilities, event_probabilities, obstacle_masses
 from .geometry import Environment
 
 __all__ = ["BoundResult", "RiskReport", "evaluate", "evaluate_distribution"]
@@ -121,6 +122,7 @@ def evaluate_distribution(
     tol: float = 1e-10,
     progress: Callable[[int, int], None] | None = None,
     setup_seconds: float = 0.0,
+    importance: int = 0,
 ) -> RiskReport:
     """Bounds (and optionally Monte Carlo) for a trajectory distribution.
 
@@ -141,13 +143,17 @@ def evaluate_distribution(
         Called by Monte Carlo as it goes.
     setup_seconds : float
         Time already spent building the distribution, added to ``seconds``.
+    importance : int
+        Samples of the mixture importance sampler for rare collisions (Owen,
+        Maximov and Chertkov 2019); 0 skips it. Seeded from ``rng`` too.
     """
     names = list(BOUNDS) if bounds is None else list(dict.fromkeys(bounds))
     unknown = [n for n in names if n not in BOUNDS]
     if unknown:
         raise ValueError(f"bounds: unknown bound {unknown[0]!r} (expected some of {', '.join(BOUNDS)})")
-    if isinstance(samples, bool) or not isinstance(samples, (int, np.integer)) or samples < 0:
-        raise ValueError(f"samples: expected a non-negative integer, got {samples!r}")
+    for name, v in (("samples", samples), ("importance", importance)):
+        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0:
+            raise ValueError(f"{name}: expected a non-negative integer, got {v!r}")
     t_start = time.perf_counter()
     by_level: dict[str, tuple[EventProbabilities, float]] = {}
     results: dict[str, BoundResult] = {}
@@ -167,8 +173,14 @@ def evaluate_distribution(
     seconds = setup_seconds + time.perf_counter() - t_start
     richest = max(by_level, key=lambda lv: {"none": 0, "consecutive": 1, "all": 2}[lv])
     estimates: dict[str, Estimate] = {}
+    gen = np.random.default_rng(rng)
     if samples:
-        estimates["monte_carlo"] = monte_carlo(distribution, environment, samples=samples, rng=rng, progress=progress)
+        estimates["monte_carlo"] = monte_carlo(distribution, environment, samples=samples, rng=gen, progress=progress)
+    if importance:
+        p_obstacle, _ = obstacle_masses(distribution, environment)
+        estimates["importance_sampling"] = importance_sampling(
+            distribution, environment, p_obstacle, samples=importance, rng=gen, progress=progress
+        )
     return RiskReport(
         steps=distribution.steps, seconds=seconds, events=by_level[richest][0], bounds=results, estimates=estimates
     )
@@ -181,6 +193,7 @@ def evaluate(
     rng=None,
     tol: float = 1e-10,
     progress: Callable[[int, int], None] | None = None,
+    importance: int = 0,
 ) -> RiskReport:
     """Evaluate a :class:`~trajrisk.scenario.Scenario`: every bound, and Monte Carlo.
 
@@ -198,6 +211,8 @@ def evaluate(
     tol : float
         Requested accuracy of each event probability.
     progress : callable(done, total), optional
+    importance : int
+        Importance-sampling samples (0 skips it).
     """
     if samples is None:
         samples = scenario.monte_carlo.samples
@@ -214,4 +229,5 @@ def evaluate(
         tol=tol,
         progress=progress,
         setup_seconds=time.perf_counter() - t0,
+        importance=importance,
     )
