@@ -14,8 +14,9 @@ from dataclasses import dataclass, field
 from typing import Sequence
 
 import numpy as np
-from scipy.optimize import linprog
-from scipy.spatial import ConvexHull, HalfspaceIntersection, QhullError
+
+# scipy.optimize and scipy.spatial are imported where needed (d >= 3, half-space
+# input): together they cost about 0.4 s at start-up, and 2D needs neither.
 
 __all__ = ["Polytope", "Environment"]
 
@@ -38,6 +39,8 @@ def _finite_array(x, what: str, ndim: int) -> np.ndarray:
 def _chebyshev_center(A: np.ndarray, b: np.ndarray):
     """Largest ball inside {A x >= b} (unit rows). Returns (center, radius) or
     (None, inf) when the set is unbounded, (None, -r) when it is empty."""
+    from scipy.optimize import linprog
+
     m, d = A.shape
     # variables (x, r): maximize r  s.t.  -A x + r <= -b
     c = np.zeros(d + 1)
@@ -54,6 +57,8 @@ def _chebyshev_center(A: np.ndarray, b: np.ndarray):
 def _is_bounded(A: np.ndarray) -> bool:
     """{A x >= b} is bounded iff no direction u != 0 has A u >= 0, i.e. iff
     max sum(A u) over {A u >= 0, |u|_inf <= 1} is attained only at u = 0."""
+    from scipy.optimize import linprog
+
     m, d = A.shape
     for sign in (1.0, -1.0):
         for k in range(d):
@@ -105,26 +110,30 @@ class Polytope:
             raise ValueError(f"vertices: points must have at least 2 coordinates, got {d}")
         if k < d + 1:
             raise ValueError(f"vertices: a {d}-dimensional polytope needs at least {d + 1} vertices, got {k}")
-        try:
-            hull = ConvexHull(pts)
-        except QhullError:
-            raise ValueError("vertices: the points are degenerate (they do not span a full-dimensional polytope)") from None
         scale = max(np.ptp(pts, axis=0).max(), 1.0)
-        # Qhull's equations are n.x + c <= 0 inside, with outward unit n.
-        A = -hull.equations[:, :d]
-        b = hull.equations[:, d]
-        A, b = _merge_facets(A, b, scale)
+        if d == 2:
+            verts = _hull_2d(pts, _TOL * scale)
+            if verts.shape[0] < 3:
+                raise ValueError("vertices: the points are degenerate (they do not span a full-dimensional polytope)")
+            A, b = _edges_from_ccw(verts)
+            volume = 0.5 * abs(np.sum(verts[:, 0] * np.roll(verts[:, 1], -1) - np.roll(verts[:, 0], -1) * verts[:, 1]))
+        else:
+            from scipy.spatial import ConvexHull, QhullError
+
+            try:
+                hull = ConvexHull(pts)
+            except QhullError:
+                raise ValueError("vertices: the points are degenerate (they do not span a full-dimensional polytope)") from None
+            # Qhull's equations are n.x + c <= 0 inside, with outward unit n.
+            A, b = _merge_facets(-hull.equations[:, :d], hull.equations[:, d], scale)
+            verts, volume = pts[hull.vertices], hull.volume
         slack = pts @ A.T - b  # >= 0 inside; 0 on a facet
         on_boundary = np.any(slack <= _TOL * scale, axis=1)
         if not np.all(on_boundary):
             bad = int(np.flatnonzero(~on_boundary)[0])
             raise ValueError(f"vertices: not convex (vertex {bad} lies inside the hull of the others)")
-        if hull.volume <= (_TOL * scale) ** d:
+        if volume <= (_TOL * scale) ** d:
             raise ValueError("vertices: the polytope has zero volume")
-        verts = pts[hull.vertices]
-        if d == 2:
-            verts = _ccw(verts)
-            A, b = _edges_from_ccw(verts)
         return cls(A=A, b=b, vertices=verts, name=name)
 
     @classmethod
@@ -166,6 +175,8 @@ class Polytope:
         center, radius = _chebyshev_center(A, b)
         if center is None or radius <= _TOL * max(1.0, np.abs(b).max()):
             raise ValueError("halfspaces: the polytope is empty or has no interior")
+        from scipy.spatial import HalfspaceIntersection
+
         hs = HalfspaceIntersection(np.hstack([-A, b[:, None]]), center)
         return cls.from_vertices(hs.intersections, name=name)
 
@@ -196,10 +207,26 @@ class Polytope:
         return f"Polytope{label}(dim={self.dim}, facets={len(self.b)}, vertices={len(self.vertices)})"
 
 
-def _ccw(verts: np.ndarray) -> np.ndarray:
-    c = verts.mean(axis=0)
-    ang = np.arctan2(verts[:, 1] - c[1], verts[:, 0] - c[0])
-    return verts[np.argsort(ang)]
+def _hull_2d(pts: np.ndarray, tol: float) -> np.ndarray:
+    """Vertices of the convex hull of 2D points, counter-clockwise, collinear
+    and repeated points dropped (Andrew's monotone chain, 1979)."""
+    order = np.lexsort((pts[:, 1], pts[:, 0]))
+    p = pts[order]
+
+    def chain(points):
+        out = []
+        for q in points:
+            while len(out) >= 2:
+                o, a = out[-2], out[-1]
+                cross = (a[0] - o[0]) * (q[1] - o[1]) - (a[1] - o[1]) * (q[0] - o[0])
+                if cross > tol * max(np.hypot(*(a - o)), np.hypot(*(q - o)), 1e-300):
+                    break
+                out.pop()
+            out.append(q)
+        return out
+
+    lower, upper = chain(p), chain(p[::-1])
+    return np.array(lower[:-1] + upper[:-1]).reshape(-1, 2)
 
 
 def _edges_from_ccw(verts: np.ndarray):
@@ -220,7 +247,19 @@ def _merge_facets(A: np.ndarray, b: np.ndarray, scale: float):
 
 
 def _interiors_meet(p: Polytope, q: Polytope) -> bool:
-    """True when p and q share a ball of positive radius (touching is fine)."""
+    """True when p and q share a ball of positive radius (touching is fine).
+
+    In 2D by the separating axis theorem (two convex polygons have disjoint
+    interiors iff an edge normal of one of them separates them); in higher
+    dimensions by the largest ball in the intersection (a linear program).
+    """
+    scale = max(1.0, np.abs(p.vertices).max(), np.abs(q.vertices).max())
+    if p.dim == 2:
+        for P, Q in ((p, q), (q, p)):
+            # P lies in {A x >= b}; Q beyond facet i when max over Q of a_i . x <= b_i
+            if np.any((Q.vertices @ P.A.T).max(axis=0) <= P.b + 1e-9 * scale):
+                return False
+        return True
     A = np.vstack([p.A, q.A])
     b = np.concatenate([p.b, q.b])
     _, r = _chebyshev_center(A, b)

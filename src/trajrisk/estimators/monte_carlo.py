@@ -17,8 +17,7 @@ from dataclasses import dataclass
 from typing import Callable, Literal
 
 import numpy as np
-from scipy.special import ndtr, ndtri
-from scipy.stats import beta as _beta
+from scipy.special import betaincinv, ndtr, ndtri
 
 __all__ = ["Estimate", "monte_carlo", "wilson_interval", "clopper_pearson_interval"]
 
@@ -117,8 +116,10 @@ def clopper_pearson_interval(hits, n, level: float = 0.95):
     n = np.asarray(n, float)
     a = (1 - level) / 2
     with np.errstate(invalid="ignore"):
-        low = np.where(k <= 0, 0.0, _beta.ppf(a, k, n - k + 1))
-        high = np.where(k >= n, 1.0, _beta.ppf(1 - a, k + 1, n - k))
+        # beta quantiles by the inverse regularized incomplete beta function
+        # (scipy.stats.beta.ppf computes the same; scipy.stats costs 0.3 s to import)
+        low = np.where(k <= 0, 0.0, betaincinv(k, n - k + 1, a))
+        high = np.where(k >= n, 1.0, betaincinv(k + 1, n - k, 1 - a))
     if low.ndim == 0:
         return float(low), float(high)
     return low, high
