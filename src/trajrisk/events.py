@@ -156,8 +156,9 @@ def event_probabilities(distribution, environment, pairs: Pairs = "all", tol: fl
 
     Screening (DESIGN.md sec. 3): p_{st,lm} <= min(p_{s,l}, p_{t,m}) and
     p_st <= min(p_s, p_t). A pair of steps whose upper bound is <= tol / 4
-    is skipped whole; a pair of obstacles whose upper bound is
-    <= tol / (4 L^2) is skipped. A skipped value is 0 and its upper bound
+    is skipped whole; within a live step pair, the obstacle pairs with the
+    smallest upper bounds are skipped while the sum of their bounds stays
+    <= tol / 4 (greedy screening). A skipped value is 0 and its upper bound
     (computed from p + err, so it is an upper bound of the true mass) goes
     into the error (at most tol / 4 per step pair); the n live obstacle pairs
     of a step pair are each asked for an absolute error of tol / (2 n). So every p_st is within its err, and err <= tol unless
@@ -232,10 +233,17 @@ def _pair_values(distribution, environment, pl, el, p, p_err, s_idx, t_idx, pair
     live = np.flatnonzero(~skip_pair)
     if live.size == 0:
         return val, err
-    thr = 0.25 * tol / (L * L)
     # obstacle pairs of the live step pairs: (k, l, m)
     u = np.minimum(up_obs[s_idx[live]][:, :, None], up_obs[t_idx[live]][:, None, :])  # (n, L, L)
-    skip = u <= thr
+    # greedy screening: skip the smallest upper bounds of each step pair
+    # while their sum stays <= tol / 4
+    uf = u.reshape(live.size, L * L)
+    order = np.argsort(uf, axis=1, kind="stable")
+    csum = np.cumsum(np.take_along_axis(uf, order, axis=1), axis=1)
+    skip_sorted = csum <= 0.25 * tol
+    skip = np.empty_like(skip_sorted)
+    np.put_along_axis(skip, order, skip_sorted, axis=1)
+    skip = skip.reshape(u.shape)
     err[live] += np.sum(np.where(skip, u, 0.0), axis=(1, 2))
     kk, ll, mm = np.nonzero(~skip)
     if kk.size == 0:

@@ -523,6 +523,10 @@ _LEVELS = 14
 _CASCADE = ((8, 5), (12, 8), (18, 12))
 _N_HI = 8  # largest rule certified a priori
 _USE_CONST = True
+_CLIP_INNER = True
+_ANISO = False  # two-way splits of long cells: fewer evaluations on bench_events, more on the demo
+_ANISO_RATIO = 3.0
+_MAG = True
 _GUARD = 1.5  # see the resolution guard in _std_pair_mass
 _PRESPLIT = np.inf  # initial cell size (sigmas); splitting up front measured slower
 _GL = {n: np.polynomial.legendre.leggauss(n) for n in range(2, 33)}
@@ -599,6 +603,8 @@ def _cell_weight(c):
     their parent's, so the targets of any mesh sum to the pair's share).
     Weighting by the Gaussian's size on the cell was measured slower."""
     xm, hx, gy0, gx, gy, gxy = _cell_geometry(c)
+    # (weighting by the cell's exact Gaussian mass, also additive, was
+    # measured 10x more inner evaluations on the paper-like workload)
     return np.maximum(4.0 * hx * gy, 0.0)
 
 
@@ -614,6 +620,37 @@ def _split_cells(c):
         (xm, xb, mm, mb, y1m, y1b),
     ]
     return np.concatenate([np.stack(k, axis=1) for k in kids], axis=0)
+
+
+def _split_cells_aniso(c, own):
+    """Split cells in two along their long direction when one side is at
+    least twice the other (the integrand's scale is the same in both), else
+    in four. Returns (children, owners); the children tile their parent."""
+    xm_, hx, gy0, gx, gy, gxy = _cell_geometry(c)
+    wx = np.abs(hx)
+    wy = np.abs(gy) + np.abs(gxy)
+    onlyx = wx >= _ANISO_RATIO * wy
+    onlyy = wy >= _ANISO_RATIO * wx
+    both = ~(onlyx | onlyy)
+    xa, xb, y0a, y0b, y1a, y1b = c.T
+    xm = 0.5 * (xa + xb)
+    y0m, y1m = 0.5 * (y0a + y0b), 0.5 * (y1a + y1b)
+    ma, mb = 0.5 * (y0a + y1a), 0.5 * (y0b + y1b)
+    parts = [_split_cells(c[both])]
+    owners = [np.tile(own[both], 4)]
+    if onlyx.any():
+        k = onlyx
+        parts.append(np.concatenate([
+            np.stack([xa[k], xm[k], y0a[k], y0m[k], y1a[k], y1m[k]], axis=1),
+            np.stack([xm[k], xb[k], y0m[k], y0b[k], y1m[k], y1b[k]], axis=1)]))
+        owners.append(np.tile(own[k], 2))
+    if onlyy.any():
+        k = onlyy
+        parts.append(np.concatenate([
+            np.stack([xa[k], xb[k], y0a[k], y0b[k], ma[k], mb[k]], axis=1),
+            np.stack([xa[k], xb[k], ma[k], mb[k], y1a[k], y1b[k]], axis=1)]))
+        owners.append(np.tile(own[k], 2))
+    return np.concatenate(parts), np.concatenate(owners)
 
 
 def _cell_quads(c):
@@ -644,6 +681,31 @@ def _std_pair_mass(zs, wt, K, tol):
     knorm_p = np.linalg.norm(K, ord=2, axis=(1, 2))
     nrm, off = _unit_halfplanes(wt)
     nedge = np.sum(np.isfinite(off), axis=1).astype(float)
+    if _CLIP_INNER:
+        # Where the inner probability is provably small: if n_i . K z < b_i - r
+        # for an edge (n_i, b_i) of P'', then u + K z in P'' needs n_i . u > r,
+        # so f(z) <= Phi(-r). Clip the outer polygon to the preimage
+        # Z_r = {z : (K^T n_i) . z >= b_i - r for all i}; the part removed
+        # contributes at most Phi(-r) times its Gaussian mass, itself at most
+        # the (exact) mass m of the outer polygon. r is chosen so that this
+        # is a small part of the tolerance.
+        m, me = std_polygon_mass(Q)
+        mup = m + me
+        small = mup <= 0.25 * tol
+        # whole outer polygon negligible: value m/2, error m/2 (0 <= f <= 1)
+        if small.any():
+            val[small] += 0.5 * m[small]
+            err[small] += 0.5 * m[small] + me[small]
+            empty = empty | small
+        r = -ndtri(np.clip(0.125 * tol / np.maximum(mup, 1e-300), 1e-300, 0.5))
+        err += np.where(small, 0.0, ndtr(-r) * mup)
+        KT = np.swapaxes(K, 1, 2)
+        for j in range(wt.shape[1]):
+            okj = np.isfinite(off[:, j])
+            nz = np.einsum("nkl,nl->nk", KT, np.where(okj[:, None], nrm[:, j], 0.0))
+            cz = np.where(okj, off[:, j] - r, -1.0)
+            Q, e = _clip_halfplane(Q, nz, cz)
+            empty = empty | e
     slabs = np.stack(_slabs(Q), axis=-1)  # (N, S, 6)
     S = slabs.shape[1]
     owner = np.repeat(np.arange(N), S)
@@ -677,8 +739,17 @@ def _std_pair_mass(zs, wt, K, tol):
         const = (delta0 <= 0.25 * target) & _USE_CONST
         if last:
             const |= ~np.any(bound <= target[:, None], axis=1) & (delta0 < 1e-3 * target)
+        # budget by magnitude: a cell whose Gaussian mass m times the
+        # deviation of f from a constant (0 <= f <= 1 always: constant 1/2,
+        # deviation 1/2) is provably below its target needs no nodes
+        cm, cme = std_polygon_mass(_cell_quads(cells), fast=True)
+        half = delta0 >= 0.5
+        c0 = np.where(half, 0.5, c0)
+        delta0 = np.where(half, 0.5, delta0)
+        if _MAG:
+            const |= delta0 * (cm + cme) + cme <= 0.25 * target
         if const.any():
-            m, me = std_polygon_mass(_cell_quads(cells[const]))
+            m, me = cm[const], cme[const]
             np.add.at(val, owner[const], c0[const] * m)
             np.add.at(err, owner[const], delta0[const] * (m + me) + me)
         rest = ~const
@@ -703,13 +774,33 @@ def _std_pair_mass(zs, wt, K, tol):
         _, hxp, _, gxp, gyp, gxyp = _cell_geometry(cp)
         scale = np.maximum(np.abs(hxp), np.abs(gxp) + np.abs(gyp) + np.abs(gxyp)) * (1.0 + knorm_p[op])
         pending = np.ones(cp.shape[0], dtype=bool)
+        # the rules of _CASCADE chain (each pair's low rule is the previous
+        # pair's high rule): keep the values computed per cell and rule
+        memo = {}
+
+        def rule(n, sel, cs, os_, ts):
+            got = memo.get(n)
+            v = np.full(sel.size, np.nan)
+            e = np.zeros(sel.size)
+            if got is not None:
+                v[:] = got[0][sel]
+                e[:] = got[1][sel]
+            todo = np.isnan(v)
+            if todo.any():
+                v[todo], e[todo] = _gl_cells(cs[todo], os_[todo], wt, K, n, nrm, off, nedge, 0.1 * ts[todo])
+            if got is None:
+                got = (np.full(cp.shape[0], np.nan), np.zeros(cp.shape[0]))
+                memo[n] = got
+            got[0][sel], got[1][sel] = v, e
+            return v, e
+
         for nh, nl in _CASCADE:
             sel = np.flatnonzero(pending & ((scale <= nh / _GUARD) | last))
             if sel.size == 0:
                 break
             cs, os_, ts = cp[sel], op[sel], tp[sel]
-            vh, eh = _gl_cells(cs, os_, wt, K, nh, nrm, off, nedge, 0.1 * ts)
-            vl, _ = _gl_cells(cs, os_, wt, K, nl, nrm, off, nedge, 0.1 * ts)
+            vh, eh = rule(nh, sel, cs, os_, ts)
+            vl, _ = rule(nl, sel, cs, os_, ts)
             est = np.abs(vh - vl)
             j = np.searchsorted(_NS, nh)
             if j < len(_NS) and _NS[j] == nh:
@@ -721,8 +812,11 @@ def _std_pair_mass(zs, wt, K, tol):
             pending[sel[acc]] = False
         acc = ~pending
         split = ~acc
-        cells = _split_cells(cp[split])
-        owner = np.tile(op[split], 4)
+        if _ANISO:
+            cells, owner = _split_cells_aniso(cp[split], op[split])
+        else:
+            cells = _split_cells(cp[split])
+            owner = np.tile(op[split], 4)
     for n, parts in groups.items():
         if not parts:
             continue
