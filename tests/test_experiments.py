@@ -34,10 +34,10 @@ def test_safety_levels_quick(out, capsys):
     assert sorted(mc) == [0.25, 0.5, 0.75, 0.99]
     for r in rows:
         if r["kind"] == "upper":
-            se = (mc[float(r["alpha"])] * (1 - mc[float(r["alpha"])]) / 5000) ** 0.5
+            se = (mc[float(r["alpha"])] * (1 - mc[float(r["alpha"])]) / 4000) ** 0.5
             assert float(r["value"]) >= mc[float(r["alpha"])] - 4 * se - 1e-12
         elif r["kind"] == "lower":
-            se = (mc[float(r["alpha"])] * (1 - mc[float(r["alpha"])]) / 5000) ** 0.5
+            se = (mc[float(r["alpha"])] * (1 - mc[float(r["alpha"])]) / 4000) ** 0.5
             assert float(r["value"]) <= mc[float(r["alpha"])] + 4 * se + 1e-12
 
 
@@ -47,7 +47,7 @@ def test_discretization_quick(out):
     boole = {(float(r["alpha"]), int(r["steps"])): float(r["value"]) for r in rows if r["bound"] == "boole"}
     # Boole grows as the step shrinks (more events, each about as likely)
     for alpha in (0.25, 0.5, 0.75):
-        assert boole[(alpha, 52)] >= boole[(alpha, 26)]
+        assert boole[(alpha, 26)] >= boole[(alpha, 13)]
     for name in ("boole", "hunter-chain", "dawson-sankoff"):
         assert (out / f"discretization-{name}.png").stat().st_size > 0
 

@@ -40,7 +40,7 @@ def paper_environment():
     return s.environment, s.plan.states[0].copy(), s.plan.states[-1].copy()
 
 
-def evaluate_rows(distribution, environment, bounds=None, samples: int = 0, seed=None) -> dict:
+def evaluate_rows(distribution, environment, bounds=None, samples: int = 0, seed=None, tol: float = 1e-10) -> dict:
     """Every bound (value, kind, seconds) and Monte Carlo, as plain data.
 
     Returns
@@ -50,7 +50,7 @@ def evaluate_rows(distribution, environment, bounds=None, samples: int = 0, seed
         {"value", "low", "high", "std_error", "seconds", "samples"} or None,
         "max_abs_error": float}``
     """
-    rep = evaluate_distribution(distribution, environment, bounds=bounds, samples=samples, rng=seed)
+    rep = evaluate_distribution(distribution, environment, bounds=bounds, samples=samples, rng=seed, tol=tol)
     out = {
         "bounds": {b.name: {"kind": b.kind, "value": b.value, "seconds": b.seconds} for b in rep.bounds.values()},
         "monte_carlo": None,

@@ -75,7 +75,7 @@ class Config:
 
     @classmethod
     def quick(cls, seed: int = 0) -> "Config":
-        return cls(plans=safety_levels.Config.quick(seed), steps=(26, 52), samples=5_000)
+        return cls(plans=safety_levels.Config.quick(seed), steps=(13, 26), samples=4_000)
 
 
 def configure(quick: bool, seed: int) -> Config:
@@ -107,7 +107,7 @@ def run(config: Config, progress=None) -> dict:
         for T in config.steps:
             dist = refined_distribution(res.waypoints, T, config.plans.step, config.Z, config.V, config.Q, config.R)
             samples = config.samples if T == finest else 0
-            rows = evaluate_rows(dist, env, bounds=BOUNDS, samples=samples, seed=config.plans.seed + 2000 + i)
+            rows = evaluate_rows(dist, env, bounds=BOUNDS, samples=samples, seed=config.plans.seed + 2000 + i, tol=config.plans.tol)
             per_steps[str(T)] = {n: rows["bounds"][n]["value"] for n in BOUNDS}
             if samples:
                 mc = rows["monte_carlo"]

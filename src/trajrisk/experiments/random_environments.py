@@ -44,6 +44,9 @@ class Config:
         planner and Monte Carlo seeds derive from the same number.
     iterations : int
         RRT* iterations per planner run.
+    tol : float
+        Accuracy of each event probability (the bounds stay valid at any
+        tolerance; the quick versions use a coarser one).
     """
 
     environments: int = 100
@@ -51,6 +54,7 @@ class Config:
     step: float = 0.02
     seed: int = 0
     iterations: int = 2000
+    tol: float = 1e-10
 
     @classmethod
     def full(cls, seed: int = 0) -> "Config":
@@ -58,7 +62,7 @@ class Config:
 
     @classmethod
     def quick(cls, seed: int = 0) -> "Config":
-        return cls(seed=seed, environments=3, samples=5_000, iterations=400)
+        return cls(seed=seed, environments=3, samples=4_000, iterations=400, step=0.04, tol=1e-7)
 
 
 def configure(quick: bool, seed: int) -> Config:
@@ -80,7 +84,7 @@ def run_one(config: Config, i: int) -> dict:
         res = plan_nominal(env, start, goal, step=config.step, seed=env_seed, iterations=config.iterations, fresh_process=True)
     except PlanningError as e:
         return {"index": i, "env_seed": env_seed, "error": str(e)}
-    rows = evaluate_rows(res.distribution, env, bounds=PAPER_BOUNDS, samples=config.samples, seed=env_seed)
+    rows = evaluate_rows(res.distribution, env, bounds=PAPER_BOUNDS, samples=config.samples, seed=env_seed, tol=config.tol)
     return {
         "index": i,
         "env_seed": env_seed,

@@ -36,6 +36,9 @@ class Config:
         Seed of the planner (level i uses seed + i) and of Monte Carlo.
     iterations : int
         RRT* iterations per planner run.
+    tol : float
+        Accuracy of each event probability (the bounds stay valid at any
+        tolerance; the quick versions use a coarser one).
     """
 
     levels: tuple = (0.25, 0.5, 0.75, 0.99)
@@ -43,6 +46,7 @@ class Config:
     samples: int = 100_000
     seed: int = 0
     iterations: int = 2000
+    tol: float = 1e-10
 
     @classmethod
     def full(cls, seed: int = 0) -> "Config":
@@ -50,7 +54,7 @@ class Config:
 
     @classmethod
     def quick(cls, seed: int = 0) -> "Config":
-        return cls(seed=seed, samples=5_000, iterations=500)
+        return cls(seed=seed, samples=4_000, iterations=800, step=0.03, tol=1e-7)
 
 
 def safe_plans(config: Config, progress=None) -> list:
@@ -81,7 +85,7 @@ def run(config: Config, progress=None) -> dict:
     records = []
     for i, (alpha, res) in enumerate(zip(config.levels, plans)):
         dist = res.distribution
-        rows = evaluate_rows(dist, env, samples=config.samples, seed=config.seed + 1000 + i)
+        rows = evaluate_rows(dist, env, samples=config.samples, seed=config.seed + 1000 + i, tol=config.tol)
         records.append(
             {
                 "alpha": float(alpha),
