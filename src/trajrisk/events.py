@@ -217,6 +217,9 @@ def event_probabilities(distribution, environment, pairs: Pairs = "all", tol: fl
     return EventProbabilities(p, p_err, P[k, k + 1].copy(), E[k, k + 1].copy(), P, E, seconds=time.perf_counter() - t0)
 
 
+_PAIR_CHUNK = 2048  # obstacle pairs per kernel call
+
+
 def _pair_values(distribution, environment, pl, el, p, p_err, s_idx, t_idx, pairs, tol):
     """Screened, batched p_st for the pairs (s_idx[k], t_idx[k]); (value, err)."""
     npairs = s_idx.size
@@ -261,7 +264,15 @@ def _pair_values(distribution, environment, pl, el, p, p_err, s_idx, t_idx, pair
     d = mean.shape[1]
     if d == 2:
         verts = _padded_vertices(environment)
-        v, e = polytope_pair_mass(mean[s], cov[s], verts[ll], mean[t], cov[t], verts[mm], cross, tol=ktol)
+        v = np.empty(kk.size)
+        e = np.empty(kk.size)
+        # in chunks: the kernel's work arrays grow with batch x cells x nodes
+        # (about 800 MB for one batch of the 206-step demo)
+        for a in range(0, kk.size, _PAIR_CHUNK):
+            c = slice(a, a + _PAIR_CHUNK)
+            v[c], e[c] = polytope_pair_mass(
+                mean[s[c]], cov[s[c]], verts[ll[c]], mean[t[c]], cov[t[c]], verts[mm[c]], cross[c], tol=ktol[c]
+            )
     else:
         obs = environment.obstacles
         v = np.empty(kk.size)
