@@ -157,7 +157,13 @@ def render(data: dict, out_dir) -> list[Path]:
                 }
             )
         fig = plotting.lines_figure(
-            x, series, _TITLES[name], "instantaneous safety level [%]", "probability of collision", xticks=x
+            x,
+            series,
+            _TITLES[name],
+            "instantaneous safety level [%]",
+            "probability of collision",
+            xticks=x,
+            log_panel=name == "dawson_sankoff",  # the paper zooms in on this one
         )
         path = out_dir / f"discretization-{name.replace('_', '-')}.png"
         plotting.save_figure(fig, path)
