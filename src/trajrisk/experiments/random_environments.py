@@ -132,8 +132,8 @@ def summarize(records: list[dict]) -> list[dict]:
     [percentage points] and average seconds; and Monte Carlo's own row.
 
     Also counts, for each bound, the environments where it falls on the wrong
-    side of Monte Carlo by more than 4 standard errors (``violations``; a
-    real violation) and outside its 95 % interval (``outside_ci95``; expected
+    side of Monte Carlo by more than 4 standard errors (``violations``, with
+    the standard error of at least one hit; a real violation) and outside its 95 % interval (``outside_ci95``; expected
     by chance for about 2.5 % of the environments when a bound is nearly exact).
     """
     ok = [r for r in records if "error" not in r and r.get("monte_carlo")]
@@ -141,7 +141,10 @@ def summarize(records: list[dict]) -> list[dict]:
     if not ok:
         return table
     mc = np.array([r["monte_carlo"]["value"] for r in ok])
-    se = np.array([r["monte_carlo"]["std_error"] for r in ok])
+    n = np.array([r["monte_carlo"]["samples"] for r in ok], dtype=float)
+    # the standard error with at least one hit: with none, the plain one is 0
+    # and any positive lower bound would count as a violation
+    se = np.sqrt(np.maximum(mc, 1.0 / n) * (1.0 - mc) / n)
     lo = np.array([r["monte_carlo"]["low"] for r in ok])
     hi = np.array([r["monte_carlo"]["high"] for r in ok])
     for name in ok[0]["bounds"]:
