@@ -85,8 +85,14 @@ class Table:
     def __init__(self):
         self.rows = []
 
-    def add(self, workload, secs, mem=None, base_name="", base_secs=None, target="", ok=None):
-        ratio = "" if base_secs is None else f"{secs / base_secs:.3g}x"
+    def add(self, workload, secs, mem=None, base_name="", base_secs=None, target="", ok=None, speedup=False):
+        """``ratio`` is time / baseline, or baseline / time (shown as 'N x faster') with ``speedup``."""
+        if base_secs is None:
+            ratio = ""
+        elif speedup:
+            ratio = f"{base_secs / secs:.3g}x faster"
+        else:
+            ratio = f"{secs / base_secs:.3g}x"
         self.rows.append((workload, f"{secs:.4g}", "" if mem is None else f"{mem:.1f}", base_name,
                           "" if base_secs is None else f"{base_secs:.4g}", ratio, target,
                           "" if ok is None else ("met" if ok else "NOT MET")))
@@ -134,7 +140,7 @@ def main(argv=None) -> int:
     m_all = peak_mb(lambda: bounds_from_distribution(d_mem, env, PAPER))
     n_mc = 20_000 if args.quick else 100_000
     t_mc = median(lambda: monte_carlo(dist, env, samples=n_mc, rng=0), max(1, rep // 2))
-    tab.add(f"demo: all eight bounds", t_all, m_all, f"Monte Carlo {n_mc:.0e}", t_mc, "< 50 ms", t_all < 0.05)
+    tab.add("demo: all eight bounds", t_all, m_all, f"Monte Carlo {n_mc:.0e}", t_mc, "< 50 ms", t_all < 0.05)
     tab.add("demo: closed-loop distribution", t_dist, peak_mb(fresh))
 
     # -- against the paper's per-call mvncdf, reduced workload (20 steps, 2 obstacles)
@@ -147,7 +153,7 @@ def main(argv=None) -> int:
     ours = event_probabilities(red, red_env, pairs="all")
     err = float(np.abs(naive_pair - ours.p_pair).max())
     tab.add(f"reduced (20 steps, 2 obstacles): all p, p_st (mvncdf differs by {err:.1e})", t_ours, None,
-            "mvncdf per call", t_naive, ">= 1000x faster", t_naive / t_ours >= 1000)
+            "mvncdf per call", t_naive, ">= 1000x faster", t_naive / t_ours >= 1000, speedup=True)
 
     # -- fine discretizations
     sizes = [50, 100, 200, 206, 500, 1000]
