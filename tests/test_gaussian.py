@@ -15,7 +15,7 @@ from scipy.stats import norm
 from trajrisk import gaussian as G
 from trajrisk.geometry import Polytope
 
-mp = pytest.importorskip("mpmath")
+import mpmath as mp  # test extra: the high-precision reference of the far tails
 
 # the adaptive references sometimes warn that rounding limits them (at 1e-16)
 pytestmark = pytest.mark.filterwarnings("ignore::scipy.integrate.IntegrationWarning")
