@@ -143,9 +143,13 @@ def test_3d_environment():
     ep = event_probabilities(dist, env, pairs="all")
     want, _ = G.polytope_mass_3d(dist.mean, dist.marginal_cov, env.obstacles[0])
     assert np.allclose(ep.p, want, atol=1e-14)
-    # pairs: valid (loose) intervals
-    lo = np.maximum(0, ep.p[:, None] + ep.p[None, :] - 1)
-    assert np.all(ep.p_pair + ep.p_pair_err >= lo - 1e-15)
+    # pairs (only bracketed in 3D): each interval holds the Monte Carlo value
+    n = 200_000
+    x = dist.sample(n, rng=4)
+    hit = env.in_collision(x).astype(float)
+    emp = hit.T @ hit / n
+    se = np.sqrt(np.maximum(emp * (1 - emp), 1 / n) / n)
+    assert np.all(np.abs(emp - ep.p_pair) <= ep.p_pair_err + 5 * se)
 
 
 def test_bad_arguments():

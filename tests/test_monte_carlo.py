@@ -1,6 +1,5 @@
 """Tests of trajrisk.estimators.monte_carlo."""
 
-import time
 
 import numpy as np
 import pytest
@@ -173,30 +172,22 @@ def ground_case(steps):
     return dist, env
 
 
-def test_speed_1e5_samples_60_steps():
+def test_1e5_samples_60_steps_seeded_and_chunk_independent():
+    # its speed is measured by benchmarks/run.py, not asserted here
     dist, env = ground_case(60)
-    monte_carlo(dist, env, samples=1000, rng=0)  # warm up
-    cpu = []
-    for _ in range(2):
-        c0 = time.process_time()
-        e = monte_carlo(dist, env, samples=100_000, rng=0)
-        cpu.append(time.process_time() - c0)
-    # target 0.5 s (measured 0.33 s CPU, 0.42 s wall on an idle machine);
-    # CPU time, so that other processes on a shared machine do not count
-    assert min(cpu) < 0.5
-    assert e.seconds < 5.0
+    e = monte_carlo(dist, env, samples=100_000, rng=0)
+    again = monte_carlo(dist, env, samples=100_000, rng=0)
+    assert e.value == again.value and e.samples == 100_000
+    assert e.ci95[0] <= e.value <= e.ci95[1]
 
 
 @pytest.mark.slow
-def test_speed_and_memory_1e6_samples_200_steps():
+def test_memory_1e6_samples_200_steps():
     import resource
 
     dist, env = ground_case(200)
     before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-    c0 = time.process_time()
-    e = monte_carlo(dist, env, samples=1_000_000, rng=0)
-    assert time.process_time() - c0 < 30.0  # measured ~11 s wall on an idle machine
-    assert e.seconds < 90.0
+    e = monte_carlo(dist, env, samples=1_000_000, rng=0)  # time: benchmarks/run.py
     grown_mb = (resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - before) / 1024
     assert grown_mb < 500
     assert 0 < e.value < 1

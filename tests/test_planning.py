@@ -153,9 +153,7 @@ def test_scenario_dict_round_trip():
 
 
 def test_scenario_dict_loads_with_scenario_reader(tmp_path):
-    scenario = pytest.importorskip("trajrisk.scenario")
-    if not hasattr(scenario, "load_scenario"):
-        pytest.skip("trajrisk.scenario.load_scenario not written yet")
+    from trajrisk import scenario
     env = demo_environment()
     res = plan_safe(env, START, GOAL, 0.5, seed=0)
     path = tmp_path / "plan.yaml"

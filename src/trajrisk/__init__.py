@@ -1,4 +1,4 @@
-"""trajrisk: how likely is a planned trajectory to end in a collision, with proof.
+"""trajrisk: how likely is a planned trajectory to end in a collision, with bounds.
 
 Upper and lower bounds on the end-to-end collision probability of a plan
 executed by an LQG tracker under Gaussian noise (Patil and Tanaka, "Upper and
@@ -32,7 +32,6 @@ _EXPORTS = {
     "ground_robot": "systems",
     "lqg_tracker": "lqg",
     "LQGTracker": "lqg",
-    "closed_loop": "closed_loop",
     "TrajectoryDistribution": "distribution",
     "Polytope": "geometry",
     "Environment": "geometry",
@@ -44,6 +43,10 @@ _EXPORTS = {
 }
 
 __all__ = sorted(_EXPORTS) + ["__version__"]
+
+# Not exported here: ``closed_loop``, which names both a submodule and its
+# function (importing the submodule would shadow a lazy export); use
+# ``from trajrisk.closed_loop import closed_loop``.
 
 
 def __getattr__(name: str):

@@ -111,7 +111,6 @@ def _cmd_demo(args) -> int:
         title=f"trajrisk demo: plan of {dist.T} steps with 2-sigma ellipses",
         legend="planned positions, 2-sigma ellipses",
     )
-    out.parent.mkdir(parents=True, exist_ok=True)
     save_figure(fig, out)
     if args.json:
         d = report.to_dict()

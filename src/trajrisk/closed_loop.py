@@ -72,6 +72,9 @@ def closed_loop(system: LinearGaussianSystem, tracker: LQGTracker, plan: Plan) -
     -------
     TrajectoryDistribution
     """
+    for name, obj, cls in (("system", system, LinearGaussianSystem), ("tracker", tracker, LQGTracker), ("plan", plan, Plan)):
+        if not isinstance(obj, cls):
+            raise ValueError(f"{name}: expected a {cls.__name__}, got {type(obj).__name__} (argument order: system, tracker, plan)")
     if plan.T != system.T:
         raise ValueError(f"plan: has {plan.T} steps but the system has {system.T}")
     if plan.states.shape[1] != system.n:

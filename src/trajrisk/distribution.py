@@ -14,7 +14,7 @@ from functools import cached_property
 
 import numpy as np
 
-from ._validate import as_array
+from ._validate import as_array, check_psd
 
 __all__ = ["TrajectoryDistribution"]
 
@@ -71,13 +71,24 @@ class TrajectoryDistribution:
         A = as_array(transition, "transition", ndim=3)
         W = as_array(noise_cov, "noise_cov", ndim=3)
         P = as_array(position_map, "position_map", ndim=2)
-        T, N, _ = A.shape
-        if A.shape != (T, N, N) or W.shape != (T, N, N):
+        T, N, N2 = A.shape
+        if N != N2:
+            raise ValueError(f"transition: expected shape (T, N, N), got {A.shape}")
+        if W.shape != (T, N, N):
             raise ValueError(f"noise_cov: expected shape {A.shape} like transition, got {W.shape}")
+        if T:
+            check_psd(W, "noise_cov")
         if mean.shape != (T + 1, P.shape[0]) or P.shape[1] != N:
             raise ValueError(f"mean: expected shape ({T + 1}, {P.shape[0]}), got {mean.shape}")
         S = np.empty((T + 1, N, N))
-        S[0] = np.zeros((N, N)) if initial_cov is None else as_array(initial_cov, "initial_cov", ndim=2)
+        if initial_cov is None:
+            S[0] = 0.0
+        else:
+            S0 = as_array(initial_cov, "initial_cov", ndim=2)
+            if S0.shape != (N, N):
+                raise ValueError(f"initial_cov: expected shape ({N}, {N}), got {S0.shape}")
+            check_psd(S0[None], "initial_cov")
+            S[0] = S0
         for t in range(T):
             St = A[t] @ S[t] @ A[t].T + W[t]
             S[t + 1] = 0.5 * (St + St.T)

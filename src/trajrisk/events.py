@@ -21,12 +21,26 @@ __all__ = ["EventProbabilities", "event_probabilities", "obstacle_masses", "Pair
 Pairs = Literal["none", "consecutive", "all"]
 
 
+def _checked(x, name: str, ndim: int, shape: tuple | None = None, nonneg: bool = False) -> np.ndarray:
+    arr = np.asarray(x, dtype=float)
+    if arr.ndim != ndim or (shape is not None and arr.shape != shape):
+        raise ValueError(f"{name}: expected shape {shape if shape is not None else f'{ndim}-d'}, got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name}: contains NaN or inf")
+    if nonneg and np.any(arr < 0):
+        raise ValueError(f"{name}: error bounds must be non-negative")
+    return arr
+
+
 @dataclass(frozen=True, eq=False)
 class EventProbabilities:
     """Collision probabilities per step and per pair of steps, with error bounds.
 
     Every value comes with a bound on its absolute error: the true value lies
-    in ``[value - err, value + err]`` (and in [0, 1]). Pairs skipped by
+    in ``[value - err, value + err]`` (and in [0, 1]). For p_t and for screened
+    pairs the bound is rigorous; for computed pairs it is rigorous where the
+    kernel certifies a cell a priori and otherwise an a-posteriori estimate
+    (see :func:`trajrisk.gaussian.polygon_pair_mass`). Pairs skipped by
     screening have value 0 and carry their screening upper bound as error.
 
     Attributes
@@ -54,6 +68,30 @@ class EventProbabilities:
     p_pair: np.ndarray | None = None
     p_pair_err: np.ndarray | None = None
     seconds: float = 0.0
+
+    def __post_init__(self):
+        # The bounds read both triangles of p_pair and trust the error bars:
+        # inconsistent inputs would give bounds on the wrong side, silently.
+        p = _checked(self.p, "p", 1)
+        n = p.shape[0]
+        _checked(self.p_err, "p_err", 1, (n,), nonneg=True)
+        c = np.asarray(self.p_consecutive, dtype=float)
+        ce = np.asarray(self.p_consecutive_err, dtype=float)
+        for name, arr in (("p_consecutive", c), ("p_consecutive_err", ce)):
+            if arr.shape != (max(n - 1, 0),):
+                raise ValueError(f"{name}: expected shape ({n - 1},), got {arr.shape}")
+        if not (np.all(np.isnan(c)) and np.all(np.isnan(ce))):  # all NaN: not computed
+            _checked(c, "p_consecutive", 1)
+            _checked(ce, "p_consecutive_err", 1, nonneg=True)
+        if (self.p_pair is None) != (self.p_pair_err is None):
+            raise ValueError("p_pair_err: give it exactly when p_pair is given")
+        if self.p_pair is not None:
+            P = _checked(self.p_pair, "p_pair", 2, (n, n))
+            _checked(self.p_pair_err, "p_pair_err", 2, (n, n), nonneg=True)
+            if not np.array_equal(P, P.T):
+                raise ValueError("p_pair: not symmetric")
+            if not np.array_equal(np.diag(P), p):
+                raise ValueError("p_pair: its diagonal must equal p")
 
     @property
     def steps(self) -> int:
@@ -146,6 +184,22 @@ def obstacle_masses(distribution, environment):
     return p, e
 
 
+def _check_inputs(distribution, environment) -> None:
+    """Type and dimension checks that name the argument (instead of an
+    AttributeError or a broadcast error from deep inside numpy)."""
+    for name, obj, attrs in (
+        ("distribution", distribution, ("mean", "marginal_cov", "consecutive_cov")),
+        ("environment", environment, ("obstacles", "workspace")),
+    ):
+        missing = [a for a in attrs if not hasattr(obj, a)]
+        if missing:
+            what = "a TrajectoryDistribution" if name == "distribution" else "an Environment"
+            raise ValueError(f"{name}: expected {what}, got {type(obj).__name__}")
+    d = np.shape(distribution.mean)[-1]
+    if environment.workspace.dim != d:
+        raise ValueError(f"environment: has dimension {environment.workspace.dim} but the distribution has {d}")
+
+
 def event_probabilities(distribution, environment, pairs: Pairs = "all", tol: float = 1e-10) -> EventProbabilities:
     """p_t and p_st of the collision events E_t = {x_t in some obstacle}.
 
@@ -182,7 +236,11 @@ def event_probabilities(distribution, environment, pairs: Pairs = "all", tol: fl
     t0 = time.perf_counter()
     if pairs not in ("all", "consecutive", "none"):
         raise ValueError(f"pairs: expected 'all', 'consecutive' or 'none', got {pairs!r}")
-    tol = float(tol)
+    _check_inputs(distribution, environment)
+    try:
+        tol = float(tol)
+    except (TypeError, ValueError):
+        raise ValueError(f"tol: must be a positive number, got {tol!r}") from None
     if not (tol > 0 and np.isfinite(tol)):
         raise ValueError(f"tol: must be a positive number, got {tol}")
     mean, cov = _step_arrays(distribution)

@@ -118,6 +118,12 @@ def _check_batch(mean, cov, vertices, d: int, prefix: str = ""):
         vertices = np.broadcast_to(vertices, (N,) + vertices.shape)
     if vertices.ndim != 3 or vertices.shape[0] != N or vertices.shape[1] < d + 1:
         raise ValueError(f"{prefix}vertices: expected shape ({N}, V, {d}) with V >= {d + 1}, got {vertices.shape}")
+    if d == 2:
+        x, y = vertices[..., 0], vertices[..., 1]
+        area2 = np.sum(x * np.roll(y, -1, axis=1) - np.roll(x, -1, axis=1) * y, axis=1)
+        if np.any(area2 <= 0):
+            i = int(np.flatnonzero(area2 <= 0)[0])
+            raise ValueError(f"{prefix}vertices[{i}]: not a counter-clockwise polygon of positive area")
     return mean, 0.5 * (cov + np.swapaxes(cov, 1, 2)), vertices
 
 
@@ -262,7 +268,8 @@ def std_polygon_mass(w: np.ndarray, fast: bool = False):
     terms[use] = sgn * Fe
     mags[use] = mag[:n] + mag[n:]
     inside = np.all(h >= 0, axis=1) | ~np.any(valid, axis=1)
-    strict_in = np.all(np.where(valid, h > 0, True), axis=1)
+    # a polygon with no edge of positive length (a point: e.g. a clip that emptied it) has no mass
+    strict_in = np.all(np.where(valid, h > 0, True), axis=1) & valid.any(axis=1)
     outside = np.any(valid & (h < 0), axis=1)
     W = np.where(strict_in, 1.0, 0.0)
     boundary = inside & ~strict_in & ~outside
@@ -306,7 +313,8 @@ def _fast_std_polygon_mass(w: np.ndarray):
     Pt = ndtr(-at)
     T = np.sign(t) * np.where(small, Tv, 0.5 * (Ph + Pt) - Ph * Pt - Tv)
     terms = np.where(use, np.sign(h) * (T[..., 1] - T[..., 0]), 0.0)
-    strict_in = np.all(np.where(valid, h > 0, True), axis=1)
+    # a polygon with no edge of positive length (a point: e.g. a clip that emptied it) has no mass
+    strict_in = np.all(np.where(valid, h > 0, True), axis=1) & valid.any(axis=1)
     outside = np.any(valid & (h < 0), axis=1)
     W = np.where(strict_in, 1.0, 0.0)
     boundary = ~strict_in & ~outside

@@ -285,7 +285,14 @@ class Environment:
     obstacles: tuple = ()
 
     def __post_init__(self):
-        object.__setattr__(self, "obstacles", tuple(self.obstacles))
+        if not isinstance(self.workspace, Polytope):
+            raise ValueError(f"workspace: expected a Polytope (e.g. Polytope.box(low, high)), got {type(self.workspace).__name__}")
+        if isinstance(self.obstacles, Polytope):
+            raise ValueError("obstacles: expected a sequence of Polytope, got a single Polytope (wrap it in a list)")
+        try:
+            object.__setattr__(self, "obstacles", tuple(self.obstacles))
+        except TypeError:
+            raise ValueError(f"obstacles: expected a sequence of Polytope, got {type(self.obstacles).__name__}") from None
         d = self.workspace.dim
         for i, ob in enumerate(self.obstacles):
             if not isinstance(ob, Polytope):

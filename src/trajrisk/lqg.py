@@ -139,6 +139,8 @@ def lqg_tracker(system: LinearGaussianSystem, Q=1.0, R=1.0) -> LQGTracker:
     R : float, ndarray (m, m) or (T, m, m)
         Control weights, positive definite; a scalar is r I.
     """
+    if not isinstance(system, LinearGaussianSystem):
+        raise ValueError(f"system: expected a LinearGaussianSystem (e.g. ground_robot(plan)), got {type(system).__name__}")
     T, n, m = system.B.shape
     Qa = per_step(Q, "Q", T, (n, n))
     Ra = per_step(R, "R", T, (m, m))

@@ -93,7 +93,10 @@ class Plan:
         if (step is None) == (steps is None):
             raise ValueError("give exactly one of step or steps")
         if step is not None:
-            step = float(step)
+            try:
+                step = float(step)
+            except (TypeError, ValueError):
+                raise ValueError(f"step: must be a positive number, got {step!r}") from None
             if not np.isfinite(step) or step <= 0:
                 raise ValueError(f"step: must be a positive number, got {step}")
             if step > length * (1 + 1e-12):

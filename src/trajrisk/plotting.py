@@ -89,9 +89,31 @@ def plan_figure(environment, mean, covs, title: str, radius: float = 2.0, legend
     return fig
 
 
+def _atomic_write(path, write) -> None:
+    """Create the parent folder, write to a unique temporary file beside
+    ``path`` with ``write(tmp_path)``, then rename it into place."""
+    import os
+    import tempfile
+    from pathlib import Path
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    os.close(fd)
+    try:
+        write(tmp)
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
 def save_figure(fig, path) -> None:
-    """Write a figure (PNG by the suffix) and close it."""
-    fig.savefig(path, dpi=130)
+    """Write a figure (PNG by the suffix of ``path``) atomically, and close it."""
+    from pathlib import Path
+
+    fmt = Path(path).suffix.lstrip(".") or "png"
+    _atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=130, format=fmt))
     _plt().close(fig)
 
 
@@ -183,26 +205,26 @@ def lines_figure(x, series, title: str, xlabel: str, ylabel: str, log: bool = Fa
 
 
 def write_csv(path, header, rows) -> None:
-    """Write rows of plain values as CSV (atomically: a temporary file, then rename)."""
+    """Write rows of plain values as CSV, atomically."""
     import csv
-    import os
 
-    tmp = f"{path}.tmp"
-    with open(tmp, "w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(header)
-        w.writerows(rows)
-    os.replace(tmp, path)
+    def write(tmp):
+        with open(tmp, "w", newline="") as f:
+            w = csv.writer(f)
+            w.writerow(header)
+            w.writerows(rows)
+
+    _atomic_write(path, write)
 
 
 def write_text(path, text: str) -> None:
-    """Write a text file (atomically)."""
-    import os
+    """Write a text file, atomically."""
 
-    tmp = f"{path}.tmp"
-    with open(tmp, "w") as f:
-        f.write(text)
-    os.replace(tmp, path)
+    def write(tmp):
+        with open(tmp, "w") as f:
+            f.write(text)
+
+    _atomic_write(path, write)
 
 
 def step_colors(n: int) -> list:

@@ -22,8 +22,6 @@ from .geometry import Environment
 
 __all__ = ["BoundResult", "RiskReport", "evaluate", "evaluate_distribution"]
 
-_LEVEL_OF_NEEDS = {"p": "none", "consecutive": "consecutive", "all": "all"}
-
 
 @dataclass(frozen=True)
 class BoundResult:
@@ -147,6 +145,8 @@ def evaluate_distribution(
         Samples of the mixture importance sampler for rare collisions (Owen,
         Maximov and Chertkov 2019); 0 skips it. Seeded from ``rng`` too.
     """
+    if isinstance(bounds, str):
+        bounds = [bounds]
     names = list(BOUNDS) if bounds is None else list(dict.fromkeys(bounds))
     unknown = [n for n in names if n not in BOUNDS]
     if unknown:
@@ -154,6 +154,12 @@ def evaluate_distribution(
     for name, v in (("samples", samples), ("importance", importance)):
         if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0:
             raise ValueError(f"{name}: expected a non-negative integer, got {v!r}")
+    if importance == 1:
+        raise ValueError("importance: needs at least 2 samples for its interval (0 skips it)")
+    try:
+        gen = np.random.default_rng(rng)
+    except (TypeError, ValueError):
+        raise ValueError(f"rng: expected None, a non-negative integer or a numpy Generator, got {rng!r}") from None
     t_start = time.perf_counter()
     by_level: dict[str, tuple[EventProbabilities, float]] = {}
     results: dict[str, BoundResult] = {}
@@ -173,13 +179,13 @@ def evaluate_distribution(
     seconds = setup_seconds + time.perf_counter() - t_start
     richest = max(by_level, key=lambda lv: {"none": 0, "consecutive": 1, "all": 2}[lv])
     estimates: dict[str, Estimate] = {}
-    gen = np.random.default_rng(rng)
     if samples:
         estimates["monte_carlo"] = monte_carlo(distribution, environment, samples=samples, rng=gen, progress=progress)
     if importance:
         p_obstacle, _ = obstacle_masses(distribution, environment)
+        # a child stream: the result does not depend on whether Monte Carlo ran
         estimates["importance_sampling"] = importance_sampling(
-            distribution, environment, p_obstacle, samples=importance, rng=gen, progress=progress
+            distribution, environment, p_obstacle, samples=importance, rng=gen.spawn(1)[0], progress=progress
         )
     return RiskReport(
         steps=distribution.steps, seconds=seconds, events=by_level[richest][0], bounds=results, estimates=estimates
@@ -214,6 +220,10 @@ def evaluate(
     importance : int
         Importance-sampling samples (0 skips it).
     """
+    if not (hasattr(scenario, "distribution") and hasattr(scenario, "environment") and hasattr(scenario, "monte_carlo")):
+        raise ValueError(
+            f"scenario: expected a Scenario (trajrisk.load_scenario(path)), got {type(scenario).__name__}"
+        )
     if samples is None:
         samples = scenario.monte_carlo.samples
     if rng is None:

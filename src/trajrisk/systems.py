@@ -130,6 +130,8 @@ def ground_robot(plan: Plan, Z=1e-3, V=1e-3) -> LinearGaussianSystem:
     V : float or ndarray, shape (d, d)
         Measurement noise covariance (C = I).
     """
+    if not isinstance(plan, Plan):
+        raise ValueError(f"plan: expected a Plan (e.g. Plan.from_waypoints(points, step=0.02)), got {type(plan).__name__}")
     d = plan.states.shape[1]
     Zm = _matrix(Z, "Z", d)
     Vm = _matrix(V, "V", d)

@@ -307,7 +307,7 @@ def monte_carlo(
     rng : None, int or numpy.random.Generator
         Passed to ``np.random.default_rng``.
     chunk : int, optional
-        Trajectories simulated at once (default: about 16 MB of work arrays).
+        Trajectories simulated at once (default: about 2 MB of work arrays, kept in cache).
     progress : callable(done, total), optional
         Called after each chunk with the number of trajectories done.
     interval : {'wilson', 'clopper-pearson'}

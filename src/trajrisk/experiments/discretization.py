@@ -128,7 +128,6 @@ _TITLES = {
 def render(data: dict, out_dir) -> list[Path]:
     """One figure per bound (the paper's Figs. 4-6) and a CSV."""
     out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
     levels = data["levels"]
     x = [100 * lv["alpha"] for lv in levels]
     steps = data["config"]["steps"]

@@ -88,7 +88,7 @@ def run_one(config: Config, i: int) -> dict:
     return {
         "index": i,
         "env_seed": env_seed,
-        "steps": int(res.distribution.steps),
+        "steps": int(res.distribution.T),  # T, as in Plan.from_waypoints(steps=T)
         "obstacles": len(env.obstacles),
         **rows,
     }
@@ -221,7 +221,6 @@ def render(data: dict, out_dir) -> list[Path]:
     """``random-environments.csv`` (bound,kind,mae_pp,seconds), ``random-environments.md``
     (the table) and ``random-environments-records.csv`` (every value)."""
     out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
     p_csv = out_dir / "random-environments.csv"
     plotting.write_csv(
         p_csv,

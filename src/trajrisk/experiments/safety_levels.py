@@ -89,7 +89,7 @@ def run(config: Config, progress=None) -> dict:
         records.append(
             {
                 "alpha": float(alpha),
-                "steps": int(dist.steps),
+                "steps": int(dist.T),  # T, as in Plan.from_waypoints(steps=T)
                 "waypoints": as_list(res.waypoints),
                 "mean": as_list(dist.mean),
                 "covs": as_list(dist.marginal_cov),
@@ -106,7 +106,6 @@ def render(data: dict, out_dir) -> list[Path]:
     """Fig. 2 (four panels of plans with their ellipses), Fig. 3 (bounds
     against the safety level) and a CSV of every value."""
     out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
     env, _, _ = paper_environment()
     recs = data["levels"]
     panels = [
@@ -114,7 +113,7 @@ def render(data: dict, out_dir) -> list[Path]:
             "mean": np.array(r["mean"]),
             "covs": np.array(r["covs"]),
             "radius": confidence_radius(r["alpha"]),
-            "title": f"({'abcd'[i] if i < 4 else i}) {100 * r['alpha']:g}% confidence ellipses, {r['steps'] - 1} steps",
+            "title": f"({'abcd'[i] if i < 4 else i}) {100 * r['alpha']:g}% confidence ellipses, {r['steps']} steps",
         }
         for i, r in enumerate(recs)
     ]
