@@ -19,11 +19,18 @@ from ._validate import as_array, check_psd
 __all__ = ["TrajectoryDistribution"]
 
 
-def _psd_factor(S: np.ndarray) -> np.ndarray:
-    """L with L L^T = S for a stack of PSD matrices (N, N) -> (N, N); exact for
-    singular S (eigendecomposition; negative rounding clipped)."""
+def psd_factor(S: np.ndarray, rtol: float = 1e-13) -> np.ndarray:
+    """Factors L (..., N, r) with L L^T = S for PSD S (..., N, N), keeping only
+    the r = max rank columns over the stack (eigendecomposition; exact for
+    singular S; eigenvalues below rtol times the largest, and negative
+    rounding, clipped to zero)."""
+    S = 0.5 * (S + np.swapaxes(S, -1, -2))
     lam, U = np.linalg.eigh(S)
-    return U * np.sqrt(np.clip(lam, 0.0, None))[..., None, :]
+    top = np.abs(lam).max(axis=-1, keepdims=True)
+    lam = np.where(lam > rtol * top, lam, 0.0)
+    L = U * np.sqrt(lam)[..., None, :]
+    keep = np.any(lam > 0, axis=tuple(range(lam.ndim - 1))) if lam.ndim > 1 else lam > 0
+    return np.ascontiguousarray(L[..., keep])
 
 
 @dataclass(frozen=True, eq=False)
@@ -206,13 +213,13 @@ class TrajectoryDistribution:
     # --------------------------------------------------------------- sampling
     @cached_property
     def noise_factor(self) -> np.ndarray:
-        """L_t with L_t L_t^T = Wbar_t, shape (T, N, N)."""
-        return _psd_factor(self.noise_cov)
+        """L_t with L_t L_t^T = Wbar_t, shape (T, N, r) (r: the largest rank)."""
+        return psd_factor(self.noise_cov)
 
     @cached_property
     def initial_factor(self) -> np.ndarray:
-        """L_0 with L_0 L_0^T = Sigma_0, shape (N, N)."""
-        return _psd_factor(self.state_cov[0])
+        """L_0 with L_0 L_0^T = Sigma_0, shape (N, r0)."""
+        return psd_factor(self.state_cov[0])
 
     def sample(self, n: int, rng=None) -> np.ndarray:
         """Sample whole trajectories of positions by simulating the chain.
@@ -232,11 +239,12 @@ class TrajectoryDistribution:
         rng = np.random.default_rng(rng)
         N = self.transition.shape[1] if self.T else self.state_cov.shape[1]
         out = np.empty((n, self.steps, self.dim))
-        x = rng.standard_normal((n, N)) @ self.initial_factor.T
+        L0, L = self.initial_factor, self.noise_factor
+        x = rng.standard_normal((n, L0.shape[1])) @ L0.T if L0.shape[1] else np.zeros((n, N))
         P = self.position_map
         out[:, 0] = x @ P.T
         for t in range(self.T):
-            x = x @ self.transition[t].T + rng.standard_normal((n, N)) @ self.noise_factor[t].T
+            x = x @ self.transition[t].T + rng.standard_normal((n, L.shape[2])) @ L[t].T
             out[:, t + 1] = x @ P.T
         out += self.mean
         return out

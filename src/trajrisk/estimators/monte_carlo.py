@@ -19,6 +19,8 @@ from typing import Callable, Literal
 import numpy as np
 from scipy.special import betaincinv, ndtr, ndtri
 
+from trajrisk.distribution import psd_factor as _psd_factor
+
 __all__ = ["Estimate", "monte_carlo", "wilson_interval", "clopper_pearson_interval"]
 
 
@@ -126,19 +128,6 @@ def clopper_pearson_interval(hits, n, level: float = 0.95):
 
 
 # --------------------------------------------------------------------------- chain helpers
-def _psd_factor(S: np.ndarray, rtol: float = 1e-13) -> np.ndarray:
-    """Factors L (..., N, r) with L L^T = S for PSD S (..., N, N), keeping only
-    the r = max rank columns over the stack (eigendecomposition; exact for
-    singular S; negative rounding clipped)."""
-    S = 0.5 * (S + np.swapaxes(S, -1, -2))
-    lam, U = np.linalg.eigh(S)
-    top = np.abs(lam).max(axis=-1, keepdims=True)
-    lam = np.where(lam > rtol * top, lam, 0.0)
-    L = U * np.sqrt(lam)[..., None, :]
-    keep = np.any(lam > 0, axis=tuple(range(lam.ndim - 1))) if lam.ndim > 1 else lam > 0
-    return np.ascontiguousarray(L[..., keep])
-
-
 def _chain(distribution):
     """(transition (T,N,N), noise factors (T,N,r), initial factor (N,r0),
     position_map (d,N), mean (T+1,d)) of a TrajectoryDistribution."""
