@@ -303,19 +303,14 @@ def plan_safe(
     length = max(2.0 * float(np.linalg.norm(goal - start)), 4 * step)
     ref = Plan.from_waypoints(np.array([start, start + [length, 0.0]]), step=step)
     clearance = max(1.01 * r * _sigma_max(ground_robot_distribution(ref, Z, V, Q, R)), 0.5 * step * 1.001)
-    attempts, run_seed = 0, int(seed)
-    last = "no attempt"
+    attempts, run_seed, last = 0, int(seed), "no attempt"
     while attempts < max_attempts:
-        attempts += 1
-        try:
-            wp = rrt_star(environment, start, goal, clearance=clearance, seed=run_seed, iterations=iterations,
-                          time_limit=time_limit, fresh_process=fresh_process)
-        except PlanningError as err:
-            if "no path found" not in str(err):
-                raise
-            last = str(err)
-            run_seed += 1
-            continue
+        wp, used, run_seed, last = _find_path(environment, start, goal, clearance, run_seed, max_attempts - attempts,
+                                              last, iterations=iterations, time_limit=time_limit,
+                                              fresh_process=fresh_process)
+        attempts += used
+        if wp is None:
+            break
         plan = _resample(wp, step)
         dist = ground_robot_distribution(plan, Z, V, Q, R)
         margins = safety_margins(dist, environment, alpha)
@@ -382,16 +377,12 @@ def plan_nominal(
     clearance = 0.5 * step * 1.001 if clearance is None else float(clearance)
     attempts, run_seed, last = 0, int(seed), "no attempt"
     while attempts < max_attempts:
-        attempts += 1
-        try:
-            wp = rrt_star(environment, start, goal, clearance=clearance, seed=run_seed, iterations=iterations,
-                          time_limit=time_limit, fresh_process=fresh_process)
-        except PlanningError as err:
-            if "no path found" not in str(err):
-                raise
-            last = str(err)
-            run_seed += 1
-            continue
+        wp, used, run_seed, last = _find_path(environment, start, goal, clearance, run_seed, max_attempts - attempts,
+                                              last, iterations=iterations, time_limit=time_limit,
+                                              fresh_process=fresh_process)
+        attempts += used
+        if wp is None:
+            break
         plan = _resample(wp, step)
         if _nominally_free(environment, plan.states):
             return PlanResult(wp, step, plan, ground_robot_distribution(plan, Z, V, Q, R), None, None,
@@ -399,6 +390,23 @@ def plan_nominal(
         last = f"the resampled plan at clearance {clearance:.4g} hit an obstacle"
         clearance = max(2 * clearance, 0.5 * step * 1.001)
     raise PlanningError(f"plan_nominal: no collision-free plan after {attempts} planner runs (last: {last})")
+
+
+def _find_path(environment, start, goal, clearance, seed, budget, last, **rrt_kwargs):
+    """RRT* with seeds seed, seed + 1, ... until one finds a path, at most
+    ``budget`` runs. Returns (waypoints or None, runs used, the seed that
+    found it, the last failure message)."""
+    used = 0
+    while used < budget:
+        used += 1
+        try:
+            return rrt_star(environment, start, goal, clearance=clearance, seed=seed, **rrt_kwargs), used, seed, last
+        except PlanningError as err:
+            if "no path found" not in str(err):
+                raise
+            last = str(err)
+            seed += 1
+    return None, used, seed, last
 
 
 def _resample(waypoints: np.ndarray, step: float) -> Plan:
