@@ -284,6 +284,10 @@ def std_polygon_mass(w: np.ndarray, fast: bool = False):
     return np.clip(p, 0.0, 1.0), err
 
 
+_H_SKIP = 9.0
+_PHI_H_SKIP = float(ndtr(-_H_SKIP))  # 1.1e-19
+
+
 def _fast_std_polygon_mass(w: np.ndarray):
     """Standard normal mass of convex polygons to absolute accuracy ~1e-15.
 
@@ -303,16 +307,24 @@ def _fast_std_polygon_mass(w: np.ndarray):
     h = w[..., 0] * ty - w[..., 1] * tx
     use = valid & (h != 0)
     ha = np.where(use, np.abs(h), 1.0)
-    t = np.stack([w[..., 0] * tx + w[..., 1] * ty, q[..., 0] * tx + q[..., 1] * ty], axis=-1)  # (N, V, 2)
-    at = np.abs(t)
-    small = at <= ha[..., None]
-    hh = np.where(small, ha[..., None], at)
-    aa = np.where(small, at / ha[..., None], ha[..., None] / np.where(at > 0, at, 1.0))
+    # An edge at distance |h| from the origin contributes at most 2 Phi(-|h|)
+    # (each T term below is at most Phi(-|h|)): beyond _H_SKIP it is dropped,
+    # with that bound added to the error. Most edges of an inner polygon are
+    # far from the conditional mean, so this saves most owens_t calls.
+    near = use & (ha <= _H_SKIP)
+    hn = ha[near]
+    tn = np.stack([w[..., 0] * tx + w[..., 1] * ty, q[..., 0] * tx + q[..., 1] * ty], axis=-1)[near]  # (k, 2)
+    at = np.abs(tn)
+    small = at <= hn[:, None]
+    hh = np.where(small, hn[:, None], at)
+    aa = np.where(small, at / hn[:, None], hn[:, None] / np.where(at > 0, at, 1.0))
     Tv = owens_t(hh, aa)
-    Ph = ndtr(-ha)[..., None]
+    Ph = ndtr(-hn)[:, None]
     Pt = ndtr(-at)
-    T = np.sign(t) * np.where(small, Tv, 0.5 * (Ph + Pt) - Ph * Pt - Tv)
-    terms = np.where(use, np.sign(h) * (T[..., 1] - T[..., 0]), 0.0)
+    T = np.sign(tn) * np.where(small, Tv, 0.5 * (Ph + Pt) - Ph * Pt - Tv)
+    terms = np.zeros(h.shape)
+    terms[near] = np.sign(h[near]) * (T[:, 1] - T[:, 0])
+    skipped = np.sum(use & ~near, axis=1)
     # a polygon with no edge of positive length (a point: e.g. a clip that emptied it) has no mass
     strict_in = np.all(np.where(valid, h > 0, True), axis=1) & valid.any(axis=1)
     outside = np.any(valid & (h < 0), axis=1)
@@ -323,7 +335,7 @@ def _fast_std_polygon_mass(w: np.ndarray):
         ang = np.arctan2(wb[..., 0] * qb[..., 1] - wb[..., 1] * qb[..., 0], np.einsum("nvk,nvk->nv", wb, qb))
         W[boundary] = np.sum(np.where(use[boundary], ang, 0.0), axis=1) / _TWO_PI
     p = W - terms.sum(axis=1)
-    return np.clip(p, 0.0, 1.0), np.full(p.shape, 1e-15 + 64 * _EPS)
+    return np.clip(p, 0.0, 1.0), 1e-15 + 64 * _EPS + 2.0 * _PHI_H_SKIP * skipped
 
 
 # ---------------------------------------------------------- 2D factorizations
