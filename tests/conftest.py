@@ -35,6 +35,22 @@ def double_integrator(T: int, seed: int = 0) -> tuple[LinearGaussianSystem, Plan
     return system, Plan(states=x, controls=u)
 
 
+def kron_chain(T, dt=0.1, rho=0.9, q=1e-2, mean=None):
+    """Position-velocity chain in the plane, Abar = [[1, dt], [0, rho]] (x) I2,
+    Wbar = Q (x) I2, Sigma_0 = 0: every position covariance is isotropic, c_t I2."""
+    from trajrisk.distribution import TrajectoryDistribution
+
+    A2 = np.array([[1.0, dt], [0.0, rho]])
+    Q2 = q * np.array([[dt**3 / 3, dt**2 / 2], [dt**2 / 2, dt]])
+    A = np.broadcast_to(np.kron(A2, np.eye(2)), (T, 4, 4))
+    W = np.broadcast_to(np.kron(Q2, np.eye(2)), (T, 4, 4))
+    if mean is None:
+        s = np.linspace(0, 1, T + 1)
+        mean = np.stack([s, 0.2 * np.sin(3 * s)], axis=1)
+    Pm = np.hstack([np.eye(2), np.zeros((2, 2))])
+    return TrajectoryDistribution.from_chain(mean, A, W, Pm)
+
+
 @pytest.fixture
 def ground_plan() -> Plan:
     return Plan.from_waypoints([[0.1, 0.1], [0.5, 0.8], [0.9, 0.9]], step=0.05)

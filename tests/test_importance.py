@@ -9,22 +9,9 @@ from trajrisk.distribution import TrajectoryDistribution
 from trajrisk.estimators import monte_carlo
 from trajrisk.estimators.importance import _TruncatedSampler, _log_interval_mass, _truncnorm, importance_sampling
 from trajrisk.geometry import Environment, Polytope
+from conftest import kron_chain
 
 WORKSPACE = Polytope.box([-10, -10], [10, 10])
-
-
-def kron_chain(T, dt=0.1, rho=0.9, q=1e-2, mean=None):
-    """Position-velocity chain, Abar = [[1, dt], [0, rho]] (x) I2, Wbar = Q (x) I2,
-    Sigma_0 = 0: every position covariance is isotropic, c_t I2."""
-    A2 = np.array([[1.0, dt], [0.0, rho]])
-    Q2 = q * np.array([[dt**3 / 3, dt**2 / 2], [dt**2 / 2, dt]])
-    A = np.broadcast_to(np.kron(A2, np.eye(2)), (T, 4, 4))
-    W = np.broadcast_to(np.kron(Q2, np.eye(2)), (T, 4, 4))
-    if mean is None:
-        s = np.linspace(0, 1, T + 1)
-        mean = np.stack([s, 0.2 * np.sin(3 * s)], axis=1)
-    Pm = np.hstack([np.eye(2), np.zeros((2, 2))])
-    return TrajectoryDistribution.from_chain(mean, A, W, Pm)
 
 
 def rotated_box(center, half, angle):

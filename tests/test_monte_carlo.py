@@ -9,6 +9,7 @@ from scipy.stats import binom
 from trajrisk.distribution import TrajectoryDistribution
 from trajrisk.estimators import Estimate, clopper_pearson_interval, monte_carlo, wilson_interval
 from trajrisk.geometry import Environment, Polytope
+from conftest import kron_chain
 
 WORKSPACE = Polytope.box([-10, -10], [10, 10])
 
@@ -24,20 +25,6 @@ def independent_steps(means, sds):
 
 def box_mass_diag(m, sd, lo, hi):
     return float(np.prod(ndtr((np.asarray(hi) - m) / sd) - ndtr((np.asarray(lo) - m) / sd)))
-
-
-def kron_chain(T, dt=0.1, rho=0.9, q=1e-2, mean=None):
-    """Position-velocity chain in the plane, Abar = [[1, dt], [0, rho]] (x) I2,
-    Wbar = Q (x) I2, Sigma_0 = 0: position covariances are isotropic."""
-    A2 = np.array([[1.0, dt], [0.0, rho]])
-    Q2 = q * np.array([[dt**3 / 3, dt**2 / 2], [dt**2 / 2, dt]])
-    A = np.broadcast_to(np.kron(A2, np.eye(2)), (T, 4, 4))
-    W = np.broadcast_to(np.kron(Q2, np.eye(2)), (T, 4, 4))
-    if mean is None:
-        s = np.linspace(0, 1, T + 1)
-        mean = np.stack([s, 0.2 * np.sin(3 * s)], axis=1)
-    Pm = np.hstack([np.eye(2), np.zeros((2, 2))])
-    return TrajectoryDistribution.from_chain(mean, A, W, Pm)
 
 
 # --------------------------------------------------------------------------- intervals

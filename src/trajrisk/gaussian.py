@@ -31,6 +31,8 @@ import math
 import numpy as np
 from scipy.special import erfcx, ndtr, ndtri, owens_t
 
+from ._validate import as_array
+
 __all__ = [
     "polygon_mass",
     "std_polygon_mass",
@@ -92,16 +94,9 @@ def _owens_t(h, a):
 
 # ---------------------------------------------------------------- validation
 def _arr(x, name: str, shape_tail: tuple, ndim: int | None = None) -> np.ndarray:
-    try:
-        a = np.asarray(x, dtype=float)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name}: expected numbers, got {type(x).__name__}") from None
-    if ndim is not None and a.ndim != ndim:
-        raise ValueError(f"{name}: expected a {ndim}-dimensional array, got shape {a.shape}")
+    a = as_array(x, name, ndim)
     if shape_tail and a.shape[a.ndim - len(shape_tail):] != shape_tail:
         raise ValueError(f"{name}: expected trailing shape {shape_tail}, got shape {a.shape}")
-    if not np.all(np.isfinite(a)):
-        raise ValueError(f"{name}: contains NaN or inf")
     return a
 
 
