@@ -1,13 +1,10 @@
 """The paper's experiments, in their --quick versions, through the CLI."""
 
 import csv
-import json
-import os
 import signal
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import pytest
 

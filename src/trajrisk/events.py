@@ -245,7 +245,6 @@ def event_probabilities(distribution, environment, pairs: Pairs = "all", tol: fl
         raise ValueError(f"tol: must be a positive number, got {tol}")
     mean, cov = _step_arrays(distribution)
     T1, d = mean.shape
-    L = len(environment.obstacles)
     pl, el = obstacle_masses(distribution, environment)
     p = np.clip(pl.sum(axis=1), 0.0, 1.0)
     p_err = el.sum(axis=1)

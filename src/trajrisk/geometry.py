@@ -11,8 +11,6 @@ Gaussian kernels work on them.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Sequence
-
 import numpy as np
 
 # scipy.optimize and scipy.spatial are imported where needed (d >= 3, half-space
@@ -195,13 +193,6 @@ class Polytope:
         x = np.asarray(points, dtype=float)
         return np.all(x @ self.A.T >= self.b, axis=-1)
 
-    def signed_distance(self, points) -> np.ndarray:
-        """A lower bound of the Euclidean distance to the polytope, exact
-        outside near a facet: max over facets of ``b_i - a_i . x`` (negative
-        inside). Shape (...)."""
-        x = np.asarray(points, dtype=float)
-        return np.max(self.b - x @ self.A.T, axis=-1)
-
     def __repr__(self) -> str:
         label = f" {self.name!r}" if self.name else ""
         return f"Polytope{label}(dim={self.dim}, facets={len(self.b)}, vertices={len(self.vertices)})"
@@ -355,7 +346,3 @@ def _segments_hit(ob: Polytope, p0: np.ndarray, p1: np.ndarray) -> np.ndarray:
     s_hi = np.minimum(hi.min(axis=1), 1.0)
     return (s_lo <= s_hi) & ~parallel_out.any(axis=1)
 
-
-def environment(workspace: Polytope, obstacles: Sequence[Polytope] = ()) -> Environment:
-    """Convenience constructor: ``Environment(workspace, tuple(obstacles))``."""
-    return Environment(workspace, tuple(obstacles))
