@@ -9,8 +9,11 @@ and the target. Baselines: the project's own Boole bound (the first-order
 floor every bound pays), naive Monte Carlo of 1e5 samples, the per-call
 ``scipy.stats.multivariate_normal.cdf`` method of the paper on a reduced
 workload (20 steps, 2 obstacles), and a bare interpreter for process times.
-The paper-like workload is the bundled demo (2D ground robot, 64 steps,
-7 polygons); the fine discretizations resample the demo's plan.
+Two 2D workloads, each with its fine discretizations (the same plan
+resampled to 50 ... 1000 steps): the paper-like one of bench_events.py
+(61 steps, 6 polygons, the plan passing near 3 of them; issue 7's) and
+the bundled demo (64 steps, 7 polygons, the plan threading four gaps;
+issue 4's "all bounds in under 50 ms").
 """
 
 from __future__ import annotations
@@ -65,14 +68,15 @@ def bounds_from_distribution(dist, env, names):
     return {n: BOUNDS[n](ev) for n in names}
 
 
-def fresh_distribution(scenario, steps=None):
-    """The demo's distribution, rebuilt so that no cached covariance is reused;
-    at ``steps`` the demo's polyline is resampled to that many steps."""
+def fresh_distribution(waypoints, steps=None, step=None):
+    """The closed-loop distribution of the ground robot (Z = V = 1e-3,
+    Q = R = 1) along ``waypoints``, built afresh so that no cached covariance
+    is reused: at ``steps`` steps, or at the largest ``step``, or (neither)
+    at the demo's step 0.02."""
     if steps is None:
-        plan = scenario.plan
+        plan = Plan.from_waypoints(waypoints, step=0.02 if step is None else step)
     else:
-        wp = np.array(scenario.data["plan"]["waypoints"], dtype=float)
-        plan = Plan.from_waypoints(wp, steps=steps)
+        plan = Plan.from_waypoints(waypoints, steps=steps)
     system = ground_robot(plan, Z=1e-3, V=1e-3)
     return closed_loop(system, lqg_tracker(system, Q=1.0, R=1.0), plan)
 
@@ -120,32 +124,63 @@ def main(argv=None) -> int:
     t_eval = process_time([py, "-m", "trajrisk.cli", "evaluate", demo, "--samples", "0"], rep)
     tab.add("trajrisk evaluate demo --samples 0 (process)", t_eval, None, "python -c pass", t_bare, "< 1 s", t_eval < 1.0)
 
-    # -- paper-like workload: every bound alone from the distribution
+    # -- the two 2D workloads: the paper-like one of bench_events (61 steps,
+    # 6 polygons, the plan passing near 3 of them) and the bundled demo (64
+    # steps, 7 polygons, the plan threading four gaps: harder)
     scenario = load_scenario(bundled_path("demo"))
-    env = scenario.environment
-    dist = fresh_distribution(scenario)
-    fresh = lambda: fresh_distribution(scenario)  # noqa: E731  (no cached covariances reused)
-    alone = {name: median(lambda d: bounds_from_distribution(d, env, [name]), rep, fresh) for name in PAPER}
-    t_dist = median(fresh, rep)
-    boole = max(alone["boole"], 1e-9)
-    for name in PAPER:
-        target, ok = "", None
-        if name == "hunter":
-            target, ok = "<= 20x Boole", alone[name] <= 20 * boole
-        elif name == "hunter_chain":
-            target, ok = "<= 3x Boole", alone[name] <= 3 * boole
-        tab.add(f"demo ({dist.T} steps): {name} alone", alone[name], None, "boole", boole, target, ok)
-    t_all = median(lambda d: bounds_from_distribution(d, env, PAPER), rep, fresh)
-    d_mem = fresh()
-    m_all = peak_mb(lambda: bounds_from_distribution(d_mem, env, PAPER))
+    demo_wp = np.array(scenario.data["plan"]["waypoints"], dtype=float)
+    workloads = [
+        ("paper-like", bench_events.environment(), bench_events.WAYPOINTS, 0.02),
+        ("demo", scenario.environment, demo_wp, 0.025),
+    ]
     n_mc = 20_000 if args.quick else 100_000
-    t_mc = median(lambda: monte_carlo(dist, env, samples=n_mc, rng=0), max(1, rep // 2))
-    tab.add("demo: all eight bounds", t_all, m_all, f"Monte Carlo {n_mc:.0e}", t_mc, "< 50 ms", t_all < 0.05)
-    tab.add("demo: closed-loop distribution", t_dist, peak_mb(fresh))
+    growth = []
+    for label, env, wp, step in workloads:
+        make = lambda T=None, wp=wp, step=step: fresh_distribution(wp, steps=T, step=step if T is None else None)  # noqa: E731
+        dist = make()
+        alone = {name: median(lambda d: bounds_from_distribution(d, env, [name]), rep, make) for name in PAPER}
+        boole = max(alone["boole"], 1e-9)
+        for name in PAPER:
+            target, ok = "", None
+            if name == "hunter":
+                target, ok = "<= 20x Boole", alone[name] <= 20 * boole
+            elif name == "hunter_chain":
+                target, ok = "<= 3x Boole", alone[name] <= 3 * boole
+            tab.add(f"{label} ({dist.T} steps, {len(env.obstacles)} polygons): {name} alone", alone[name], None,
+                    "boole", boole, target, ok)
+        t_all = median(lambda d: bounds_from_distribution(d, env, PAPER), rep, make)
+        d_mem = make()
+        m_all = peak_mb(lambda: bounds_from_distribution(d_mem, env, PAPER))
+        t_mc = median(lambda: monte_carlo(dist, env, samples=n_mc, rng=0), max(1, rep // 2))
+        tab.add(f"{label}: all eight bounds", t_all, m_all, f"Monte Carlo {n_mc:.0e}", t_mc, "< 50 ms", t_all < 0.05)
+        tab.add(f"{label}: closed-loop distribution", median(make, rep), peak_mb(make))
+
+        # fine discretizations of the same plan
+        sizes = [50, 100, 200, 206, 500, 1000]
+        t_fine, t_chain = [], []
+        for T in sizes:
+            mk = lambda T=T: make(T)  # noqa: E731
+            r = max(1, rep // 2)
+            ta = median(lambda d: bounds_from_distribution(d, env, PAPER), r, mk)
+            tc = median(lambda d: bounds_from_distribution(d, env, ["hunter_chain"]), rep, mk)
+            tb = median(lambda d: bounds_from_distribution(d, env, ["boole"]), rep, mk)
+            d_mem = mk()
+            mem = peak_mb(lambda: bounds_from_distribution(d_mem, env, PAPER))
+            t_fine.append(ta)
+            t_chain.append(tc)
+            lim_all = {206: 0.3, 1000: 2.0}.get(T)
+            lim_chain = {206: 0.01, 1000: 0.05}.get(T)
+            tab.add(f"{label} plan at {T} steps: all eight bounds", ta, mem, "boole", tb,
+                    f"< {lim_all:g} s, < 1 GB" if lim_all else "", (ta < lim_all and mem < 1024) if lim_all else None)
+            tab.add(f"{label} plan at {T} steps: hunter_chain", tc, None, "boole", tb,
+                    f"< {1000 * lim_chain:g} ms" if lim_chain else "", tc < lim_chain if lim_chain else None)
+        growth.append((label, sizes, t_fine, np.polyfit(np.log(sizes), np.log(t_fine), 1)[0],
+                       np.polyfit(np.log(sizes), np.log(t_chain), 1)[0]))
 
     # -- against the paper's per-call mvncdf, reduced workload (20 steps, 2 obstacles)
+    env = workloads[0][1]
     red_env = bench_events.Environment(env.workspace, env.obstacles[:2])
-    red = fresh_distribution(scenario, steps=20)
+    red = fresh_distribution(bench_events.WAYPOINTS, steps=20)
     t0 = time.perf_counter()
     naive_p, naive_pair = bench_events.naive(red, red_env)
     t_naive = time.perf_counter() - t0
@@ -155,45 +190,24 @@ def main(argv=None) -> int:
     tab.add(f"reduced (20 steps, 2 obstacles): all p, p_st (mvncdf differs by {err:.1e})", t_ours, None,
             "mvncdf per call", t_naive, ">= 1000x faster", t_naive / t_ours >= 1000, speedup=True)
 
-    # -- fine discretizations
-    sizes = [50, 100, 200, 206, 500, 1000]
-    t_fine, t_chain = [], []
-    for T in sizes:
-        make = lambda: fresh_distribution(scenario, steps=T)  # noqa: E731
-        r = max(1, rep // 2)
-        ta = median(lambda d: bounds_from_distribution(d, env, PAPER), r, make)
-        tc = median(lambda d: bounds_from_distribution(d, env, ["hunter_chain"]), rep, make)
-        tb = median(lambda d: bounds_from_distribution(d, env, ["boole"]), rep, make)
-        d_mem = make()
-        mem = peak_mb(lambda: bounds_from_distribution(d_mem, env, PAPER))
-        t_fine.append(ta)
-        t_chain.append(tc)
-        lim_all = {206: 0.3, 1000: 2.0}.get(T)
-        lim_chain = {206: 0.01, 1000: 0.05}.get(T)
-        tab.add(f"demo plan at {T} steps: all eight bounds", ta, mem, "boole", tb,
-                f"< {lim_all:g} s, < 1 GB" if lim_all else "", (ta < lim_all and mem < 1024) if lim_all else None)
-        tab.add(f"demo plan at {T} steps: hunter_chain", tc, None, "boole", tb,
-                f"< {1000 * lim_chain:g} ms" if lim_chain else "", tc < lim_chain if lim_chain else None)
-    grow = np.polyfit(np.log(sizes), np.log(t_fine), 1)[0]
-    grow_c = np.polyfit(np.log(sizes), np.log(t_chain), 1)[0]
-
     # -- Monte Carlo
-    d60 = fresh_distribution(scenario, steps=60)
+    d60 = fresh_distribution(bench_events.WAYPOINTS, steps=60)
     t60 = median(lambda: monte_carlo(d60, env, samples=100_000, rng=1), max(1, rep // 2))
     naive_loop = median(lambda: d60.sample(100_000, rng=1), 1)
     tab.add("Monte Carlo 1e5 x 60 steps", t60, peak_mb(lambda: monte_carlo(d60, env, samples=100_000, rng=1)),
             "dist.sample 1e5 (no check)", naive_loop, "< 0.5 s", t60 < 0.5)
     if not args.quick:
-        d200 = fresh_distribution(scenario, steps=200)
+        d200 = fresh_distribution(bench_events.WAYPOINTS, steps=200)
         t0 = time.perf_counter()
         mem = peak_mb(lambda: monte_carlo(d200, env, samples=1_000_000, rng=2))
         t200 = time.perf_counter() - t0
         tab.add("Monte Carlo 1e6 x 200 steps", t200, mem, "", None, "< 30 s, < 500 MB", t200 < 30 and mem < 500)
 
     tab.print()
-    print(f"\ngrowth of all eight bounds with the step count: time ~ T^{grow:.2f}; chain bound: T^{grow_c:.2f} "
-          f"(fit over T = {', '.join(map(str, sizes))})")
-    print("times at", ", ".join(f"T={T}: {t * 1e3:.1f} ms" for T, t in zip(sizes, t_fine)))
+    for label, sizes, t_fine, grow, grow_c in growth:
+        print(f"\n{label}: all eight bounds grow like T^{grow:.2f}, the chain bound like T^{grow_c:.2f} "
+              f"(fit over T = {', '.join(map(str, sizes))})")
+        print("  times of all eight:", ", ".join(f"T={T}: {t * 1e3:.1f} ms" for T, t in zip(sizes, t_fine)))
     return 0
 
 

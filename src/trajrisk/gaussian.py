@@ -845,6 +845,21 @@ def _std_pair_mass(zs, wt, K, tol):
     return val, err
 
 
+def _pair_kernel(zs, wt, K, tol):
+    """The pair kernel used by :func:`polygon_pair_mass`: Plackett's 1D
+    integral over the correlation (:mod:`trajrisk._plackett`), or with
+    ``_PAIR_METHOD = "cells"`` the 2D conditioned quadrature above (kept as
+    an independent test oracle)."""
+    if _PAIR_METHOD == "cells":
+        return _std_pair_mass(zs, wt, K, tol)
+    from ._plackett import std_pair_mass_plackett
+
+    return std_pair_mass_plackett(zs, wt, K, tol)
+
+
+_PAIR_METHOD = "plackett"
+
+
 def _gl_cells(c, own, wt, K, n, nrm, off, nedge, skip_tol):
     """n x n Gauss-Legendre of phi_2(z) f(z) over each cell (vectorized).
 
@@ -891,44 +906,37 @@ def _gl_cells(c, own, wt, K, n, nrm, off, nedge, skip_tol):
 def polygon_pair_mass(mean_s, cov_s, verts_s, mean_t, cov_t, verts_t, cross, tol=1e-10):
     """Joint mass P(x_s in P_s, x_t in P_t) of jointly Gaussian 2D points.
 
-    The paper's p_{st,lm} (Appendix, eq. p_stlm final), computed as in
-    DESIGN.md sec. 3 ("p_st in 2D"): with x_s = m_s + L_s z (z ~ N(0, I)),
-    x_t | z ~ N(m_t + B z, C), B = S_ts L_s^-T, C = S_t - B B^T = L_c L_c^T,
+    The paper's p_{st,lm} (Appendix, eq. p_stlm final). With
+    x_s = m_s + L_s z (z ~ N(0, I)), x_t | z ~ N(m_t + B z, C),
+    B = S_ts L_s^-T, C = S_t - B B^T = L_c L_c^T, both polygons are whitened
+    (P_s' in z, P_t' in the conditional frame y = L_c^-1 (x_t - m_t) =
+    K z + u, K = L_c^-1 B, u ~ N(0, I)) and the kernel computes
+    P(z in P_s', K z + u in P_t').
 
-        p = int_{L_s^-1 (P_s - m_s)} phi_2(z) f(z) dz,
-        f(z) = P(u in L_c^-1 (P_t - m_t) - K z),  K = L_c^-1 B,  u ~ N(0, I),
+    Kernel (:mod:`trajrisk._plackett`): Plackett's identity turns the 4D
+    integral into p_s p_t plus a 1D integral over the correlation, whose
+    integrand is a sum over edge pairs of a bivariate density times a
+    bivariate rectangle probability (both closed form). Gauss-Kronrod on a
+    mesh graded towards full correlation, adaptive bisection; edge pairs and
+    nodes that provably cannot matter are skipped with their bound in the
+    error. About ten times faster than the 2D quadrature below on strongly
+    correlated consecutive steps, with errors around 1e-13.
 
-    the inner f exact (:func:`std_polygon_mass`, Owen's T), the outer by
-    tensor Gauss-Legendre on an adaptive mesh of trapezoids (vertical slabs
-    of the whitened polygon clipped to [-R, R]^2, split in four where
-    needed). Strong correlation (large |K|, e.g. consecutive steps with
-    correlation > 0.999) makes f steep across the preimage of the boundary
-    of P_t; the mesh refines there only: cells on which f is provably within
-    delta of 0 or 1 take the exact Gaussian mass of the cell.
+    The previous kernel, kept as an independent test oracle
+    (``_PAIR_METHOD = "cells"``, :func:`_std_pair_mass`): the inner
+    probability f(z) = P(u in P_t' - K z) exact (Owen's T), the outer by
+    tensor Gauss-Legendre on an adaptive mesh of trapezoids over the
+    whitened polygon of x_s, refined where f is steep (large |K|).
 
-    Error bound. The integrand is entire, so on each cell the Gauss-Legendre
-    error is first bounded a priori through Bernstein ellipses (Trefethen,
-    "Approximation Theory and Approximation Practice", Thm 19.3) with an
-    explicit bound of |phi_2 f| there (see :func:`_cell_bounds`); a cell so
-    certified with n <= 8 nodes reports that bound (rigorous). Those bounds
-    are pessimistic by orders of magnitude for strongly correlated pairs
-    (|f| can grow like exp(|K|^2 |Im z|^2 / 2) off the real cell), so the
-    other cells use an a-posteriori estimate: the pairs of rules (8, 5),
-    (12, 8), (18, 12) are tried in turn and a cell is accepted with the value
-    Q_n of the larger rule and the error |Q_n - Q_m| when that is below the
-    cell's share of ``tol`` (else it is split in four). For an analytic
-    integrand Gauss-Legendre converges geometrically, so |Q_n - Q_m|
-    estimates the error of Q_m, which exceeds that of Q_n by a factor about
-    rho^(2 (n - m)) (n - m = 3 to 6) once convergence has set in. A rule is
-    tried only on cells spanning at most n / 1.5 feature widths 1 / (1 + |K|)
-    (half-widths times 1 + |K|): with consecutive rules (n, n - 1) on large
-    cells we saw two under-resolved rules agree by accident (error 1.5e-12
-    reported as 1.4e-12), which the gap and this guard prevent. In the tests
-    (300 random pairs up to correlation 0.9995, fine-step consecutive pairs
-    of the ground robot) the measured error never exceeded a third of the
-    reported bound. This part is an estimate, not a proof. To this add delta times the mass of cells
-    taken as constant (rigorous), 4 Phi(-R) for the part outside the box,
-    the contributions of skipped nodes, and the inner kernels' rounding.
+    Error bound. Rigorous parts: the skipped edge pairs (an a-priori bound
+    of the bivariate density over the whole correlation path), skipped
+    nodes, and rounding. The quadrature part is the a-posteriori estimate
+    |K15 - G7| (or |K7 - G3|) per interval: the error of the lower rule,
+    far above that of the Kronrod value returned for an analytic integrand,
+    but an estimate, not a proof. In the tests (random pairs from |K| = 0.01
+    to 60 against the cell quadrature at 1e-14, separable boxes against
+    scipy.integrate, 300 pairs up to correlation 0.9995 against dblquad) the
+    measured error never exceeded the reported one.
 
     Degenerate cases exactly: a zero covariance at either step factorizes
     (indicator times the other mass); a zero conditional covariance makes
@@ -1012,7 +1020,7 @@ def polygon_pair_mass(mean_s, cov_s, verts_s, mean_t, cov_t, verts_t, cross, tol
             k1 = Bg[:, 0, :] / c11[:, None]
             k2 = (Bg[:, 1, :] - c21[:, None] * k1) / c22[:, None]
             K = np.stack([k1, k2], axis=1)
-            v2, e2 = _std_pair_mass(zs[g2], wt, K, tol[idx[g2]])
+            v2, e2 = _pair_kernel(zs[g2], wt, K, tol[idx[g2]])
             p[idx[g2]], err[idx[g2]] = v2, e2
             done[idx[g2]] = True
         g0 = crank == 0

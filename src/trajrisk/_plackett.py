@@ -1,0 +1,287 @@
+"""Joint Gaussian mass of two polygons as a 1D integral over the correlation.
+
+The kernel behind :func:`trajrisk.gaussian.polygon_pair_mass` for all but
+the most strongly correlated pairs. With x_s, x_t jointly Gaussian, scale
+their cross-covariance C by lam in [0, 1]: at lam = 0 the two points are
+independent and P(0) = p_s p_t; Plackett's identity (Plackett 1954,
+"A reduction formula for normal multivariate integrals", Biometrika 41;
+the route Genz 2004 takes for trivariate probabilities) gives
+
+    dP/dlam = int_{A x B} grad_s^T C grad_t phi_lam(x_s, x_t) dx
+            = sum_{i, j} (a_i^T C b_j) D_ij(lam),
+
+the second line by the divergence theorem in each factor: a_i, b_j are the
+outward unit normals of the edges e_i of A and f_j of B, and
+D_ij = int_{e_i} int_{f_j} phi_lam is the density restricted to the product
+of two edges. In the coordinates y = (a_i.x_s, b_j.x_t) (normal) and
+w = (tau_i.x_s, sigma_j.x_t) (tangential), a rotation of each factor,
+
+    D_ij = f_y(alpha_i, beta_j) P(w in [l_i, u_i] x [l_j, u_j] | y = (alpha_i, beta_j)),
+
+a bivariate normal density times a bivariate normal rectangle probability,
+both closed form (the rectangle through Owen's T, as every polygon here).
+So P = p_s p_t + int_0^1 g(lam) dlam with g analytic on [0, 1]: no 2D
+quadrature, and only the few edge pairs near the mass matter.
+
+Quadrature: Gauss-Kronrod (7, 15) on a mesh graded towards lam = 1, where
+the correlation peaks (initial breaks 1 - 2^-k down to about 1 - r_max, the
+largest canonical correlation), bisected where |K15 - G7| exceeds the
+interval's share of the tolerance. The reported error is that a-posteriori
+estimate (the error of G7, far larger than that of K15 for an analytic g),
+plus the rigorous parts: edge pairs skipped by the bound below, nodes whose
+weight is negligible, and the rounding of the closed forms.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from scipy.special import ndtr
+
+from .gaussian import _chol2, _fast_std_polygon_mass, _whiten2
+
+_TWO_PI = 2.0 * math.pi
+_EPS = np.finfo(float).eps
+
+# Gauss-Kronrod 7/15 on [-1, 1] (QUADPACK qk15; exactness checked in the tests)
+_XGK = np.array([0.991455371120812639206854697526329, 0.949107912342758524526189684047851,
+                 0.864864423359769072789712788640926, 0.741531185599394439863864773280788,
+                 0.586087235467691130294144845693013, 0.405845151377397166906606412076961,
+                 0.207784955007898467600689403773245, 0.0])
+_WGK = np.array([0.022935322010529224963732008058970, 0.063092092629978553290700663189204,
+                 0.104790010322250183839876322541518, 0.140653259715525918745189590510238,
+                 0.169004726639267902826583426598550, 0.190350578064785409913256402421014,
+                 0.204432940075298892414161999234649, 0.209482141084727828012999174891714])
+_WG7 = np.array([0.0, 0.129484966168869693270611432679082, 0.0, 0.279705391489276667901467771423780,
+                 0.0, 0.381830050505118944950369775488975, 0.0, 0.417959183673469387755102040816327])
+X15 = np.concatenate([-_XGK[:-1], _XGK[::-1]])
+W15 = np.concatenate([_WGK[:-1], _WGK[::-1]])
+W7 = np.concatenate([_WG7[:-1], _WG7[::-1]])
+# Gauss-Kronrod 3/7 (Kronrod 1965; exact to degree 11 and 5)
+_XK7 = np.array([0.9604912687080202, 0.7745966692414834, 0.4342437493468026, 0.0])
+_WK7 = np.array([0.1046562260264673, 0.2684880898683334, 0.4013974147759622, 0.4509165386584741])
+X7 = np.concatenate([-_XK7[:-1], _XK7[::-1]])
+W7K = np.concatenate([_WK7[:-1], _WK7[::-1]])
+W3 = np.array([0.0, 5.0 / 9.0, 0.0, 8.0 / 9.0, 0.0, 5.0 / 9.0, 0.0])
+RULES = ((X7, W7K, W3), (X15, W15, W7))  # tried in this order on each interval
+
+_LEVELS = 12  # bisections of an interval at most
+_GRADE = 2.0  # initial breaks at 1 - 2^(-GRADE k)
+_K15_FROM = np.inf  # |K| above which the (7, 15) rule is tried first
+_SCREEN_FRAC = 0.1  # share of tol for edge pairs skipped by the a-priori bound
+_SKIP_FRAC = 0.05  # share of an interval's target that negligible nodes may take
+
+
+def _edge_frames(P):
+    """Per edge of ccw polygons P (N, V, 2): outward unit normal (N, V, 2),
+    unit tangent, offset a.v, tangential range [lo, hi], and a mask of edges
+    of positive length (padding repeats a vertex)."""
+    q = np.roll(P, -1, axis=1)
+    e = q - P
+    L = np.hypot(e[..., 0], e[..., 1])
+    ok = L > 0
+    tau = e / np.where(ok, L, 1.0)[..., None]
+    a = np.stack([tau[..., 1], -tau[..., 0]], axis=-1)
+    off = np.einsum("nvk,nvk->nv", a, P)
+    lo = np.einsum("nvk,nvk->nv", tau, P)
+    return a, tau, off, lo, lo + L, ok
+
+
+def _interval_prob(m, sd, lo, hi):
+    """P(lo <= m + sd Z <= hi), Z ~ N(0, 1), on the side of the smaller tail."""
+    a = (lo - m) / sd
+    b = (hi - m) / sd
+    return np.where(a >= 0, ndtr(-a) - ndtr(-b), ndtr(b) - ndtr(a))
+
+
+def _rect_mass(m1, m2, c11, c12, c22, l1, u1, l2, u2):
+    """P(w in [l1, u1] x [l2, u2]) for w ~ N((m1, m2), [[c11, c12], [c12, c22]]),
+    all arrays of one shape: the whitened parallelogram's mass (Owen's T)."""
+    L11 = np.sqrt(c11)
+    L21 = c12 / L11
+    L22 = np.sqrt(np.maximum(c22 - L21 * L21, 1e-300))
+    x = np.stack([l1, u1, u1, l1], axis=-1) - m1[:, None]
+    y = np.stack([l2, l2, u2, u2], axis=-1) - m2[:, None]
+    z1 = x / L11[:, None]
+    z2 = (y - L21[:, None] * z1) / L22[:, None]
+    return _fast_std_polygon_mass(np.stack([z1, z2], axis=-1))
+
+
+def _min_quadratic(al, be, r):
+    """min over rho in [0, |r|] of the bivariate normal quadratic form
+    (al^2 - 2 rho s al be + be^2) / (1 - rho^2), s = sign(r): its value at
+    rho = min(|r|, min(|al|, |be|) / max(|al|, |be|)) when s al be > 0
+    (where it decreases, then increases), else at rho = 0."""
+    b = np.sign(r) * be
+    pos = al * b > 0
+    big = np.maximum(np.abs(al), np.abs(b))
+    rho = np.where(pos, np.minimum(np.abs(r), np.minimum(np.abs(al), np.abs(b)) / np.where(big > 0, big, 1.0)), 0.0)
+    return (al * al - 2.0 * rho * np.abs(al * b) * pos + b * b) / (1.0 - rho * rho)
+
+
+def std_pair_mass_plackett(zs, wt, K, tol):
+    """P(z in zs, K z + u in wt) for z, u ~ N(0, I_2) independent.
+
+    Parameters
+    ----------
+    zs : ndarray, shape (N, VA, 2)
+        Whitened ccw polygon of x_s (z = L_s^-1 (x_s - m_s)).
+    wt : ndarray, shape (N, VB, 2)
+        Whitened ccw polygon of x_t in the conditional frame (y = K z + u).
+    K : ndarray, shape (N, 2, 2)
+    tol : ndarray, shape (N,)
+        Absolute tolerance per value.
+
+    Returns
+    -------
+    p : ndarray, shape (N,)
+    err : ndarray, shape (N,)
+        Estimated bound on the absolute error (see the module docstring).
+    """
+    N = zs.shape[0]
+    a, tau, al, l1, u1, oka = _edge_frames(zs)
+    b, sig, be, l2, u2, okb = _edge_frames(wt)
+    # In this frame Cov(z) = I, Cov(y) = I + K K^T, Cov(z, y) = K^T.
+    Ka = np.einsum("nij,naj->nai", K, a)
+    Kt = np.einsum("nij,naj->nai", K, tau)
+    KTb = np.einsum("nji,nbj->nbi", K, b)
+    KTs = np.einsum("nji,nbj->nbi", K, sig)
+    c = np.einsum("nak,nbk->nab", Ka, b)  # a^T C b
+    v2 = np.broadcast_to((1.0 + np.sum(KTb * KTb, -1))[:, None, :], c.shape)  # var(b.y); var(a.z) = 1
+    val = np.zeros(N)
+    err = np.zeros(N)
+    # A-priori bound per edge pair: f_y <= exp(-Qmin / 2) / (2 pi sqrt(v2 - c^2))
+    # over lam in [0, 1] (the determinant only shrinks as lam grows), R <= 1.
+    sv2 = np.sqrt(v2)
+    Qmin = _min_quadratic(np.broadcast_to(al[:, :, None], c.shape), be[:, None, :] / sv2, c / sv2)
+    bound = np.abs(c) * np.exp(-0.5 * Qmin) / (_TWO_PI * np.sqrt(v2 - c * c))
+    live = oka[:, :, None] & okb[:, None, :] & (c != 0)
+    bound = np.where(live, bound, 0.0)
+    bf = bound.reshape(N, -1)
+    order = np.argsort(bf, axis=1, kind="stable")
+    csum = np.cumsum(np.take_along_axis(bf, order, axis=1), axis=1)
+    skip_sorted = csum <= _SCREEN_FRAC * tol[:, None]
+    skip = np.empty_like(skip_sorted)
+    np.put_along_axis(skip, order, skip_sorted, axis=1)
+    skip = skip.reshape(bound.shape)
+    err += np.sum(np.where(skip, bound, 0.0), axis=(1, 2))
+    pi, ii, jj = np.nonzero(live & ~skip)
+    # P(0) = p_s p_t
+    St = K @ np.swapaxes(K, 1, 2) + np.eye(2)
+    ps, pse = _fast_std_polygon_mass(zs)
+    pt, pte = _fast_std_polygon_mass(_whiten2(wt, np.zeros((N, 2)), *_chol2(St)))
+    val += ps * pt
+    err += pse * pt + pte * ps + pse * pte + 4 * _EPS
+    if pi.size == 0:
+        return val, err
+    # edge-pair constants (E,)
+    E = dict(
+        c=c[pi, ii, jj], v2=v2[pi, ii, jj], al=al[pi, ii], be=be[pi, jj],
+        cww=np.einsum("ek,ek->e", Kt[pi, ii], sig[pi, jj]),  # tau^T C sigma
+        cw1y2=np.einsum("ek,ek->e", Kt[pi, ii], b[pi, jj]),  # tau^T C b
+        cw2y1=np.einsum("ek,ek->e", Ka[pi, ii], sig[pi, jj]),  # a^T C sigma
+        cw2y2=np.einsum("ek,ek->e", KTb[pi, jj], KTs[pi, jj]),  # b^T Cov(y) sigma
+        vw2=1.0 + np.einsum("ek,ek->e", KTs[pi, jj], KTs[pi, jj]),
+        l1=l1[pi, ii], u1=u1[pi, ii], l2=l2[pi, jj], u2=u2[pi, jj],
+    )
+    # initial mesh per pair: breaks 0, 1/2, 3/4, ..., 1 - 2^-(D-1), 1 with
+    # 2^-D about 1 - r_max (the largest canonical correlation k / sqrt(1 + k^2))
+    kn = np.linalg.norm(K, ord=2, axis=(1, 2))
+    one_minus_r = 1.0 / ((1.0 + kn * kn) + kn * np.sqrt(1.0 + kn * kn))
+    D = np.clip(np.ceil(np.log2(1.0 / one_minus_r) / _GRADE), 1, 40).astype(int)
+    nE = np.bincount(pi, minlength=N)
+    DE = D[pi]
+    rows = np.repeat(np.arange(pi.size), DE)
+    k = np.arange(rows.size) - np.repeat(np.cumsum(DE) - DE, DE)  # interval index within its edge pair
+    lo = np.where(k == 0, 0.0, 1.0 - np.exp2(-_GRADE * k.astype(float)))
+    hi = np.where(k == DE[rows] - 1, 1.0, 1.0 - np.exp2(-_GRADE * (k + 1.0)))
+    target = 0.4 * tol[pi[rows]] / (nE[pi[rows]] * DE[rows])
+    stage = np.where(kn[pi[rows]] > _K15_FROM, 1, 0)
+    for level in range(_LEVELS + 2):
+        vK = np.zeros(rows.size)
+        est = np.zeros(rows.size)
+        for r in (0, 1):
+            sel = np.flatnonzero(np.minimum(stage, 1) == r)
+            if sel.size:
+                X, WK, WG = RULES[r]
+                vK[sel], est[sel] = _interval_rule(E, rows[sel], lo[sel], hi[sel], target[sel], X, WK, WG)
+        acc = (est <= target) | (level == _LEVELS + 1)
+        if acc.any():
+            owner = pi[rows[acc]]
+            val += np.bincount(owner, weights=vK[acc], minlength=N)
+            err += np.bincount(owner, weights=est[acc], minlength=N)
+        if acc.all():
+            break
+        # failed intervals: the higher rule on the same interval first, then halves
+        up = ~acc & (stage == 0)
+        sp = ~acc & (stage > 0)
+        mid = 0.5 * (lo[sp] + hi[sp])
+        lo = np.concatenate([lo[up], lo[sp], mid])
+        hi = np.concatenate([hi[up], mid, hi[sp]])
+        rows = np.concatenate([rows[up], np.tile(rows[sp], 2)])
+        target = np.concatenate([target[up], np.tile(0.5 * target[sp], 2)])
+        stage = np.concatenate([np.ones(up.sum(), int), np.full(2 * sp.sum(), 2)])
+    return val, err
+
+
+def _interval_rule(E, rows, lo, hi, target, X, WK, WG):
+    """Kronrod value and error estimate of int_lo^hi c f_y R dlam per interval.
+
+    E holds the edge-pair constants, rows the edge pair of each interval.
+    Nodes whose contribution is provably below a small share of the target
+    (|c f_y| w times the 1D bound min(P(w1 in I1), P(w2 in I2)) of R) take
+    the midpoint of their range, half of it as error.
+    """
+    half = 0.5 * (hi - lo)
+    lam = (0.5 * (hi + lo))[:, None] + half[:, None] * X[None, :]  # (M, n)
+    e = np.broadcast_to(rows[:, None], lam.shape)
+    cE, v2, A_, B_ = E["c"][e], E["v2"][e], E["al"][e], E["be"][e]
+    cl = lam * cE
+    det = v2 - cl * cl
+    Qf = (v2 * A_ * A_ - 2.0 * cl * A_ * B_ + B_ * B_) / det
+    g = cE * np.exp(-0.5 * Qf) / (_TWO_PI * np.sqrt(det))
+    wk = half[:, None] * WK[None, :]
+    gw = np.abs(g) * wk
+    thr = (_SKIP_FRAC / X.size) * target[:, None]
+    R = np.zeros(lam.shape)
+    Rerr = 0.5 * gw  # nodes skipped outright: R in [0, 1]
+    cand = gw > thr
+    mi, qi = np.nonzero(cand)
+    if mi.size:
+        em = rows[mi]
+        lm, clm, dm = lam[mi, qi], cl[mi, qi], det[mi, qi]
+        al, be = E["al"][em], E["be"][em]
+        # the conditional law of w given y = (alpha, beta): S_wy S_yy^-1 ...
+        s12 = lm * E["cw1y2"][em]
+        s21 = lm * E["cw2y1"][em]
+        s22 = E["cw2y2"][em]
+        i11, i12, i22 = E["v2"][em] / dm, -clm / dm, 1.0 / dm
+        t1 = i11 * al + i12 * be
+        t2 = i12 * al + i22 * be
+        m1 = s12 * t2
+        m2 = s21 * t1 + s22 * t2
+        P11, P12 = s12 * i12, s12 * i22
+        P21, P22 = s21 * i11 + s22 * i12, s21 * i12 + s22 * i22
+        c11 = np.maximum(1.0 - P12 * s12, 1e-300)
+        c12 = lm * E["cww"][em] - (P11 * s21 + P12 * s22)
+        c22 = np.maximum(E["vw2"][em] - (P21 * s21 + P22 * s22), 1e-300)
+        l1, u1, l2, u2 = E["l1"][em], E["u1"][em], E["l2"][em], E["u2"][em]
+        # cheap 1D bound first: R <= min of the two marginal interval masses
+        Rb = np.minimum(_interval_prob(m1, np.sqrt(c11), l1, u1), _interval_prob(m2, np.sqrt(c22), l2, u2)) + 1e-16
+        small = gw[mi, qi] * Rb <= thr[mi, 0]
+        R[mi[small], qi[small]] = 0.5 * Rb[small]
+        Rerr[mi[small], qi[small]] = 0.5 * gw[mi[small], qi[small]] * Rb[small]
+        full = ~small
+        if full.any():
+            f_ = np.flatnonzero(full)
+            Rv, Re = _rect_mass(m1[f_], m2[f_], c11[f_], c12[f_], c22[f_], l1[f_], u1[f_], l2[f_], u2[f_])
+            R[mi[f_], qi[f_]] = Rv
+            Rerr[mi[f_], qi[f_]] = gw[mi[f_], qi[f_]] * Re
+    R = np.where(cand, R, 0.5)
+    gR = g * R
+    vK = np.sum(gR * wk, axis=1)
+    vG = np.sum(gR * (half[:, None] * WG[None, :]), axis=1)
+    est = np.abs(vK - vG) + np.sum(Rerr, axis=1) + 16 * _EPS * np.sum(gw, axis=1)
+    return vK, est
