@@ -38,7 +38,7 @@ import math
 
 import numpy as np
 
-from scipy.special import ndtr
+from scipy.special import ndtr, owens_t
 
 from .gaussian import _chol2, _fast_std_polygon_mass, _whiten2
 
@@ -69,9 +69,10 @@ RULES = ((X7, W7K, W3), (X15, W15, W7))  # tried in this order on each interval
 
 _LEVELS = 12  # bisections of an interval at most
 _GRADE = 2.0  # initial breaks at 1 - 2^(-GRADE k)
-_K15_FROM = np.inf  # |K| above which the (7, 15) rule is tried first
-_SCREEN_FRAC = 0.1  # share of tol for edge pairs skipped by the a-priori bound
-_SKIP_FRAC = 0.05  # share of an interval's target that negligible nodes may take
+_K15_FROM = 1.5  # |K| above which the (7, 15) rule is tried first
+_SCREEN_FRAC = 0.25  # share of tol for edge pairs skipped by the a-priori bound
+_TARGET_FRAC = 0.4  # share of tol for the quadrature (error estimates and skipped nodes)
+_SKIP_FRAC = 0.25  # share of an interval's target that negligible nodes may take
 
 
 def _edge_frames(P):
@@ -89,24 +90,43 @@ def _edge_frames(P):
     return a, tau, off, lo, lo + L, ok
 
 
-def _interval_prob(m, sd, lo, hi):
-    """P(lo <= m + sd Z <= hi), Z ~ N(0, 1), on the side of the smaller tail."""
-    a = (lo - m) / sd
-    b = (hi - m) / sd
-    return np.where(a >= 0, ndtr(-a) - ndtr(-b), ndtr(b) - ndtr(a))
+def _phi2(h, k, rho, s):
+    """Bivariate normal CDF P(X <= h, Y <= k), correlation rho, s = sqrt(1 - rho^2) > 0.
+
+    Owen (1956), eq. 3.1: Phi2 = Phi(h)/2 + Phi(k)/2 - T(h, a_h) - T(k, a_k)
+    - beta, a_h = (k - rho h) / (h s), a_k = (h - rho k) / (k s), beta = 1/2
+    when h k < 0 and 0 otherwise (h = 0 is moved to 1e-300, the formula is
+    continuous there). Where |h| or |k| > 9 the CDF is Phi of the other
+    argument or 0 within Phi(-9) = 1e-19, and no Owen's T is evaluated.
+    """
+    out = np.where((h < -9.0) | (k < -9.0), 0.0, np.where(h > 9.0, ndtr(k), ndtr(h)))
+    mid = (np.abs(h) <= 9.0) & (np.abs(k) <= 9.0)
+    if mid.any():
+        hm, km, rm, sm = h[mid], k[mid], rho[mid], s[mid]
+        hm = np.where(hm == 0.0, 1e-300, hm)
+        km = np.where(km == 0.0, 1e-300, km)
+        ah = (km - rm * hm) / (hm * sm)
+        ak = (hm - rm * km) / (km * sm)
+        beta = np.where(hm * km < 0, 0.5, 0.0)
+        out[mid] = 0.5 * (ndtr(hm) + ndtr(km)) - owens_t(hm, ah) - owens_t(km, ak) - beta
+    return out
 
 
 def _rect_mass(m1, m2, c11, c12, c22, l1, u1, l2, u2):
     """P(w in [l1, u1] x [l2, u2]) for w ~ N((m1, m2), [[c11, c12], [c12, c22]]),
-    all arrays of one shape: the whitened parallelogram's mass (Owen's T)."""
-    L11 = np.sqrt(c11)
-    L21 = c12 / L11
-    L22 = np.sqrt(np.maximum(c22 - L21 * L21, 1e-300))
-    x = np.stack([l1, u1, u1, l1], axis=-1) - m1[:, None]
-    y = np.stack([l2, l2, u2, u2], axis=-1) - m2[:, None]
-    z1 = x / L11[:, None]
-    z2 = (y - L21[:, None] * z1) / L22[:, None]
-    return _fast_std_polygon_mass(np.stack([z1, z2], axis=-1))
+    all arrays of one shape, by the four corner CDFs (absolute accuracy; the
+    error returned bounds their rounding and scipy's Owen's T)."""
+    sd1, sd2 = np.sqrt(c11), np.sqrt(c22)
+    rho = np.clip(c12 / (sd1 * sd2), -1.0, 1.0)
+    s = np.sqrt(np.maximum((1.0 - rho) * (1.0 + rho), 1e-300))
+    A1 = np.clip((l1 - m1) / sd1, -40.0, 40.0)
+    B1 = np.clip((u1 - m1) / sd1, -40.0, 40.0)
+    A2 = np.clip((l2 - m2) / sd2, -40.0, 40.0)
+    B2 = np.clip((u2 - m2) / sd2, -40.0, 40.0)
+    n = m1.size
+    F = _phi2(np.concatenate([B1, A1, B1, A1]), np.concatenate([B2, B2, A2, A2]), np.tile(rho, 4), np.tile(s, 4))
+    R = F[:n] - F[n : 2 * n] - F[2 * n : 3 * n] + F[3 * n :]
+    return np.clip(R, 0.0, 1.0), np.full(n, 1e-15)
 
 
 def _min_quadratic(al, be, r):
@@ -121,7 +141,7 @@ def _min_quadratic(al, be, r):
     return (al * al - 2.0 * rho * np.abs(al * b) * pos + b * b) / (1.0 - rho * rho)
 
 
-def std_pair_mass_plackett(zs, wt, K, tol):
+def std_pair_mass_plackett(zs, wt, K, tol, marginals=None):
     """P(z in zs, K z + u in wt) for z, u ~ N(0, I_2) independent.
 
     Parameters
@@ -133,6 +153,8 @@ def std_pair_mass_plackett(zs, wt, K, tol):
     K : ndarray, shape (N, 2, 2)
     tol : ndarray, shape (N,)
         Absolute tolerance per value.
+    marginals : tuple of 4 ndarray, shape (N,), optional
+        (p_s, err_s, p_t, err_t) if known; else computed here.
 
     Returns
     -------
@@ -154,11 +176,13 @@ def std_pair_mass_plackett(zs, wt, K, tol):
     err = np.zeros(N)
     # A-priori bound per edge pair: f_y <= exp(-Qmin / 2) / (2 pi sqrt(v2 - c^2))
     # over lam in [0, 1] (the determinant only shrinks as lam grows), R <= 1.
-    sv2 = np.sqrt(v2)
-    Qmin = _min_quadratic(np.broadcast_to(al[:, :, None], c.shape), be[:, None, :] / sv2, c / sv2)
-    bound = np.abs(c) * np.exp(-0.5 * Qmin) / (_TWO_PI * np.sqrt(v2 - c * c))
     live = oka[:, :, None] & okb[:, None, :] & (c != 0)
-    bound = np.where(live, bound, 0.0)
+    ln, la, lb = np.nonzero(live)
+    cl_, v2l = c[ln, la, lb], v2[ln, la, lb]
+    sv2 = np.sqrt(v2l)
+    Qmin = _min_quadratic(al[ln, la], be[ln, lb] / sv2, cl_ / sv2)
+    bound = np.zeros(c.shape)
+    bound[ln, la, lb] = np.abs(cl_) * np.exp(-0.5 * Qmin) / (_TWO_PI * np.sqrt(v2l - cl_ * cl_))
     bf = bound.reshape(N, -1)
     order = np.argsort(bf, axis=1, kind="stable")
     csum = np.cumsum(np.take_along_axis(bf, order, axis=1), axis=1)
@@ -169,26 +193,32 @@ def std_pair_mass_plackett(zs, wt, K, tol):
     err += np.sum(np.where(skip, bound, 0.0), axis=(1, 2))
     pi, ii, jj = np.nonzero(live & ~skip)
     # P(0) = p_s p_t
-    St = K @ np.swapaxes(K, 1, 2) + np.eye(2)
-    ps, pse = _fast_std_polygon_mass(zs)
-    pt, pte = _fast_std_polygon_mass(_whiten2(wt, np.zeros((N, 2)), *_chol2(St)))
+    if marginals is None:
+        St = K @ np.swapaxes(K, 1, 2) + np.eye(2)
+        ps, pse = _fast_std_polygon_mass(zs)
+        pt, pte = _fast_std_polygon_mass(_whiten2(wt, np.zeros((N, 2)), *_chol2(St)))
+    else:
+        ps, pse, pt, pte = marginals
     val += ps * pt
     err += pse * pt + pte * ps + pse * pte + 4 * _EPS
     if pi.size == 0:
         return val, err
     # edge-pair constants (E,)
-    E = dict(
-        c=c[pi, ii, jj], v2=v2[pi, ii, jj], al=al[pi, ii], be=be[pi, jj],
-        cww=np.einsum("ek,ek->e", Kt[pi, ii], sig[pi, jj]),  # tau^T C sigma
-        cw1y2=np.einsum("ek,ek->e", Kt[pi, ii], b[pi, jj]),  # tau^T C b
-        cw2y1=np.einsum("ek,ek->e", Ka[pi, ii], sig[pi, jj]),  # a^T C sigma
-        cw2y2=np.einsum("ek,ek->e", KTb[pi, jj], KTs[pi, jj]),  # b^T Cov(y) sigma
-        vw2=1.0 + np.einsum("ek,ek->e", KTs[pi, jj], KTs[pi, jj]),
-        l1=l1[pi, ii], u1=u1[pi, ii], l2=l2[pi, jj], u2=u2[pi, jj],
-    )
+    # edge-pair constants, one row per live edge pair (columns: _COLS)
+    E = np.stack([
+        c[pi, ii, jj], v2[pi, ii, jj], al[pi, ii], be[pi, jj],
+        np.einsum("ek,ek->e", Kt[pi, ii], sig[pi, jj]),  # cww = tau^T C sigma
+        np.einsum("ek,ek->e", Kt[pi, ii], b[pi, jj]),  # cw1y2 = tau^T C b
+        np.einsum("ek,ek->e", Ka[pi, ii], sig[pi, jj]),  # cw2y1 = a^T C sigma
+        np.einsum("ek,ek->e", KTb[pi, jj], KTs[pi, jj]),  # cw2y2 = b^T Cov(y) sigma
+        1.0 + np.einsum("ek,ek->e", KTs[pi, jj], KTs[pi, jj]),  # vw2 = var(sigma.y)
+        l1[pi, ii], u1[pi, ii], l2[pi, jj], u2[pi, jj],
+    ], axis=1)
     # initial mesh per pair: breaks 0, 1/2, 3/4, ..., 1 - 2^-(D-1), 1 with
     # 2^-D about 1 - r_max (the largest canonical correlation k / sqrt(1 + k^2))
-    kn = np.linalg.norm(K, ord=2, axis=(1, 2))
+    fro = np.sum(K * K, axis=(1, 2))
+    det = K[:, 0, 0] * K[:, 1, 1] - K[:, 0, 1] * K[:, 1, 0]
+    kn = np.sqrt(0.5 * (fro + np.sqrt(np.maximum(fro * fro - 4.0 * det * det, 0.0))))  # spectral norm
     one_minus_r = 1.0 / ((1.0 + kn * kn) + kn * np.sqrt(1.0 + kn * kn))
     D = np.clip(np.ceil(np.log2(1.0 / one_minus_r) / _GRADE), 1, 40).astype(int)
     nE = np.bincount(pi, minlength=N)
@@ -197,7 +227,7 @@ def std_pair_mass_plackett(zs, wt, K, tol):
     k = np.arange(rows.size) - np.repeat(np.cumsum(DE) - DE, DE)  # interval index within its edge pair
     lo = np.where(k == 0, 0.0, 1.0 - np.exp2(-_GRADE * k.astype(float)))
     hi = np.where(k == DE[rows] - 1, 1.0, 1.0 - np.exp2(-_GRADE * (k + 1.0)))
-    target = 0.4 * tol[pi[rows]] / (nE[pi[rows]] * DE[rows])
+    target = _TARGET_FRAC * tol[pi[rows]] / (nE[pi[rows]] * DE[rows])
     stage = np.where(kn[pi[rows]] > _K15_FROM, 1, 0)
     for level in range(_LEVELS + 2):
         vK = np.zeros(rows.size)
@@ -229,15 +259,17 @@ def std_pair_mass_plackett(zs, wt, K, tol):
 def _interval_rule(E, rows, lo, hi, target, X, WK, WG):
     """Kronrod value and error estimate of int_lo^hi c f_y R dlam per interval.
 
-    E holds the edge-pair constants, rows the edge pair of each interval.
-    Nodes whose contribution is provably below a small share of the target
-    (|c f_y| w times the 1D bound min(P(w1 in I1), P(w2 in I2)) of R) take
-    the midpoint of their range, half of it as error.
+    E holds the edge-pair constants (one row each), rows the edge pair of
+    each interval.
+    Nodes whose contributions are provably small (|c f_y| w times the 1D
+    bound R_b = min(P(w1 in I1), P(w2 in I2)) of R) take the midpoint of
+    their range, half of it as error, while these errors add up to at most
+    _SKIP_FRAC of the interval's target.
     """
     half = 0.5 * (hi - lo)
     lam = (0.5 * (hi + lo))[:, None] + half[:, None] * X[None, :]  # (M, n)
-    e = np.broadcast_to(rows[:, None], lam.shape)
-    cE, v2, A_, B_ = E["c"][e], E["v2"][e], E["al"][e], E["be"][e]
+    Er = E[rows]
+    cE, v2, A_, B_ = Er[:, 0:1], Er[:, 1:2], Er[:, 2:3], Er[:, 3:4]
     cl = lam * cE
     det = v2 - cl * cl
     Qf = (v2 * A_ * A_ - 2.0 * cl * A_ * B_ + B_ * B_) / det
@@ -250,14 +282,12 @@ def _interval_rule(E, rows, lo, hi, target, X, WK, WG):
     cand = gw > thr
     mi, qi = np.nonzero(cand)
     if mi.size:
-        em = rows[mi]
+        _, v2m, al, be, cww, cw1y2, cw2y1, s22, vw2, l1, u1, l2, u2 = E[rows[mi]].T
         lm, clm, dm = lam[mi, qi], cl[mi, qi], det[mi, qi]
-        al, be = E["al"][em], E["be"][em]
         # the conditional law of w given y = (alpha, beta): S_wy S_yy^-1 ...
-        s12 = lm * E["cw1y2"][em]
-        s21 = lm * E["cw2y1"][em]
-        s22 = E["cw2y2"][em]
-        i11, i12, i22 = E["v2"][em] / dm, -clm / dm, 1.0 / dm
+        s12 = lm * cw1y2
+        s21 = lm * cw2y1
+        i11, i12, i22 = v2m / dm, -clm / dm, 1.0 / dm
         t1 = i11 * al + i12 * be
         t2 = i12 * al + i22 * be
         m1 = s12 * t2
@@ -265,14 +295,24 @@ def _interval_rule(E, rows, lo, hi, target, X, WK, WG):
         P11, P12 = s12 * i12, s12 * i22
         P21, P22 = s21 * i11 + s22 * i12, s21 * i12 + s22 * i22
         c11 = np.maximum(1.0 - P12 * s12, 1e-300)
-        c12 = lm * E["cww"][em] - (P11 * s21 + P12 * s22)
-        c22 = np.maximum(E["vw2"][em] - (P21 * s21 + P22 * s22), 1e-300)
-        l1, u1, l2, u2 = E["l1"][em], E["u1"][em], E["l2"][em], E["u2"][em]
+        c12 = lm * cww - (P11 * s21 + P12 * s22)
+        c22 = np.maximum(vw2 - (P21 * s21 + P22 * s22), 1e-300)
         # cheap 1D bound first: R <= min of the two marginal interval masses
-        Rb = np.minimum(_interval_prob(m1, np.sqrt(c11), l1, u1), _interval_prob(m2, np.sqrt(c22), l2, u2)) + 1e-16
-        small = gw[mi, qi] * Rb <= thr[mi, 0]
+        sd1, sd2 = np.sqrt(c11), np.sqrt(c22)
+        Rb = np.minimum(ndtr((u1 - m1) / sd1) - ndtr((l1 - m1) / sd1),
+                        ndtr((u2 - m2) / sd2) - ndtr((l2 - m2) / sd2)) + 4e-16
+        # greedy: per interval, skip the nodes of smallest bound |c f_y| w R_b
+        # (taking R = R_b / 2, error half their bound) while the errors so
+        # taken stay within _SKIP_FRAC of the target
+        B = gw.copy()
+        B[mi, qi] *= Rb
+        order = np.argsort(B, axis=1)
+        cum = np.cumsum(np.take_along_axis(0.5 * B, order, axis=1), axis=1)
+        sk = np.empty(B.shape, dtype=bool)
+        np.put_along_axis(sk, order, cum <= _SKIP_FRAC * target[:, None], axis=1)
+        small = sk[mi, qi]
         R[mi[small], qi[small]] = 0.5 * Rb[small]
-        Rerr[mi[small], qi[small]] = 0.5 * gw[mi[small], qi[small]] * Rb[small]
+        Rerr[mi, qi] = np.where(small, 0.5 * B[mi, qi], 0.0)
         full = ~small
         if full.any():
             f_ = np.flatnonzero(full)

@@ -38,8 +38,8 @@ class EventProbabilities:
 
     Every value comes with a bound on its absolute error: the true value lies
     in ``[value - err, value + err]`` (and in [0, 1]). For p_t and for screened
-    pairs the bound is rigorous; for computed pairs it is rigorous where the
-    kernel certifies a cell a priori and otherwise an a-posteriori estimate
+    pairs the bound is rigorous; for computed pairs its quadrature part is an
+    a-posteriori (Gauss-Kronrod) estimate
     (see :func:`trajrisk.gaussian.polygon_pair_mass`). Pairs skipped by
     screening have value 0 and carry their screening upper bound as error.
 
@@ -328,7 +328,8 @@ def _pair_values(distribution, environment, pl, el, p, p_err, s_idx, t_idx, pair
         for a in range(0, kk.size, _PAIR_CHUNK):
             c = slice(a, a + _PAIR_CHUNK)
             v[c], e[c] = polytope_pair_mass(
-                mean[s[c]], cov[s[c]], verts[ll[c]], mean[t[c]], cov[t[c]], verts[mm[c]], cross[c], tol=ktol[c]
+                mean[s[c]], cov[s[c]], verts[ll[c]], mean[t[c]], cov[t[c]], verts[mm[c]], cross[c], tol=ktol[c],
+                marginals=(pl[s[c], ll[c]], el[s[c], ll[c]], pl[t[c], mm[c]], el[t[c], mm[c]]),
             )
     else:
         obs = environment.obstacles

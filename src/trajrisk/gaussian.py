@@ -238,6 +238,17 @@ def std_polygon_mass(w: np.ndarray, fast: bool = False):
         (fast: plus 1e-15, scipy's owens_t absolute accuracy).
     """
     w = np.asarray(w, dtype=float)
+    # Polygons beyond an edge line at distance > _UNDERFLOW_H have a mass
+    # below Phi(-37.5) = 4.6e-308, under the smallest normal double: return 0
+    # with that bound as the error, without the tail quadrature.
+    _, off = _unit_halfplanes(w)
+    far = np.max(off, axis=1) > _UNDERFLOW_H
+    if far.any():
+        p = np.zeros(w.shape[0])
+        err = np.where(far, _PHI_UNDERFLOW, 0.0)
+        if (~far).any():
+            p[~far], err[~far] = std_polygon_mass(w[~far], fast)
+        return p, err
     q = np.roll(w, -1, axis=1)
     e = q - w
     elen = np.hypot(e[..., 0], e[..., 1])
@@ -280,6 +291,8 @@ def std_polygon_mass(w: np.ndarray, fast: bool = False):
 
 
 _H_SKIP = 9.0
+_UNDERFLOW_H = 37.5
+_PHI_UNDERFLOW = float(ndtr(-_UNDERFLOW_H))  # 4.6e-308
 _PHI_H_SKIP = float(ndtr(-_H_SKIP))  # 1.1e-19
 
 
@@ -845,7 +858,7 @@ def _std_pair_mass(zs, wt, K, tol):
     return val, err
 
 
-def _pair_kernel(zs, wt, K, tol):
+def _pair_kernel(zs, wt, K, tol, marginals=None):
     """The pair kernel used by :func:`polygon_pair_mass`: Plackett's 1D
     integral over the correlation (:mod:`trajrisk._plackett`), or with
     ``_PAIR_METHOD = "cells"`` the 2D conditioned quadrature above (kept as
@@ -854,7 +867,7 @@ def _pair_kernel(zs, wt, K, tol):
         return _std_pair_mass(zs, wt, K, tol)
     from ._plackett import std_pair_mass_plackett
 
-    return std_pair_mass_plackett(zs, wt, K, tol)
+    return std_pair_mass_plackett(zs, wt, K, tol, marginals)
 
 
 _PAIR_METHOD = "plackett"
@@ -903,7 +916,7 @@ def _gl_cells(c, own, wt, K, n, nrm, off, nedge, skip_tol):
     return v, e
 
 
-def polygon_pair_mass(mean_s, cov_s, verts_s, mean_t, cov_t, verts_t, cross, tol=1e-10):
+def polygon_pair_mass(mean_s, cov_s, verts_s, mean_t, cov_t, verts_t, cross, tol=1e-10, marginals=None):
     """Joint mass P(x_s in P_s, x_t in P_t) of jointly Gaussian 2D points.
 
     The paper's p_{st,lm} (Appendix, eq. p_stlm final). With
@@ -957,6 +970,10 @@ def polygon_pair_mass(mean_s, cov_s, verts_s, mean_t, cov_t, verts_t, cross, tol
     tol : float or array_like, shape (N,)
         Target absolute error per value; the bound reported is what is
         achieved (normally well below tol).
+    marginals : tuple of 4 array_like, shape (N,), optional
+        (p_s, err_s, p_t, err_t): the two marginal masses and their error
+        bounds, when the caller has them already (saves two polygon masses
+        per pair).
 
     Returns
     -------
@@ -975,6 +992,10 @@ def polygon_pair_mass(mean_s, cov_s, verts_s, mean_t, cov_t, verts_t, cross, tol
     tol = np.broadcast_to(np.asarray(tol, dtype=float), (N,))
     if not np.all((tol > 0) & np.isfinite(tol)):
         raise ValueError("tol: must be positive numbers")
+    if marginals is not None:
+        marginals = tuple(np.asarray(m, dtype=float) for m in marginals)
+        if len(marginals) != 4 or any(m.shape != (N,) for m in marginals):
+            raise ValueError(f"marginals: expected 4 arrays of shape ({N},) (p_s, err_s, p_t, err_t)")
     p = np.zeros(N)
     err = np.zeros(N)
     rs, _, _ = _cov_rank2(cov_s)
@@ -1020,7 +1041,8 @@ def polygon_pair_mass(mean_s, cov_s, verts_s, mean_t, cov_t, verts_t, cross, tol
             k1 = Bg[:, 0, :] / c11[:, None]
             k2 = (Bg[:, 1, :] - c21[:, None] * k1) / c22[:, None]
             K = np.stack([k1, k2], axis=1)
-            v2, e2 = _pair_kernel(zs[g2], wt, K, tol[idx[g2]])
+            sel = idx[g2]
+            v2, e2 = _pair_kernel(zs[g2], wt, K, tol[sel], None if marginals is None else tuple(m[sel] for m in marginals))
             p[idx[g2]], err[idx[g2]] = v2, e2
             done[idx[g2]] = True
         g0 = crank == 0
@@ -1264,9 +1286,9 @@ def polytope_mass(mean, cov, polytope):
     raise ValueError(f"mean: expected shape (N, 2) or (N, 3), got {np.shape(mean)}")
 
 
-def polytope_pair_mass(mean_s, cov_s, polytope_s, mean_t, cov_t, polytope_t, cross, tol=1e-10):
-    """P(x_s in P_s, x_t in P_t) by dimension: :func:`polygon_pair_mass` in 2D,
-    :func:`polytope_pair_mass_3d` in 3D.
+def polytope_pair_mass(mean_s, cov_s, polytope_s, mean_t, cov_t, polytope_t, cross, tol=1e-10, marginals=None):
+    """P(x_s in P_s, x_t in P_t) by dimension: :func:`polygon_pair_mass` in 2D
+    (``marginals`` passed on), :func:`polytope_pair_mass_3d` in 3D.
 
     Returns
     -------
@@ -1276,7 +1298,7 @@ def polytope_pair_mass(mean_s, cov_s, polytope_s, mean_t, cov_t, polytope_t, cro
     if d == 2:
         vs = getattr(polytope_s, "vertices", polytope_s)
         vt = getattr(polytope_t, "vertices", polytope_t)
-        return polygon_pair_mass(mean_s, cov_s, vs, mean_t, cov_t, vt, cross, tol=tol)
+        return polygon_pair_mass(mean_s, cov_s, vs, mean_t, cov_t, vt, cross, tol=tol, marginals=marginals)
     if d == 3:
         return polytope_pair_mass_3d(mean_s, cov_s, polytope_s, mean_t, cov_t, polytope_t, cross, tol=tol)
     raise ValueError(f"mean_s: expected shape (N, 2) or (N, 3), got {np.shape(mean_s)}")
