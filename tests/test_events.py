@@ -161,3 +161,36 @@ def test_bad_arguments():
     env3 = Environment(Polytope.box([0, 0, 0], [1, 1, 1]), [])
     with pytest.raises(ValueError, match="environment"):
         obstacle_masses(dist, env3)
+
+
+@pytest.mark.parametrize("name", ["demo", "rare", "corridor"])
+def test_bounds_agree_with_the_unoptimized_kernel(name, monkeypatch):
+    # Issue 7, "no result changes": every bound from the Plackett pair kernel
+    # agrees to 1e-9 with the one from the 2D cell quadrature it replaced.
+    from pathlib import Path
+
+    from trajrisk.bounds import compute_bounds
+    from trajrisk.scenario import bundled_path, load_scenario
+
+    path = bundled_path("demo") if name == "demo" else Path(__file__).parent.parent / "examples" / f"{name}.yaml"
+    sc = load_scenario(path)
+    dist = sc.distribution()
+    fast = event_probabilities(dist, sc.environment, pairs="all")
+    monkeypatch.setattr(G, "_PAIR_METHOD", "cells")
+    slow = event_probabilities(dist, sc.environment, pairs="all")
+    assert np.max(np.abs(fast.p_pair - slow.p_pair)) <= 1e-10
+    # the bounds' formulas on the two sets of values (the widening by the
+    # reported errors differs between kernels, as their error bars do)
+    def exact(ev):
+        z = np.zeros_like
+        return EventProbabilities(ev.p, z(ev.p), ev.p_consecutive, z(ev.p_consecutive), ev.p_pair, z(ev.p_pair))
+
+    a, b = compute_bounds(exact(fast)), compute_bounds(exact(slow))
+    assert a.keys() == b.keys() and len(a) == 10
+    for k in a:
+        assert abs(a[k] - b[k]) <= 1e-9, (k, a[k], b[k])
+    # and the widened bounds differ by no more than both error budgets
+    wa, wb = compute_bounds(fast), compute_bounds(slow)
+    budget = np.sum(np.triu(fast.p_pair_err + slow.p_pair_err, 1)) + np.sum(fast.p_err + slow.p_err)
+    for k in wa:
+        assert abs(wa[k] - wb[k]) <= budget + 1e-9, (k, wa[k], wb[k], budget)
