@@ -143,7 +143,7 @@ def test_3d_environment():
     ep = event_probabilities(dist, env, pairs="all")
     want, _ = G.polytope_mass_3d(dist.mean, dist.marginal_cov, env.obstacles[0])
     assert np.allclose(ep.p, want, atol=1e-14)
-    # pairs (only bracketed in 3D): each interval holds the Monte Carlo value
+    # pairs: each value is within its error plus 5 standard errors of Monte Carlo
     n = 200_000
     x = dist.sample(n, rng=4)
     hit = env.in_collision(x).astype(float)

@@ -411,14 +411,16 @@ def test_3d_degenerate():
     assert abs(p[0] - (norm.cdf(0.7 / 0.2) - norm.cdf(-0.3 / 0.2))) < 1e-14
 
 
-def test_3d_pair_interval_is_valid():
+def test_3d_pair_singular_cov_gets_the_free_interval():
+    # a singular marginal covariance is not integrated: the free interval
     box = Polytope.box([0.0, 0.0, 0.0], [1.0, 1.0, 1.0])
-    S = 0.1 * np.eye(3)
+    S = np.diag([0.1, 0.1, 0.0])
     m = np.full((1, 3), 0.5)
-    p, e = G.polytope_pair_mass(m, S[None], box, m, S[None], box, 0.05 * np.eye(3)[None])
+    p, e = G.polytope_pair_mass(m, S[None], box, m, 0.1 * np.eye(3)[None], box, np.zeros((1, 3, 3)))
     ps, _ = G.polytope_mass_3d(m, S[None], box)
-    assert p[0] - e[0] <= ps[0] ** 2 + 1e-12  # the independent-case value is inside
-    assert p[0] + e[0] >= ps[0] - 1e-12
+    pt, _ = G.polytope_mass_3d(m, 0.1 * np.eye(3)[None], box)
+    assert p[0] - e[0] <= ps[0] * pt[0] + 1e-12 <= p[0] + e[0] + 2e-12
+    assert abs(e[0] - 0.5 * (min(ps[0], pt[0]) - max(0.0, ps[0] + pt[0] - 1))) < 1e-9
 
 
 # ------------------------------------------------------------------ bad input

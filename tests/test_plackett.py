@@ -97,7 +97,7 @@ def _against_cells(kmag, n, seed):
     return err.max()
 
 
-@pytest.mark.parametrize("kmag", [0.01, 0.5, 2.0, 8.0, 30.0])
+@pytest.mark.parametrize("kmag", [0.01, 0.5, 2.0, 8.0])  # 16 to 60: in the slow test
 def test_against_cell_quadrature(kmag):
     _against_cells(kmag, 12, seed=int(100 * kmag))
 
@@ -120,3 +120,77 @@ def test_far_and_degenerate_polygons():
     a, _ = PK.std_pair_mass_plackett(zs, tri[None], K, np.array([1e-12]))
     b, _ = PK.std_pair_mass_plackett(zs, tri_pad[None], K, np.array([1e-12]))
     assert abs(a[0] - b[0]) < 1e-13
+
+
+# ------------------------------------------------------------------- 3D pairs
+def _bivariate_1d(a, b, c, d, ms, mt, ss, st, rho):
+    """P(x in [a, b], y in [c, d]), (x, y) bivariate normal: adaptive quad."""
+    s = np.sqrt(1 - rho**2)
+    f = lambda x: norm.pdf(x) * (norm.cdf(((d - mt) / st - rho * x) / s) - norm.cdf(((c - mt) / st - rho * x) / s))  # noqa: E731
+    return integrate.quad(f, (a - ms) / ss, (b - ms) / ss, epsabs=1e-17, epsrel=1e-13, limit=300)[0]
+
+
+def test_3d_separable_boxes_against_quad():
+    from trajrisk.geometry import Polytope
+
+    rng = np.random.default_rng(11)
+    for trial in range(4):
+        lo = rng.uniform(-1, 0.5, 3)
+        hi = lo + rng.uniform(0.3, 1.5, 3)
+        lo2 = lo + rng.normal(0, 0.3, 3)
+        hi2 = lo2 + rng.uniform(0.3, 1.5, 3)
+        ms = rng.normal(0, 0.5, 3)
+        mt = ms + rng.normal(0, 0.2, 3)
+        ss, st = rng.uniform(0.2, 0.6, 3), rng.uniform(0.2, 0.6, 3)
+        rho = rng.uniform(0.9, 0.999, 3) if trial < 2 else rng.uniform(-0.9, 0.9, 3)
+        want = np.prod([_bivariate_1d(lo[k], hi[k], lo2[k], hi2[k], ms[k], mt[k], ss[k], st[k], rho[k]) for k in range(3)])
+        p, e = G.polytope_pair_mass(ms[None], np.diag(ss**2)[None], Polytope.box(lo, hi), mt[None],
+                                    np.diag(st**2)[None], Polytope.box(lo2, hi2), np.diag(rho * ss * st)[None])
+        assert abs(p[0] - want) <= e[0] + 1e-14, (p[0], want, e[0])
+        assert e[0] <= 1e-10
+
+
+def test_3d_prism_equals_the_2d_pair():
+    # a tall prism over a polygon, with a third coordinate independent of the
+    # rest, has the 2D pair mass times P(both heights inside) (~1 here)
+    from trajrisk.geometry import Polytope
+
+    rng = np.random.default_rng(12)
+    V = np.array([[0.0, 0.0], [1.0, 0.2], [0.8, 1.0], [0.1, 0.7]])
+    W = V + np.array([0.3, -0.2])
+    H = 30.0
+    prism = lambda P: Polytope.from_vertices(np.concatenate([np.c_[P, -H * np.ones(len(P))], np.c_[P, H * np.ones(len(P))]]))  # noqa: E731
+    A = rng.normal(size=(4, 4))
+    J = A @ A.T * 0.05 + 0.02 * np.eye(4)
+    ms, mt = np.array([0.4, 0.3]), np.array([0.6, 0.2])
+    p2, e2 = G.polygon_pair_mass(ms[None], J[None, :2, :2], V, mt[None], J[None, 2:, 2:], W, J[None, :2, 2:], tol=1e-12)
+    S3s, S3t, C3 = np.zeros((3, 3)), np.zeros((3, 3)), np.zeros((3, 3))
+    S3s[:2, :2], S3t[:2, :2], C3[:2, :2] = J[:2, :2], J[2:, 2:], J[:2, 2:]
+    S3s[2, 2] = S3t[2, 2] = 1.0
+    C3[2, 2] = 0.5
+    p3, e3 = G.polytope_pair_mass(np.r_[ms, 0.0][None], S3s[None], prism(V), np.r_[mt, 0.0][None], S3t[None], prism(W), C3[None])
+    assert abs(p3[0] - p2[0]) <= e3[0] + e2[0] + 1e-14, (p3[0], p2[0], e3[0])
+    assert e3[0] <= 1e-10
+
+
+def test_3d_rotated_pairs_against_monte_carlo():
+    from scipy.spatial.transform import Rotation
+
+    from trajrisk.geometry import Polytope
+
+    rng = np.random.default_rng(13)
+    Rm = Rotation.from_euler("xyz", [0.4, -0.3, 0.7]).as_matrix()
+    cube = np.array([[i, j, k] for i in (0, 1) for j in (0, 1) for k in (0, 1)], dtype=float) - 0.5
+    A = Polytope.from_vertices(0.8 * cube @ Rm.T + [0.3, 0.0, 0.1])
+    B = Polytope.from_vertices(np.array([[0, 0, 0], [1.2, 0, 0], [0, 1.0, 0], [0, 0, 0.9]]) - [0.2, 0.3, 0.1])
+    M = rng.normal(size=(6, 6))
+    J = M @ M.T * 0.04 + 0.05 * np.eye(6)
+    m = rng.normal(0, 0.2, 6)
+    p, e = G.polytope_pair_mass(m[None, :3], J[None, :3, :3], A, m[None, 3:], J[None, 3:, 3:], B, J[None, :3, 3:])
+    n = 400_000
+    x = rng.multivariate_normal(m, J, size=n)
+    hit = A.contains(x[:, :3]) & B.contains(x[:, 3:])
+    est = hit.mean()
+    se = np.sqrt(est * (1 - est) / n)
+    assert abs(p[0] - est) <= 5 * se + e[0], (p[0], est, se)
+    assert e[0] <= 1e-10

@@ -325,3 +325,191 @@ def _interval_rule(E, rows, lo, hi, target, X, WK, WG):
     vG = np.sum(gR * (half[:, None] * WG[None, :]), axis=1)
     est = np.abs(vK - vG) + np.sum(Rerr, axis=1) + 16 * _EPS * np.sum(gw, axis=1)
     return vK, est
+
+
+# ------------------------------------------------------------------- 3D pairs
+def facets_3d(verts):
+    """Facets of the convex hull of ``verts`` (V, 3): outward unit normals
+    (F, 3), offsets (F,) (a.x <= offset inside), orthonormal tangent bases
+    (F, 3, 2) and the facet polygons in those coordinates, ccw and padded by
+    repeating a vertex (F, Vmax, 2). Coplanar hull triangles are merged."""
+    from scipy.spatial import ConvexHull
+
+    hull = ConvexHull(verts)
+    eq = hull.equations  # outward normal n, offset e: n.x + e <= 0 inside
+    scale = max(1.0, float(np.abs(verts).max()))
+    key = np.round(np.concatenate([eq[:, :3], eq[:, 3:] / scale], axis=1), 9)
+    _, first = np.unique(key, axis=0, return_index=True)
+    eq = eq[np.sort(first)]
+    normals, offsets = eq[:, :3], -eq[:, 3]
+    polys, bases = [], []
+    for n, off in zip(normals, offsets):
+        on = np.abs(verts @ n - off) <= 1e-9 * scale
+        P = verts[on]
+        t1 = np.cross(n, [1.0, 0.0, 0.0] if abs(n[0]) < 0.9 else [0.0, 1.0, 0.0])
+        t1 /= np.linalg.norm(t1)
+        t2 = np.cross(n, t1)
+        Tb = np.stack([t1, t2], axis=1)
+        w = P @ Tb
+        cen = w.mean(axis=0)
+        w = w[np.argsort(np.arctan2(w[:, 1] - cen[1], w[:, 0] - cen[0]))]
+        polys.append(w)
+        bases.append(Tb)
+    vmax = max(len(w) for w in polys)
+    F = np.stack([np.concatenate([w, np.repeat(w[-1:], vmax - len(w), axis=0)]) for w in polys])
+    return normals, offsets, np.stack(bases), F
+
+
+def pair_mass_plackett_3d(mean_s, cov_s, fac_s, mean_t, cov_t, fac_t, cross, tol, marginals, pair2d):
+    """P(x_s in P_s, x_t in P_t) for jointly Gaussian 3D points, by the same
+    identity one dimension up: the edges become facets, and the rectangle
+    probability of the 2D kernel a 2D *pair* probability of the two facet
+    polygons under the conditional law of the four tangential coordinates,
+    computed by ``pair2d`` (:func:`trajrisk.gaussian.polygon_pair_mass`):
+
+        P = p_s p_t + sum_{i, j} (a_i^T C b_j) int_0^1 f_y(alpha_i, beta_j)
+            P(w_s in F_i, w_t in G_j | y) dlam.
+
+    Gauss-Kronrod (7, 15) on the graded mesh, bisected where |K15 - G7|
+    exceeds the interval's share of ``tol``; the inner pair masses are asked
+    for an error that keeps their weighted sum within a fifth of it.
+
+    Parameters
+    ----------
+    mean_s, mean_t : ndarray, shape (N, 3)
+    cov_s, cov_t : ndarray, shape (N, 3, 3), positive definite
+    fac_s, fac_t : tuple
+        :func:`facets_3d` of each polytope.
+    cross : ndarray, shape (N, 3, 3)
+    tol : ndarray, shape (N,)
+    marginals : tuple of 4 ndarray, shape (N,)
+        (p_s, err_s, p_t, err_t).
+    pair2d : callable
+        The 2D pair kernel.
+
+    Returns
+    -------
+    p, err : ndarray, shape (N,)
+    """
+    N = mean_s.shape[0]
+    a, al, Ta, FA = fac_s
+    b, be, Tb, FB = fac_t
+    ps, pse, pt, pte = marginals
+    val = ps * pt
+    err = pse * pt + pte * ps + pse * pte + 4 * _EPS
+    v1 = np.einsum("ik,nkl,il->ni", a, cov_s, a)  # (N, Fa)
+    v2 = np.einsum("jk,nkl,jl->nj", b, cov_t, b)
+    c = np.einsum("ik,nkl,jl->nij", a, cross, b)  # a^T C b
+    my1 = mean_s @ a.T
+    my2 = mean_t @ b.T
+    A1 = (al[None, :] - my1) / np.sqrt(v1)
+    B1 = (be[None, :] - my2) / np.sqrt(v2)
+    V12 = v1[:, :, None] * v2[:, None, :]
+    r = c / np.sqrt(V12)
+    # a-priori bound per facet pair, as in 2D
+    live = np.abs(r) > 0
+    ln, la, lb = np.nonzero(live)
+    Qmin = _min_quadratic(A1[ln, la], B1[ln, lb], r[ln, la, lb])
+    bound = np.zeros(c.shape)
+    cl_ = c[ln, la, lb]
+    bound[ln, la, lb] = np.abs(cl_) * np.exp(-0.5 * Qmin) / (_TWO_PI * np.sqrt(np.maximum(V12[ln, la, lb] - cl_ * cl_, 1e-300)))
+    bf = bound.reshape(N, -1)
+    order = np.argsort(bf, axis=1, kind="stable")
+    csum = np.cumsum(np.take_along_axis(bf, order, axis=1), axis=1)
+    skip = np.empty(bf.shape, dtype=bool)
+    np.put_along_axis(skip, order, csum <= _SCREEN_FRAC * tol[:, None], axis=1)
+    skip = skip.reshape(c.shape)
+    err += np.sum(np.where(skip, bound, 0.0), axis=(1, 2))
+    pi, ii, jj = np.nonzero(live & ~skip)
+    if pi.size == 0:
+        return val, err
+    # graded mesh from the largest canonical correlation
+    Ls, Lt = np.linalg.cholesky(cov_s), np.linalg.cholesky(cov_t)
+    Kc = np.linalg.solve(Ls, np.swapaxes(np.linalg.solve(Lt, np.swapaxes(cross, 1, 2)), 1, 2))
+    rmax = np.minimum(np.linalg.norm(Kc, ord=2, axis=(1, 2)), 1.0 - 1e-15)
+    D = np.clip(np.ceil(np.log2(1.0 / (1.0 - rmax)) / _GRADE), 1, 40).astype(int)
+    nE = np.bincount(pi, minlength=N)
+    DE = D[pi]
+    rows = np.repeat(np.arange(pi.size), DE)
+    k = np.arange(rows.size) - np.repeat(np.cumsum(DE) - DE, DE)
+    lo = np.where(k == 0, 0.0, 1.0 - np.exp2(-_GRADE * k.astype(float)))
+    hi = np.where(k == DE[rows] - 1, 1.0, 1.0 - np.exp2(-_GRADE * (k + 1.0)))
+    target = _TARGET_FRAC * tol[pi[rows]] / (nE[pi[rows]] * DE[rows])
+    # per facet pair: blocks of the joint law of y = (a.x_s, b.x_t), w = (T^T x_s, S^T x_t)
+    n_, TA, TB = pi, Ta[ii], Tb[jj]  # (E, 3, 2)
+    Sa, St_, Cn = cov_s[n_], cov_t[n_], cross[n_]
+    aa, bb = a[ii], b[jj]
+    blk = dict(
+        v1=v1[n_, ii], v2=v2[n_, jj], c=c[n_, ii, jj],
+        dy=np.stack([al[ii] - my1[n_, ii], be[jj] - my2[n_, jj]], axis=1),  # (alpha, beta) - mu_y
+        mw=np.concatenate([np.einsum("eki,ek->ei", TA, mean_s[n_]), np.einsum("eki,ek->ei", TB, mean_t[n_])], axis=1),
+        wss=np.einsum("eki,ekl,elj->eij", TA, Sa, TA), wtt=np.einsum("eki,ekl,elj->eij", TB, St_, TB),
+        wst=np.einsum("eki,ekl,elj->eij", TA, Cn, TB),  # times lam
+        wy_s1=np.einsum("eki,ekl,el->ei", TA, Sa, aa), wy_s2=np.einsum("eki,ekl,el->ei", TA, Cn, bb),  # 2nd times lam
+        wy_t1=np.einsum("eki,elk,el->ei", TB, Cn, aa), wy_t2=np.einsum("eki,ekl,el->ei", TB, St_, bb),  # 1st times lam
+    )
+    for level in range(_LEVELS + 1):
+        vK, est = _interval_rule_3d(blk, FA[ii], FB[jj], rows, lo, hi, target, pair2d)
+        acc = (est <= target) | (level == _LEVELS)
+        owner = pi[rows[acc]]
+        val += np.bincount(owner, weights=vK[acc], minlength=N)
+        err += np.bincount(owner, weights=est[acc], minlength=N)
+        if acc.all():
+            break
+        sp = ~acc
+        mid = 0.5 * (lo[sp] + hi[sp])
+        lo, hi = np.concatenate([lo[sp], mid]), np.concatenate([mid, hi[sp]])
+        rows = np.tile(rows[sp], 2)
+        target = np.tile(0.5 * target[sp], 2)
+    return val, err
+
+
+def _interval_rule_3d(blk, FA, FB, rows, lo, hi, target, pair2d):
+    """K15 value and |K15 - G7| (+ inner errors, skipped nodes) per interval, 3D."""
+    half = 0.5 * (hi - lo)
+    lam = (0.5 * (hi + lo))[:, None] + half[:, None] * X15[None, :]
+    v1, v2, cE = blk["v1"][rows][:, None], blk["v2"][rows][:, None], blk["c"][rows][:, None]
+    dy = blk["dy"][rows]
+    cl = lam * cE
+    det = v1 * v2 - cl * cl
+    A_, B_ = dy[:, 0:1], dy[:, 1:2]
+    Qf = (v2 * A_ * A_ - 2.0 * cl * A_ * B_ + v1 * B_ * B_) / det
+    g = cE * np.exp(-0.5 * Qf) / (_TWO_PI * np.sqrt(det))
+    wk = half[:, None] * W15[None, :]
+    gw = np.abs(g) * wk
+    R = np.full(lam.shape, 0.5)
+    Rerr = 0.5 * gw
+    cand = gw > (_SKIP_FRAC / 15.0) * target[:, None]
+    mi, qi = np.nonzero(cand)
+    if mi.size:
+        e = rows[mi]
+        lm = lam[mi, qi]
+        # Sigma_wy (M, 4, 2) and Sigma_yy^-1 (M, 2, 2)
+        Swy = np.zeros((mi.size, 4, 2))
+        Swy[:, :2, 0] = blk["wy_s1"][e]
+        Swy[:, :2, 1] = lm[:, None] * blk["wy_s2"][e]
+        Swy[:, 2:, 0] = lm[:, None] * blk["wy_t1"][e]
+        Swy[:, 2:, 1] = blk["wy_t2"][e]
+        dm = det[mi, qi]
+        Yi = np.empty((mi.size, 2, 2))
+        Yi[:, 0, 0] = blk["v2"][e] / dm
+        Yi[:, 1, 1] = blk["v1"][e] / dm
+        Yi[:, 0, 1] = Yi[:, 1, 0] = -cl[mi, qi] / dm
+        G_ = Swy @ Yi  # (M, 4, 2)
+        mean = blk["mw"][e] + np.einsum("mij,mj->mi", G_, blk["dy"][e])
+        Sww = np.zeros((mi.size, 4, 4))
+        Sww[:, :2, :2] = blk["wss"][e]
+        Sww[:, 2:, 2:] = blk["wtt"][e]
+        Sww[:, :2, 2:] = lm[:, None, None] * blk["wst"][e]
+        Sww[:, 2:, :2] = np.swapaxes(Sww[:, :2, 2:], 1, 2)
+        cov = Sww - G_ @ np.swapaxes(Swy, 1, 2)
+        cov = 0.5 * (cov + np.swapaxes(cov, 1, 2))
+        itol = np.maximum(0.2 * target[mi] / (15.0 * gw[mi, qi]), 1e-14)
+        Rv, Re = pair2d(mean[:, :2], cov[:, :2, :2], FA[e], mean[:, 2:], cov[:, 2:, 2:], FB[e], cov[:, :2, 2:], itol)
+        R[mi, qi] = Rv
+        Rerr[mi, qi] = gw[mi, qi] * Re
+    gR = g * R
+    vK = np.sum(gR * wk, axis=1)
+    vG = np.sum(gR * (half[:, None] * W7[None, :]), axis=1)
+    est = np.abs(vK - vG) + np.sum(Rerr, axis=1) + 16 * _EPS * np.sum(gw, axis=1)
+    return vK, est

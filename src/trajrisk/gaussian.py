@@ -1240,12 +1240,18 @@ def _hull_halfspaces(verts):
 
 
 def polytope_pair_mass_3d(mean_s, cov_s, polytope_s, mean_t, cov_t, polytope_t, cross, tol=1e-10):
-    """Joint mass P(x_s in P_s, x_t in P_t) in 3D: NOT integrated yet.
+    """Joint mass P(x_s in P_s, x_t in P_t) of jointly Gaussian 3D points.
 
-    Returns the free (Frechet) interval of DESIGN.md sec. 3, screening:
-    value (max(0, p_s + p_t - 1) + min(p_s, p_t)) / 2 and error its
-    half-width plus the marginal errors, which is valid for any correlation
-    but loose. ``cross`` and ``tol`` are checked and otherwise unused.
+    Plackett's identity as in 2D (:mod:`trajrisk._plackett`), one dimension
+    up: p_s p_t plus a 1D integral over the correlation of a sum over facet
+    pairs of a bivariate density times the 2D pair mass
+    (:func:`polygon_pair_mass`) of the two facet polygons under the
+    conditional law of their tangential coordinates. Error: the a-priori
+    bound of the skipped facet pairs, the inner errors, and the
+    a-posteriori Gauss-Kronrod estimate. Where a marginal covariance is
+    singular the free (Frechet) interval [max(0, p_s + p_t - 1), min(p_s, p_t)]
+    is returned instead (value its midpoint, error its half-width): valid for
+    any correlation, but loose.
 
     Parameters
     ----------
@@ -1253,20 +1259,51 @@ def polytope_pair_mass_3d(mean_s, cov_s, polytope_s, mean_t, cov_t, polytope_t, 
     cov_s, cov_t : array_like, shape (N, 3, 3)
     polytope_s, polytope_t : Polytope or array_like, shape (V, 3)
     cross : array_like, shape (N, 3, 3)
-    tol : float
+        E[(x_s - m_s)(x_t - m_t)^T].
+    tol : float or array_like, shape (N,)
+        Target absolute error per value.
 
     Returns
     -------
     p, err : ndarray, shape (N,)
     """
+    from ._plackett import facets_3d, pair_mass_plackett_3d
+
     ps, es = polytope_mass_3d(mean_s, cov_s, polytope_s)
     pt, et = polytope_mass_3d(mean_t, cov_t, polytope_t)
+    N = ps.shape[0]
     cross = _arr(cross, "cross", (3, 3), ndim=3)
-    if cross.shape[0] != ps.shape[0]:
-        raise ValueError(f"cross: expected shape ({ps.shape[0]}, 3, 3), got {cross.shape}")
+    if cross.shape[0] != N:
+        raise ValueError(f"cross: expected shape ({N}, 3, 3), got {cross.shape}")
+    tol = np.broadcast_to(np.asarray(tol, dtype=float), (N,))
+    if not np.all((tol > 0) & np.isfinite(tol)):
+        raise ValueError("tol: must be positive numbers")
+    vs, _ = _vertices_and_edges(polytope_s, 3)
+    vt, _ = _vertices_and_edges(polytope_t, 3)
+    mean_s, cov_s, _ = _check_batch(mean_s, cov_s, vs, 3, prefix="s: ")
+    mean_t, cov_t, _ = _check_batch(mean_t, cov_t, vt, 3, prefix="t: ")
     lo = np.maximum(0.0, ps + pt - 1.0)
     hi = np.minimum(ps, pt)
-    return 0.5 * (lo + hi), 0.5 * (hi - lo) + es + et
+    p = 0.5 * (lo + hi)
+    err = 0.5 * (hi - lo) + es + et
+
+    def pd(S):
+        lam = np.linalg.eigvalsh(S)
+        return lam[:, 0] > _SINGULAR_RTOL * np.maximum(lam[:, -1], 1e-300)
+
+    ok = pd(cov_s) & pd(cov_t)
+    if ok.any():
+        joint = np.block([[cov_s[ok], cross[ok]], [np.swapaxes(cross[ok], 1, 2), cov_t[ok]]])
+        jl = np.linalg.eigvalsh(0.5 * (joint + np.swapaxes(joint, 1, 2)))
+        if np.any(jl[:, 0] < -1e-8 * np.maximum(jl[:, -1], 1e-300)):
+            i = int(np.flatnonzero(ok)[np.flatnonzero(jl[:, 0] < -1e-8 * np.maximum(jl[:, -1], 1e-300))[0]])
+            raise ValueError(f"cross: cross[{i}] is inconsistent with cov_s and cov_t (joint covariance not PSD)")
+        v, e = pair_mass_plackett_3d(
+            mean_s[ok], cov_s[ok], facets_3d(vs), mean_t[ok], cov_t[ok], facets_3d(vt), cross[ok], tol[ok],
+            (ps[ok], es[ok], pt[ok], et[ok]), polygon_pair_mass,
+        )
+        p[ok], err[ok] = np.clip(v, 0.0, 1.0), e
+    return p, err
 
 
 def polytope_mass(mean, cov, polytope):
