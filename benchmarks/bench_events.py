@@ -132,7 +132,7 @@ def main(argv=None) -> int:
     print(f"reduced workload (20 steps, 2 obstacles, all pairs): ours {t_ours:.4f} s, naive mvn.cdf {t_naive:.2f} s, "
           f"ratio {t_naive / t_ours:.0f}x (target >= 1000x)")
     print(f"  max |naive - ours|: p {np.abs(p_naive - ep20.p).max():.2e}, p_st {np.abs(P_naive - ep20.p_pair).max():.2e}; "
-          f"our certified max error {ep20.max_abs_error:.2e}")
+          f"our reported max error bound {ep20.max_abs_error:.2e}")
     print(f"paper-like: sum p_t = {ep60.p.sum():.6g}, max p_t = {ep60.p.max():.3g}, max error bound {ep60.max_abs_error:.2e}")
     return 0
 

@@ -14,7 +14,7 @@ from typing import Literal
 
 import numpy as np
 
-from .gaussian import polytope_mass, polytope_pair_mass
+from .gaussian import _polygon_mass, _polygon_pair_mass, polygon_mass_bound, polytope_mass, polytope_pair_mass
 
 __all__ = ["EventProbabilities", "event_probabilities", "obstacle_masses", "Pairs"]
 
@@ -143,7 +143,7 @@ def _step_arrays(distribution):
     return mean, cov
 
 
-def obstacle_masses(distribution, environment):
+def obstacle_masses(distribution, environment, floor: float = 0.0):
     """Per-step, per-obstacle collision probabilities p_{t,l} = P(x_t in obstacle l).
 
     The paper's p_{t,l} (Appendix, eq. P_tl with chi_obs), one kernel call
@@ -156,6 +156,11 @@ def obstacle_masses(distribution, environment):
         ``mean`` (T+1, d), ``marginal_cov`` (T+1, d, d).
     environment : Environment
         Disjoint convex obstacles of dimension d.
+    floor : float
+        In 2D, masses whose rigorous upper bound (:func:`trajrisk.gaussian.
+        polygon_mass_bound`: one edge line separates the polygon from the mean)
+        is at most ``floor`` are not integrated: value half the bound, error
+        half the bound. 0 (the default) integrates every mass exactly.
 
     Returns
     -------
@@ -175,7 +180,17 @@ def obstacle_masses(distribution, environment):
         m = np.repeat(mean, L, axis=0)
         S = np.repeat(cov, L, axis=0)
         V = np.tile(verts, (T1, 1, 1))
-        p, e = polytope_mass(m, S, V)
+        # inputs checked once (_check_inputs, the environment): the kernel
+        # behind polygon_mass without re-validation
+        if floor > 0:
+            ub = polygon_mass_bound(m, S, V)
+            far = ub <= floor
+            p = 0.5 * np.where(far, ub, 0.0)
+            e = p.copy()
+            if (~far).any():
+                p[~far], e[~far] = _polygon_mass(m[~far], S[~far], V[~far])
+        else:
+            p, e = _polygon_mass(m, S, V)
         return p.reshape(T1, L), e.reshape(T1, L)
     p = np.empty((T1, L))
     e = np.empty((T1, L))
@@ -245,7 +260,9 @@ def event_probabilities(distribution, environment, pairs: Pairs = "all", tol: fl
         raise ValueError(f"tol: must be a positive number, got {tol}")
     mean, cov = _step_arrays(distribution)
     T1, d = mean.shape
-    pl, el = obstacle_masses(distribution, environment)
+    # masses provably below tol * 1e-20 are not integrated (their bound goes
+    # into the error): nothing at the requested accuracy can depend on them
+    pl, el = obstacle_masses(distribution, environment, floor=_FLOOR * tol)
     p = np.clip(pl.sum(axis=1), 0.0, 1.0)
     p_err = el.sum(axis=1)
     T = T1 - 1
@@ -274,6 +291,7 @@ def event_probabilities(distribution, environment, pairs: Pairs = "all", tol: fl
     return EventProbabilities(p, p_err, P[k, k + 1].copy(), E[k, k + 1].copy(), P, E, seconds=time.perf_counter() - t0)
 
 
+_FLOOR = 1e-20  # obstacle masses below _FLOOR * tol are bounded, not integrated
 _PAIR_CHUNK = 2048  # obstacle pairs per kernel call
 
 
@@ -327,9 +345,11 @@ def _pair_values(distribution, environment, pl, el, p, p_err, s_idx, t_idx, pair
         # (about 800 MB for one batch of the 206-step demo)
         for a in range(0, kk.size, _PAIR_CHUNK):
             c = slice(a, a + _PAIR_CHUNK)
-            v[c], e[c] = polytope_pair_mass(
-                mean[s[c]], cov[s[c]], verts[ll[c]], mean[t[c]], cov[t[c]], verts[mm[c]], cross[c], tol=ktol[c],
-                marginals=(pl[s[c], ll[c]], el[s[c], ll[c]], pl[t[c], mm[c]], el[t[c], mm[c]]),
+            # the arrays were checked once (_check_inputs, the environment):
+            # the kernel behind polygon_pair_mass, without re-validation
+            v[c], e[c] = _polygon_pair_mass(
+                mean[s[c]], cov[s[c]], verts[ll[c]], mean[t[c]], cov[t[c]], verts[mm[c]], cross[c], ktol[c],
+                (pl[s[c], ll[c]], el[s[c], ll[c]], pl[t[c], mm[c]], el[t[c], mm[c]]),
             )
     else:
         obs = environment.obstacles

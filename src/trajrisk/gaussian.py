@@ -424,6 +424,39 @@ def _cov_rank2(cov):
     return rank, hi, v
 
 
+def polygon_mass_bound(mean, cov, vertices):
+    """Cheap rigorous upper bound of the Gaussian mass of convex polygons.
+
+    Phi(-h) for the edge line that separates the polygon from the mean and
+    lies farthest from it in the whitened frame (the polygon is inside that
+    half-plane); 1 where the mean is inside, or the covariance is singular.
+
+    Parameters
+    ----------
+    mean : ndarray, shape (N, 2)
+    cov : ndarray, shape (N, 2, 2)
+    vertices : ndarray, shape (N, V, 2)
+        Counter-clockwise, padded by repeating a vertex.
+
+    Returns
+    -------
+    ub : ndarray, shape (N,)
+    """
+    mean = np.asarray(mean, dtype=float)
+    cov = np.asarray(cov, dtype=float)
+    vertices = np.asarray(vertices, dtype=float)
+    ub = np.ones(mean.shape[0])
+    a, c = cov[:, 0, 0], cov[:, 1, 1]
+    det = a * c - cov[:, 0, 1] * cov[:, 1, 0]
+    pd = (a > 0) & (det > 1e-12 * np.maximum(a * c, 1e-300))
+    if pd.any():
+        W = _whiten2(vertices[pd], mean[pd], *_chol2(cov[pd]))
+        _, off = _unit_halfplanes(W)
+        h = np.max(off, axis=1)  # > 0: the mean violates that edge by h
+        ub[pd] = np.where(h > 0, ndtr(-h), 1.0)
+    return ub
+
+
 def polygon_mass(mean, cov, vertices):
     """Gaussian mass of convex polygons, P(x in P_i) for x ~ N(mean_i, cov_i).
 
@@ -449,6 +482,11 @@ def polygon_mass(mean, cov, vertices):
         Bound on the absolute error (rounding; relative ~1e-13 far in the tail).
     """
     mean, cov, vertices = _check_batch(mean, cov, vertices, 2)
+    return _polygon_mass(mean, cov, vertices)
+
+
+def _polygon_mass(mean, cov, vertices):
+    """:func:`polygon_mass` on checked arrays (vertices (N, V, 2))."""
     N = mean.shape[0]
     p = np.zeros(N)
     err = np.zeros(N)
@@ -996,6 +1034,14 @@ def polygon_pair_mass(mean_s, cov_s, verts_s, mean_t, cov_t, verts_t, cross, tol
         marginals = tuple(np.asarray(m, dtype=float) for m in marginals)
         if len(marginals) != 4 or any(m.shape != (N,) for m in marginals):
             raise ValueError(f"marginals: expected 4 arrays of shape ({N},) (p_s, err_s, p_t, err_t)")
+    return _polygon_pair_mass(mean_s, cov_s, verts_s, mean_t, cov_t, verts_t, cross, tol, marginals)
+
+
+def _polygon_pair_mass(mean_s, cov_s, verts_s, mean_t, cov_t, verts_t, cross, tol, marginals=None):
+    """:func:`polygon_pair_mass` on checked arrays (symmetric covariances,
+    ccw polygons (N, V, 2), tol (N,)): what event_probabilities calls, its
+    inputs validated once upstream."""
+    N = mean_s.shape[0]
     p = np.zeros(N)
     err = np.zeros(N)
     rs, _, _ = _cov_rank2(cov_s)
