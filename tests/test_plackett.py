@@ -21,7 +21,7 @@ pytestmark = pytest.mark.filterwarnings("ignore::scipy.integrate.IntegrationWarn
 
 @pytest.mark.parametrize(
     "x, wk, wl, dk, dl",
-    [(PK.X15, PK.W15, PK.W7, 22, 13), (PK.X7, PK.W7K, PK.W3, 11, 5)],
+    [(PK.X15, PK.W15, PK.W7, 22, 13), (PK.X11, PK.W11, PK.W5, 17, 9), (PK.X7, PK.W7K, PK.W3, 11, 5)],
 )
 def test_kronrod_rules_exact(x, wk, wl, dk, dl):
     for d in range(dk + 1):

@@ -65,11 +65,24 @@ _WK7 = np.array([0.1046562260264673, 0.2684880898683334, 0.4013974147759622, 0.4
 X7 = np.concatenate([-_XK7[:-1], _XK7[::-1]])
 W7K = np.concatenate([_WK7[:-1], _WK7[::-1]])
 W3 = np.array([0.0, 5.0 / 9.0, 0.0, 8.0 / 9.0, 0.0, 5.0 / 9.0, 0.0])
-RULES = ((X7, W7K, W3), (X15, W15, W7))  # tried in this order on each interval
+# Gauss-Kronrod 5/11 (exact to degree 17 and 9; checked in the tests)
+_XK11 = np.array([0.9840853600948425, 0.9061798459386640, 0.7541667265708492, 0.5384693101056831,
+                  0.2796304131617832, 0.0])
+_WK11 = np.array([0.04258203675108183, 0.1152333166224734, 0.1868007965564926, 0.2410403392286476,
+                  0.2728498019125590, 0.2829874178574912])
+X11 = np.concatenate([-_XK11[:-1], _XK11[::-1]])
+W11 = np.concatenate([_WK11[:-1], _WK11[::-1]])
+_G5X, _G5W = np.polynomial.legendre.leggauss(5)
+W5 = np.zeros(11)
+for _x, _w in zip(_G5X, _G5W):
+    W5[np.argmin(np.abs(X11 - _x))] = _w
+# (nodes, Kronrod weights, embedded Gauss weights): the first rule of an
+# interval is 0 (weak correlation) or 1; a failed interval gets rule 2, then halves
+RULES = ((X7, W7K, W3), (X11, W11, W5), (X15, W15, W7))
 
 _LEVELS = 12  # bisections of an interval at most
 _GRADE = 2.0  # initial breaks at 1 - 2^(-GRADE k)
-_K15_FROM = 1.5  # |K| above which the (7, 15) rule is tried first
+_K15_FROM = 1.5  # |K| above which the (5, 11) rule, not (3, 7), is tried first
 _SCREEN_FRAC = 0.25  # share of tol for edge pairs skipped by the a-priori bound
 _TARGET_FRAC = 0.4  # share of tol for the quadrature (error estimates and skipped nodes)
 _SKIP_FRAC = 0.25  # share of an interval's target that negligible nodes may take
@@ -99,16 +112,17 @@ def _phi2(h, k, rho, s):
     continuous there). Where |h| or |k| > 9 the CDF is Phi of the other
     argument or 0 within Phi(-9) = 1e-19, and no Owen's T is evaluated.
     """
-    out = np.where((h < -9.0) | (k < -9.0), 0.0, np.where(h > 9.0, ndtr(k), ndtr(h)))
+    nh, nk = ndtr(h), ndtr(k)
+    out = np.where((h < -9.0) | (k < -9.0), 0.0, np.where(h > 9.0, nk, nh))
     mid = (np.abs(h) <= 9.0) & (np.abs(k) <= 9.0)
     if mid.any():
         hm, km, rm, sm = h[mid], k[mid], rho[mid], s[mid]
-        hm = np.where(hm == 0.0, 1e-300, hm)
+        hm = np.where(hm == 0.0, 1e-300, hm)  # Phi(1e-300) = Phi(0): nh, nk still apply
         km = np.where(km == 0.0, 1e-300, km)
         ah = (km - rm * hm) / (hm * sm)
         ak = (hm - rm * km) / (km * sm)
         beta = np.where(hm * km < 0, 0.5, 0.0)
-        out[mid] = 0.5 * (ndtr(hm) + ndtr(km)) - owens_t(hm, ah) - owens_t(km, ak) - beta
+        out[mid] = 0.5 * (nh[mid] + nk[mid]) - owens_t(hm, ah) - owens_t(km, ak) - beta
     return out
 
 
@@ -232,8 +246,8 @@ def std_pair_mass_plackett(zs, wt, K, tol, marginals=None):
     for level in range(_LEVELS + 2):
         vK = np.zeros(rows.size)
         est = np.zeros(rows.size)
-        for r in (0, 1):
-            sel = np.flatnonzero(np.minimum(stage, 1) == r)
+        for r in (0, 1, 2):
+            sel = np.flatnonzero(stage == r)
             if sel.size:
                 X, WK, WG = RULES[r]
                 vK[sel], est[sel] = _interval_rule(E, rows[sel], lo[sel], hi[sel], target[sel], X, WK, WG)
@@ -244,15 +258,15 @@ def std_pair_mass_plackett(zs, wt, K, tol, marginals=None):
             err += np.bincount(owner, weights=est[acc], minlength=N)
         if acc.all():
             break
-        # failed intervals: the higher rule on the same interval first, then halves
-        up = ~acc & (stage == 0)
-        sp = ~acc & (stage > 0)
+        # failed intervals: the highest rule on the same interval first, then halves
+        up = ~acc & (stage < 2)
+        sp = ~acc & (stage == 2)
         mid = 0.5 * (lo[sp] + hi[sp])
         lo = np.concatenate([lo[up], lo[sp], mid])
         hi = np.concatenate([hi[up], mid, hi[sp]])
         rows = np.concatenate([rows[up], np.tile(rows[sp], 2)])
         target = np.concatenate([target[up], np.tile(0.5 * target[sp], 2)])
-        stage = np.concatenate([np.ones(up.sum(), int), np.full(2 * sp.sum(), 2)])
+        stage = np.full(rows.size, 2)
     return val, err
 
 
