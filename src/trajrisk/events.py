@@ -231,7 +231,10 @@ def event_probabilities(distribution, environment, pairs: Pairs = "all", tol: fl
     (computed from p + err, so it is an upper bound of the true mass) goes
     into the error (at most tol / 4 per step pair); the n live obstacle pairs
     of a step pair are each asked for an absolute error of tol / (2 n). So every p_st is within its err, and err <= tol unless
-    a kernel could not certify its share.
+    a kernel could not meet its share. In 2D, an obstacle mass p_{t,l} whose
+    rigorous upper bound (one edge line separating the polygon from the mean,
+    :func:`trajrisk.gaussian.polygon_mass_bound`) is below 1e-20 tol is not
+    integrated: value and error are half that bound.
 
     Parameters
     ----------
