@@ -103,6 +103,39 @@ def _edge_frames(P):
     return a, tau, off, lo, lo + L, ok
 
 
+def greedy_skip(bounds, budget):
+    """Which entries of each row to skip: the smallest upper bounds, in
+    increasing order, while their running sum stays <= ``budget`` (per row).
+
+    bounds : ndarray, shape (N, M); budget : ndarray, shape (N,) or (N, 1).
+    Returns a boolean mask of shape (N, M).
+    """
+    order = np.argsort(bounds, axis=1, kind="stable")
+    csum = np.cumsum(np.take_along_axis(bounds, order, axis=1), axis=1)
+    skip = np.empty(bounds.shape, dtype=bool)
+    np.put_along_axis(skip, order, csum <= np.reshape(budget, (-1, 1)), axis=1)
+    return skip
+
+
+def _graded_mesh(one_minus_r, owner):
+    """Initial intervals of [0, 1] per edge (or facet) pair: breaks 0,
+    1 - 2^-g, 1 - 2^-2g, ..., 1 with the last break about 1 - r_max
+    (g = _GRADE), where the integrand peaks as the correlation nears r_max.
+
+    one_minus_r : ndarray, shape (N,), 1 - r_max per pair of polytopes;
+    owner : ndarray, shape (E,), the polytope pair of each edge pair.
+    Returns rows (M,) (edge pair of each interval), lo, hi (M,), and the
+    number of intervals of each edge pair (E,).
+    """
+    D = np.clip(np.ceil(np.log2(1.0 / one_minus_r) / _GRADE), 1, 40).astype(int)
+    DE = D[owner]
+    rows = np.repeat(np.arange(owner.size), DE)
+    k = np.arange(rows.size) - np.repeat(np.cumsum(DE) - DE, DE)  # interval index within its edge pair
+    lo = np.where(k == 0, 0.0, 1.0 - np.exp2(-_GRADE * k.astype(float)))
+    hi = np.where(k == DE[rows] - 1, 1.0, 1.0 - np.exp2(-_GRADE * (k + 1.0)))
+    return rows, lo, hi, DE
+
+
 def _phi2(h, k, rho, s):
     """Bivariate normal CDF P(X <= h, Y <= k), correlation rho, s = sqrt(1 - rho^2) > 0.
 
@@ -197,13 +230,7 @@ def std_pair_mass_plackett(zs, wt, K, tol, marginals=None):
     Qmin = _min_quadratic(al[ln, la], be[ln, lb] / sv2, cl_ / sv2)
     bound = np.zeros(c.shape)
     bound[ln, la, lb] = np.abs(cl_) * np.exp(-0.5 * Qmin) / (_TWO_PI * np.sqrt(v2l - cl_ * cl_))
-    bf = bound.reshape(N, -1)
-    order = np.argsort(bf, axis=1, kind="stable")
-    csum = np.cumsum(np.take_along_axis(bf, order, axis=1), axis=1)
-    skip_sorted = csum <= _SCREEN_FRAC * tol[:, None]
-    skip = np.empty_like(skip_sorted)
-    np.put_along_axis(skip, order, skip_sorted, axis=1)
-    skip = skip.reshape(bound.shape)
+    skip = greedy_skip(bound.reshape(N, -1), _SCREEN_FRAC * tol).reshape(bound.shape)
     err += np.sum(np.where(skip, bound, 0.0), axis=(1, 2))
     pi, ii, jj = np.nonzero(live & ~skip)
     # P(0) = p_s p_t
@@ -217,8 +244,7 @@ def std_pair_mass_plackett(zs, wt, K, tol, marginals=None):
     err += pse * pt + pte * ps + pse * pte + 4 * _EPS
     if pi.size == 0:
         return val, err
-    # edge-pair constants (E,)
-    # edge-pair constants, one row per live edge pair (columns: _COLS)
+    # edge-pair constants, one row per live edge pair (columns as unpacked in _interval_rule)
     E = np.stack([
         c[pi, ii, jj], v2[pi, ii, jj], al[pi, ii], be[pi, jj],
         np.einsum("ek,ek->e", Kt[pi, ii], sig[pi, jj]),  # cww = tau^T C sigma
@@ -228,19 +254,12 @@ def std_pair_mass_plackett(zs, wt, K, tol, marginals=None):
         1.0 + np.einsum("ek,ek->e", KTs[pi, jj], KTs[pi, jj]),  # vw2 = var(sigma.y)
         l1[pi, ii], u1[pi, ii], l2[pi, jj], u2[pi, jj],
     ], axis=1)
-    # initial mesh per pair: breaks 0, 1/2, 3/4, ..., 1 - 2^-(D-1), 1 with
-    # 2^-D about 1 - r_max (the largest canonical correlation k / sqrt(1 + k^2))
+    # the largest canonical correlation is r_max = k / sqrt(1 + k^2), k = |K|_2
     fro = np.sum(K * K, axis=(1, 2))
     det = K[:, 0, 0] * K[:, 1, 1] - K[:, 0, 1] * K[:, 1, 0]
     kn = np.sqrt(0.5 * (fro + np.sqrt(np.maximum(fro * fro - 4.0 * det * det, 0.0))))  # spectral norm
-    one_minus_r = 1.0 / ((1.0 + kn * kn) + kn * np.sqrt(1.0 + kn * kn))
-    D = np.clip(np.ceil(np.log2(1.0 / one_minus_r) / _GRADE), 1, 40).astype(int)
+    rows, lo, hi, DE = _graded_mesh(1.0 / ((1.0 + kn * kn) + kn * np.sqrt(1.0 + kn * kn)), pi)
     nE = np.bincount(pi, minlength=N)
-    DE = D[pi]
-    rows = np.repeat(np.arange(pi.size), DE)
-    k = np.arange(rows.size) - np.repeat(np.cumsum(DE) - DE, DE)  # interval index within its edge pair
-    lo = np.where(k == 0, 0.0, 1.0 - np.exp2(-_GRADE * k.astype(float)))
-    hi = np.where(k == DE[rows] - 1, 1.0, 1.0 - np.exp2(-_GRADE * (k + 1.0)))
     target = _TARGET_FRAC * tol[pi[rows]] / (nE[pi[rows]] * DE[rows])
     stage = np.where(kn[pi[rows]] > _K15_FROM, 1, 0)
     for level in range(_LEVELS + 2):
@@ -427,12 +446,7 @@ def pair_mass_plackett_3d(mean_s, cov_s, fac_s, mean_t, cov_t, fac_t, cross, tol
     bound = np.zeros(c.shape)
     cl_ = c[ln, la, lb]
     bound[ln, la, lb] = np.abs(cl_) * np.exp(-0.5 * Qmin) / (_TWO_PI * np.sqrt(np.maximum(V12[ln, la, lb] - cl_ * cl_, 1e-300)))
-    bf = bound.reshape(N, -1)
-    order = np.argsort(bf, axis=1, kind="stable")
-    csum = np.cumsum(np.take_along_axis(bf, order, axis=1), axis=1)
-    skip = np.empty(bf.shape, dtype=bool)
-    np.put_along_axis(skip, order, csum <= _SCREEN_FRAC * tol[:, None], axis=1)
-    skip = skip.reshape(c.shape)
+    skip = greedy_skip(bound.reshape(N, -1), _SCREEN_FRAC * tol).reshape(c.shape)
     err += np.sum(np.where(skip, bound, 0.0), axis=(1, 2))
     pi, ii, jj = np.nonzero(live & ~skip)
     if pi.size == 0:
@@ -441,13 +455,8 @@ def pair_mass_plackett_3d(mean_s, cov_s, fac_s, mean_t, cov_t, fac_t, cross, tol
     Ls, Lt = np.linalg.cholesky(cov_s), np.linalg.cholesky(cov_t)
     Kc = np.linalg.solve(Ls, np.swapaxes(np.linalg.solve(Lt, np.swapaxes(cross, 1, 2)), 1, 2))
     rmax = np.minimum(np.linalg.norm(Kc, ord=2, axis=(1, 2)), 1.0 - 1e-15)
-    D = np.clip(np.ceil(np.log2(1.0 / (1.0 - rmax)) / _GRADE), 1, 40).astype(int)
+    rows, lo, hi, DE = _graded_mesh(1.0 - rmax, pi)
     nE = np.bincount(pi, minlength=N)
-    DE = D[pi]
-    rows = np.repeat(np.arange(pi.size), DE)
-    k = np.arange(rows.size) - np.repeat(np.cumsum(DE) - DE, DE)
-    lo = np.where(k == 0, 0.0, 1.0 - np.exp2(-_GRADE * k.astype(float)))
-    hi = np.where(k == DE[rows] - 1, 1.0, 1.0 - np.exp2(-_GRADE * (k + 1.0)))
     target = _TARGET_FRAC * tol[pi[rows]] / (nE[pi[rows]] * DE[rows])
     # per facet pair: blocks of the joint law of y = (a.x_s, b.x_t), w = (T^T x_s, S^T x_t)
     n_, TA, TB = pi, Ta[ii], Tb[jj]  # (E, 3, 2)

@@ -14,6 +14,7 @@ from typing import Literal
 
 import numpy as np
 
+from ._plackett import greedy_skip
 from .gaussian import _polygon_mass, _polygon_pair_mass, polygon_mass_bound, polytope_mass, polytope_pair_mass
 
 __all__ = ["EventProbabilities", "event_probabilities", "obstacle_masses", "Pairs"]
@@ -318,13 +319,7 @@ def _pair_values(distribution, environment, pl, el, p, p_err, s_idx, t_idx, pair
     u = np.minimum(up_obs[s_idx[live]][:, :, None], up_obs[t_idx[live]][:, None, :])  # (n, L, L)
     # greedy screening: skip the smallest upper bounds of each step pair
     # while their sum stays <= tol / 4
-    uf = u.reshape(live.size, L * L)
-    order = np.argsort(uf, axis=1, kind="stable")
-    csum = np.cumsum(np.take_along_axis(uf, order, axis=1), axis=1)
-    skip_sorted = csum <= 0.25 * tol
-    skip = np.empty_like(skip_sorted)
-    np.put_along_axis(skip, order, skip_sorted, axis=1)
-    skip = skip.reshape(u.shape)
+    skip = greedy_skip(u.reshape(live.size, L * L), np.full(live.size, 0.25 * tol)).reshape(u.shape)
     err[live] += np.sum(np.where(skip, u, 0.0), axis=(1, 2))
     kk, ll, mm = np.nonzero(~skip)
     if kk.size == 0:
