@@ -19,17 +19,22 @@ w = (tau_i.x_s, sigma_j.x_t) (tangential), a rotation of each factor,
     D_ij = f_y(alpha_i, beta_j) P(w in [l_i, u_i] x [l_j, u_j] | y = (alpha_i, beta_j)),
 
 a bivariate normal density times a bivariate normal rectangle probability,
-both closed form (the rectangle through Owen's T, as every polygon here).
-So P = p_s p_t + int_0^1 g(lam) dlam with g analytic on [0, 1]: no 2D
-quadrature, and only the few edge pairs near the mass matter.
+both closed form (the rectangle by Owen's bivariate formula through Owen's
+T at its corners). So P = p_s p_t + int_0^1 g(lam) dlam with g analytic on
+[0, 1]: no 2D quadrature, and only the few edge pairs near the mass matter.
 
-Quadrature: Gauss-Kronrod (7, 15) on a mesh graded towards lam = 1, where
-the correlation peaks (initial breaks 1 - 2^-k down to about 1 - r_max, the
-largest canonical correlation), bisected where |K15 - G7| exceeds the
-interval's share of the tolerance. The reported error is that a-posteriori
-estimate (the error of G7, far larger than that of K15 for an analytic g),
-plus the rigorous parts: edge pairs skipped by the bound below, nodes whose
-weight is negligible, and the rounding of the closed forms.
+Quadrature: Gauss-Kronrod on a mesh graded towards lam = 1, where the
+correlation peaks (initial breaks 1 - 2^-2k down to about 1 - r_max, the
+largest canonical correlation). Each interval first gets the (3, 7) rule
+(weak correlation) or the (5, 11) rule, then (7, 15) if |K - G| exceeds its
+share of the tolerance, then halves. The reported error is that
+a-posteriori estimate (the error of the Gauss rule, far larger than that of
+the Kronrod value returned for an analytic g), plus the rigorous parts: edge
+pairs skipped by the a-priori bound, nodes whose contribution is provably
+negligible, and the rounding of the closed forms.
+
+Timings and accuracy: ``python benchmarks/bench_events.py`` and
+``tests/test_plackett.py``.
 """
 
 from __future__ import annotations
