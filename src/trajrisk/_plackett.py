@@ -87,7 +87,7 @@ RULES = ((X7, W7K, W3), (X11, W11, W5), (X15, W15, W7))
 
 _LEVELS = 12  # bisections of an interval at most
 _GRADE = 2.0  # initial breaks at 1 - 2^(-GRADE k)
-_K15_FROM = 1.5  # |K| above which the (5, 11) rule, not (3, 7), is tried first
+_K11_FROM = 1.5  # |K| above which the (5, 11) rule, not (3, 7), is tried first
 _SCREEN_FRAC = 0.25  # share of tol for edge pairs skipped by the a-priori bound
 _TARGET_FRAC = 0.4  # share of tol for the quadrature (error estimates and skipped nodes)
 _SKIP_FRAC = 0.25  # share of an interval's target that negligible nodes may take
@@ -266,7 +266,7 @@ def std_pair_mass_plackett(zs, wt, K, tol, marginals=None):
     rows, lo, hi, DE = _graded_mesh(1.0 / ((1.0 + kn * kn) + kn * np.sqrt(1.0 + kn * kn)), pi)
     nE = np.bincount(pi, minlength=N)
     target = _TARGET_FRAC * tol[pi[rows]] / (nE[pi[rows]] * DE[rows])
-    stage = np.where(kn[pi[rows]] > _K15_FROM, 1, 0)
+    stage = np.where(kn[pi[rows]] > _K11_FROM, 1, 0)
     for level in range(_LEVELS + 2):
         vK = np.zeros(rows.size)
         est = np.zeros(rows.size)
