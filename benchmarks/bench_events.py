@@ -52,6 +52,10 @@ def distribution(steps: int | None = None, step: float | None = None):
 
 
 def median_time(fn, repeats: int) -> float:
+    """Median of ``repeats`` timed calls after one untimed warm-up call (a
+    cold process pays lazy imports, allocator growth and a CPU clock still
+    ramping up: measured up to 1.5x on the first calls here)."""
+    fn()
     ts = []
     for _ in range(repeats):
         t = time.perf_counter()

@@ -43,7 +43,9 @@ PAPER = ("boole", "kwerel", "kounias", "hunter", "hunter_chain", "frechet", "bon
 
 
 def median(fn, repeat, setup=None):
-    """Median wall time of ``fn()`` (or ``fn(setup())``, setup untimed)."""
+    """Median wall time of ``fn()`` (or ``fn(setup())``, setup untimed),
+    after one untimed warm-up call (see bench_events.median_time)."""
+    fn() if setup is None else fn(setup())
     times = []
     for _ in range(repeat):
         arg = setup() if setup is not None else None
