@@ -21,7 +21,7 @@ pytestmark = pytest.mark.filterwarnings("ignore::scipy.integrate.IntegrationWarn
 
 @pytest.mark.parametrize(
     "x, wk, wl, dk, dl",
-    [(PK.X15, PK.W15, PK.W7, 22, 13), (PK.X11, PK.W11, PK.W5, 17, 9), (PK.X7, PK.W7K, PK.W3, 11, 5)],
+    [(PK.X15, PK.W15, PK.W7, 22, 13), (PK.X7, PK.W7K, PK.W3, 11, 5)],
 )
 def test_kronrod_rules_exact(x, wk, wl, dk, dl):
     for d in range(dk + 1):
@@ -34,6 +34,16 @@ def test_kronrod_rules_exact(x, wk, wl, dk, dl):
     gx, gw = np.polynomial.legendre.leggauss(n)
     assert np.allclose(np.sort(x[wl > 0]), gx, atol=1e-15)
     assert np.allclose(wl[wl > 0][np.argsort(x[wl > 0])], gw, atol=1e-15)
+
+
+def test_padded_rule_tables_are_the_rules():
+    # the kernel evaluates every rule as 15 nodes, padded by zero weights
+    for r, (x, wk, wg) in enumerate(PK.RULES):
+        n = PK._RN[r]
+        assert n == x.size
+        assert np.array_equal(PK._RX[r, :n], x) and np.array_equal(PK._RWK[r, :n], wk)
+        assert np.array_equal(PK._RWG[r, :n], wg)
+        assert not PK._RWK[r, n:].any() and not PK._RWG[r, n:].any()
 
 
 def box(lo, hi):

@@ -26,12 +26,15 @@ T at its corners). So P = p_s p_t + int_0^1 g(lam) dlam with g analytic on
 Quadrature: Gauss-Kronrod on a mesh graded towards lam = 1, where the
 correlation peaks (initial breaks 1 - 2^-2k down to about 1 - r_max, the
 largest canonical correlation). Each interval first gets the (3, 7) rule
-(weak correlation) or the (5, 11) rule, then (7, 15) if |K - G| exceeds its
-share of the tolerance, then halves. The reported error is that
+(weak correlation) or the (7, 15) rule; where |K - G| exceeds the
+interval's share of the tolerance (and the estimates of the polygon pair
+do not fit its budget together), the (3, 7) interval gets the (7, 15) rule,
+a (7, 15) interval is halved. The reported error is that
 a-posteriori estimate (the error of the Gauss rule, far larger than that of
 the Kronrod value returned for an analytic g), plus the rigorous parts: edge
 pairs skipped by the a-priori bound, nodes whose contribution is provably
-negligible, and the rounding of the closed forms.
+negligible (bounded by the Frechet bounds of the rectangle probability
+from its two 1D marginals), and the rounding of the closed forms.
 
 Timings and accuracy: ``python benchmarks/bench_events.py`` and
 ``tests/test_plackett.py``.
@@ -70,24 +73,21 @@ _WK7 = np.array([0.1046562260264673, 0.2684880898683334, 0.4013974147759622, 0.4
 X7 = np.concatenate([-_XK7[:-1], _XK7[::-1]])
 W7K = np.concatenate([_WK7[:-1], _WK7[::-1]])
 W3 = np.array([0.0, 5.0 / 9.0, 0.0, 8.0 / 9.0, 0.0, 5.0 / 9.0, 0.0])
-# Gauss-Kronrod 5/11 (exact to degree 17 and 9; checked in the tests)
-_XK11 = np.array([0.9840853600948425, 0.9061798459386640, 0.7541667265708492, 0.5384693101056831,
-                  0.2796304131617832, 0.0])
-_WK11 = np.array([0.04258203675108183, 0.1152333166224734, 0.1868007965564926, 0.2410403392286476,
-                  0.2728498019125590, 0.2829874178574912])
-X11 = np.concatenate([-_XK11[:-1], _XK11[::-1]])
-W11 = np.concatenate([_WK11[:-1], _WK11[::-1]])
-_G5X, _G5W = np.polynomial.legendre.leggauss(5)
-W5 = np.zeros(11)
-for _x, _w in zip(_G5X, _G5W):
-    W5[np.argmin(np.abs(X11 - _x))] = _w
 # (nodes, Kronrod weights, embedded Gauss weights): the first rule of an
-# interval is 0 (weak correlation) or 1; a failed interval gets rule 2, then halves
-RULES = ((X7, W7K, W3), (X11, W11, W5), (X15, W15, W7))
+# interval is 0 (weak correlation) or 1; a failed rule-0 interval gets rule 1,
+# a failed rule-1 interval is halved
+RULES = ((X7, W7K, W3), (X15, W15, W7))
+# the rules padded to 15 nodes by zero weights (padded nodes are never
+# evaluated: a zero weight makes them negligible), so that intervals of
+# either rule share one vectorized evaluation
+_RX = np.stack([np.pad(r[0], (0, 15 - r[0].size)) for r in RULES])
+_RWK = np.stack([np.pad(r[1], (0, 15 - r[0].size)) for r in RULES])
+_RWG = np.stack([np.pad(r[2], (0, 15 - r[0].size)) for r in RULES])
+_RN = np.array([r[0].size for r in RULES])
 
 _LEVELS = 12  # bisections of an interval at most
 _GRADE = 2.0  # initial breaks at 1 - 2^(-GRADE k)
-_K11_FROM = 1.5  # |K| above which the (5, 11) rule, not (3, 7), is tried first
+_K15_FROM = 1.5  # |K| above which the (7, 15) rule, not (3, 7), is tried first
 _SCREEN_FRAC = 0.25  # share of tol for edge pairs skipped by the a-priori bound
 _TARGET_FRAC = 0.4  # share of tol for the quadrature (error estimates and skipped nodes)
 _SKIP_FRAC = 0.25  # share of an interval's target that negligible nodes may take
@@ -141,8 +141,9 @@ def _graded_mesh(one_minus_r, owner):
     return rows, lo, hi, DE
 
 
-def _phi2(h, k, rho, s):
-    """Bivariate normal CDF P(X <= h, Y <= k), correlation rho, s = sqrt(1 - rho^2) > 0.
+def _phi2(h, k, nh, nk, rho, s):
+    """Bivariate normal CDF P(X <= h, Y <= k), correlation rho, s = sqrt(1 - rho^2) > 0,
+    given nh = Phi(h), nk = Phi(k).
 
     Owen (1956), eq. 3.1: Phi2 = Phi(h)/2 + Phi(k)/2 - T(h, a_h) - T(k, a_k)
     - beta, a_h = (k - rho h) / (h s), a_k = (h - rho k) / (k s), beta = 1/2
@@ -150,35 +151,30 @@ def _phi2(h, k, rho, s):
     continuous there). Where |h| or |k| > 9 the CDF is Phi of the other
     argument or 0 within Phi(-9) = 1e-19, and no Owen's T is evaluated.
     """
-    nh, nk = ndtr(h), ndtr(k)
     out = np.where((h < -9.0) | (k < -9.0), 0.0, np.where(h > 9.0, nk, nh))
-    mid = (np.abs(h) <= 9.0) & (np.abs(k) <= 9.0)
-    if mid.any():
+    mid = np.flatnonzero((np.abs(h) <= 9.0) & (np.abs(k) <= 9.0))
+    if mid.size:
         hm, km, rm, sm = h[mid], k[mid], rho[mid], s[mid]
         hm = np.where(hm == 0.0, 1e-300, hm)  # Phi(1e-300) = Phi(0): nh, nk still apply
         km = np.where(km == 0.0, 1e-300, km)
-        ah = (km - rm * hm) / (hm * sm)
-        ak = (hm - rm * km) / (km * sm)
-        beta = np.where(hm * km < 0, 0.5, 0.0)
-        out[mid] = 0.5 * (nh[mid] + nk[mid]) - owens_t(hm, ah) - owens_t(km, ak) - beta
+        n = mid.size
+        # one owens_t call for both terms
+        T = owens_t(np.concatenate([hm, km]), np.concatenate([(km - rm * hm) / (hm * sm), (hm - rm * km) / (km * sm)]))
+        out[mid] = 0.5 * (nh[mid] + nk[mid]) - (T[:n] + T[n:]) - np.where(hm * km < 0, 0.5, 0.0)
     return out
 
 
-def _rect_mass(m1, m2, c11, c12, c22, l1, u1, l2, u2):
-    """P(w in [l1, u1] x [l2, u2]) for w ~ N((m1, m2), [[c11, c12], [c12, c22]]),
-    all arrays of one shape, by the four corner CDFs (absolute accuracy; the
-    error returned bounds their rounding and scipy's Owen's T)."""
-    sd1, sd2 = np.sqrt(c11), np.sqrt(c22)
-    rho = np.clip(c12 / (sd1 * sd2), -1.0, 1.0)
-    s = np.sqrt(np.maximum((1.0 - rho) * (1.0 + rho), 1e-300))
-    A1 = np.clip((l1 - m1) / sd1, -40.0, 40.0)
-    B1 = np.clip((u1 - m1) / sd1, -40.0, 40.0)
-    A2 = np.clip((l2 - m2) / sd2, -40.0, 40.0)
-    B2 = np.clip((u2 - m2) / sd2, -40.0, 40.0)
-    n = m1.size
-    F = _phi2(np.concatenate([B1, A1, B1, A1]), np.concatenate([B2, B2, A2, A2]), np.tile(rho, 4), np.tile(s, 4))
+def _rect_mass(A1, B1, A2, B2, nA1, nB1, nA2, nB2, rho, s):
+    """P(W1 in [A1, B1], W2 in [A2, B2]) for a standard bivariate normal of
+    correlation rho (s = sqrt(1 - rho^2)), given the marginal CDFs nA1 =
+    Phi(A1), ...: the four corner CDFs (absolute accuracy; the error, 1e-15
+    per value, bounds their rounding and scipy's Owen's T)."""
+    n = A1.size
+    F = _phi2(np.concatenate([B1, A1, B1, A1]), np.concatenate([B2, B2, A2, A2]),
+              np.concatenate([nB1, nA1, nB1, nA1]), np.concatenate([nB2, nB2, nA2, nA2]),
+              np.tile(rho, 4), np.tile(s, 4))
     R = F[:n] - F[n : 2 * n] - F[2 * n : 3 * n] + F[3 * n :]
-    return np.clip(R, 0.0, 1.0), np.full(n, 1e-15)
+    return np.clip(R, 0.0, 1.0), 1e-15
 
 
 def _min_quadratic(al, be, r):
@@ -266,55 +262,57 @@ def std_pair_mass_plackett(zs, wt, K, tol, marginals=None):
     rows, lo, hi, DE = _graded_mesh(1.0 / ((1.0 + kn * kn) + kn * np.sqrt(1.0 + kn * kn)), pi)
     nE = np.bincount(pi, minlength=N)
     target = _TARGET_FRAC * tol[pi[rows]] / (nE[pi[rows]] * DE[rows])
-    stage = np.where(kn[pi[rows]] > _K11_FROM, 1, 0)
+    budget = _TARGET_FRAC * tol  # quadrature error allowed per polygon pair
+    spent = np.zeros(N)  # error estimates of the intervals accepted so far
+    stage = np.where(kn[pi[rows]] > _K15_FROM, 1, 0)
     for level in range(_LEVELS + 2):
-        vK = np.zeros(rows.size)
-        est = np.zeros(rows.size)
-        for r in (0, 1, 2):
-            sel = np.flatnonzero(stage == r)
-            if sel.size:
-                X, WK, WG = RULES[r]
-                vK[sel], est[sel] = _interval_rule(E, rows[sel], lo[sel], hi[sel], target[sel], X, WK, WG)
-        acc = (est <= target) | (level == _LEVELS + 1)
+        vK, est = _interval_rule(E, rows, lo, hi, target, _RX[stage], _RWK[stage], _RWG[stage], _RN[stage])
+        # accept an interval whose estimate meets its share of the budget, and
+        # every interval of a polygon pair whose estimates all together fit
+        # in what is left of its budget (global acceptance, as in QUADPACK's qag)
+        owner = pi[rows]
+        fits = spent + np.bincount(owner, weights=est, minlength=N) <= budget
+        acc = (est <= target) | fits[owner] | (level == _LEVELS + 1)
         if acc.any():
-            owner = pi[rows[acc]]
-            val += np.bincount(owner, weights=vK[acc], minlength=N)
-            err += np.bincount(owner, weights=est[acc], minlength=N)
+            val += np.bincount(owner[acc], weights=vK[acc], minlength=N)
+            spent += np.bincount(owner[acc], weights=est[acc], minlength=N)
         if acc.all():
             break
         # failed intervals: the highest rule on the same interval first, then halves
-        up = ~acc & (stage < 2)
-        sp = ~acc & (stage == 2)
+        up = ~acc & (stage == 0)
+        sp = ~acc & (stage == 1)
         mid = 0.5 * (lo[sp] + hi[sp])
         lo = np.concatenate([lo[up], lo[sp], mid])
         hi = np.concatenate([hi[up], mid, hi[sp]])
         rows = np.concatenate([rows[up], np.tile(rows[sp], 2)])
         target = np.concatenate([target[up], np.tile(0.5 * target[sp], 2)])
-        stage = np.full(rows.size, 2)
-    return val, err
+        stage = np.ones(rows.size, dtype=int)
+    return val, err + spent
 
 
-def _interval_rule(E, rows, lo, hi, target, X, WK, WG):
+def _interval_rule(E, rows, lo, hi, target, X, WK, WG, n):
     """Kronrod value and error estimate of int_lo^hi c f_y R dlam per interval.
 
     E holds the edge-pair constants (one row each), rows the edge pair of
-    each interval.
+    each interval; X, WK, WG (M, 15) the nodes on [-1, 1], Kronrod and Gauss
+    weights of each interval's rule (padded by zero weights), n (M,) its
+    number of nodes.
     Nodes whose contributions are provably small (|c f_y| w times the 1D
     bound R_b = min(P(w1 in I1), P(w2 in I2)) of R) take the midpoint of
     their range, half of it as error, while these errors add up to at most
     _SKIP_FRAC of the interval's target.
     """
     half = 0.5 * (hi - lo)
-    lam = (0.5 * (hi + lo))[:, None] + half[:, None] * X[None, :]  # (M, n)
+    lam = (0.5 * (hi + lo))[:, None] + half[:, None] * X  # (M, 15)
     Er = E[rows]
     cE, v2, A_, B_ = Er[:, 0:1], Er[:, 1:2], Er[:, 2:3], Er[:, 3:4]
     cl = lam * cE
     det = v2 - cl * cl
     Qf = (v2 * A_ * A_ - 2.0 * cl * A_ * B_ + B_ * B_) / det
     g = cE * np.exp(-0.5 * Qf) / (_TWO_PI * np.sqrt(det))
-    wk = half[:, None] * WK[None, :]
+    wk = half[:, None] * WK
     gw = np.abs(g) * wk
-    thr = (_SKIP_FRAC / X.size) * target[:, None]
+    thr = (_SKIP_FRAC / n * target)[:, None]
     R = np.zeros(lam.shape)
     Rerr = 0.5 * gw  # nodes skipped outright: R in [0, 1]
     cand = gw > thr
@@ -335,13 +333,22 @@ def _interval_rule(E, rows, lo, hi, target, X, WK, WG):
         c11 = np.maximum(1.0 - P12 * s12, 1e-300)
         c12 = lm * cww - (P11 * s21 + P12 * s22)
         c22 = np.maximum(vw2 - (P21 * s21 + P22 * s22), 1e-300)
-        # cheap 1D bound first: R <= min of the two marginal interval masses
+        # standardized limits, and cheap bounds first: R within the Frechet
+        # bounds of the two interval masses P1, P2 (narrow where one is
+        # nearly 0 or nearly 1)
         sd1, sd2 = np.sqrt(c11), np.sqrt(c22)
-        Rb = np.minimum(ndtr((u1 - m1) / sd1) - ndtr((l1 - m1) / sd1),
-                        ndtr((u2 - m2) / sd2) - ndtr((l2 - m2) / sd2)) + 4e-16
-        # greedy: per interval, skip the nodes of smallest bound |c f_y| w R_b
-        # (taking R = R_b / 2, error half their bound) while the errors so
-        # taken stay within _SKIP_FRAC of the target
+        A1 = np.clip((l1 - m1) / sd1, -40.0, 40.0)
+        B1 = np.clip((u1 - m1) / sd1, -40.0, 40.0)
+        A2 = np.clip((l2 - m2) / sd2, -40.0, 40.0)
+        B2 = np.clip((u2 - m2) / sd2, -40.0, 40.0)
+        nA1, nB1, nA2, nB2 = ndtr(np.stack([A1, B1, A2, B2]))
+        P1, P2 = nB1 - nA1, nB2 - nA2
+        Rhi = np.minimum(P1, P2) + 4e-16  # pads: rounding of the Phi differences
+        Rlo = np.maximum(P1 + P2 - 1.0 - 4e-16, 0.0)
+        Rb = Rhi - Rlo
+        # greedy: per interval, skip the nodes of smallest |c f_y| w (Rhi - Rlo)
+        # (taking R = the midpoint, error half that) while the errors so taken
+        # stay within _SKIP_FRAC of the target
         B = gw.copy()
         B[mi, qi] *= Rb
         order = np.argsort(B, axis=1)
@@ -349,18 +356,20 @@ def _interval_rule(E, rows, lo, hi, target, X, WK, WG):
         sk = np.empty(B.shape, dtype=bool)
         np.put_along_axis(sk, order, cum <= _SKIP_FRAC * target[:, None], axis=1)
         small = sk[mi, qi]
-        R[mi[small], qi[small]] = 0.5 * Rb[small]
+        R[mi[small], qi[small]] = 0.5 * (Rhi + Rlo)[small]
         Rerr[mi, qi] = np.where(small, 0.5 * B[mi, qi], 0.0)
         full = ~small
         if full.any():
             f_ = np.flatnonzero(full)
-            Rv, Re = _rect_mass(m1[f_], m2[f_], c11[f_], c12[f_], c22[f_], l1[f_], u1[f_], l2[f_], u2[f_])
+            rho = np.clip(c12[f_] / (sd1[f_] * sd2[f_]), -1.0, 1.0)
+            Rv, Re = _rect_mass(A1[f_], B1[f_], A2[f_], B2[f_], nA1[f_], nB1[f_], nA2[f_], nB2[f_],
+                                rho, np.sqrt(np.maximum((1.0 - rho) * (1.0 + rho), 1e-300)))
             R[mi[f_], qi[f_]] = Rv
             Rerr[mi[f_], qi[f_]] = gw[mi[f_], qi[f_]] * Re
     R = np.where(cand, R, 0.5)
     gR = g * R
     vK = np.sum(gR * wk, axis=1)
-    vG = np.sum(gR * (half[:, None] * WG[None, :]), axis=1)
+    vG = np.sum(gR * (half[:, None] * WG), axis=1)
     est = np.abs(vK - vG) + np.sum(Rerr, axis=1) + 16 * _EPS * np.sum(gw, axis=1)
     return vK, est
 
