@@ -363,14 +363,19 @@ def _whiten2(pts, m, l11, l21, l22):
     return np.stack([z1, z2], axis=-1)
 
 
+def _eig2_values(S):
+    """Eigenvalues (lo, hi) of 2x2 symmetric S."""
+    a, b, c = S[..., 0, 0], S[..., 0, 1], S[..., 1, 1]
+    hi = 0.5 * (a + c) + np.hypot(0.5 * (a - c), b)
+    pos = hi > 0
+    lo = np.where(pos, (a * c - b * b) / np.where(pos, hi, 1.0), 0.0)  # product form: accurate small eigenvalue
+    return lo, hi
+
+
 def _eig2(S):
     """Eigenvalues (lo, hi) and the unit eigenvector of hi of 2x2 symmetric S."""
+    lo, hi = _eig2_values(S)
     a, b, c = S[..., 0, 0], S[..., 0, 1], S[..., 1, 1]
-    mid = 0.5 * (a + c)
-    rad = np.hypot(0.5 * (a - c), b)
-    hi = mid + rad
-    lo = (a * c - b * b) / np.where(hi > 0, hi, 1.0)  # product form: accurate small eigenvalue
-    lo = np.where(hi > 0, lo, 0.0)
     # eigenvector of hi: (b, hi - a) or (hi - c, b), whichever is larger
     v1 = np.stack([b, hi - a], -1)
     v2 = np.stack([hi - c, b], -1)
@@ -413,15 +418,16 @@ def _interval_mass(m, sigma_u, verts):
 
 
 def _cov_rank2(cov):
-    """Classify 2x2 covariances: 0 (zero), 1 (rank one), 2 (nonsingular)."""
-    lo, hi, v = _eig2(cov)
+    """Classify 2x2 covariances: 0 (zero), 1 (rank one), 2 (nonsingular).
+    Returns (rank, largest eigenvalue)."""
+    lo, hi = _eig2_values(cov)
     scale = np.abs(cov).max(axis=(1, 2))
     bad = (lo < -1e-10 * np.maximum(hi, 1e-300)) | (hi < -1e-12 * scale) | (np.minimum(cov[:, 0, 0], cov[:, 1, 1]) < -1e-12 * scale)
     if np.any(bad):
         i = int(np.flatnonzero(bad)[0])
         raise ValueError(f"cov: cov[{i}] is not positive semidefinite")
     rank = np.where(hi <= 0, 0, np.where(lo <= _SINGULAR_RTOL * hi, 1, 2))
-    return rank, hi, v
+    return rank, hi
 
 
 def polygon_mass_bound(mean, cov, vertices):
@@ -490,13 +496,14 @@ def _polygon_mass(mean, cov, vertices):
     N = mean.shape[0]
     p = np.zeros(N)
     err = np.zeros(N)
-    rank, hi, v = _cov_rank2(cov)
+    rank, hi = _cov_rank2(cov)
     r0 = rank == 0
     if r0.any():
         p[r0] = _inside_closed(mean[r0], vertices[r0]).astype(float)
     r1 = rank == 1
     if r1.any():
-        p[r1] = _interval_mass(mean[r1], np.sqrt(hi[r1])[:, None] * v[r1], vertices[r1])
+        _, _, v = _eig2(cov[r1])
+        p[r1] = _interval_mass(mean[r1], np.sqrt(hi[r1])[:, None] * v, vertices[r1])
         err[r1] = 1e-15 + 64 * _EPS * p[r1]
     r2 = rank == 2
     if r2.any():
@@ -1044,8 +1051,8 @@ def _polygon_pair_mass(mean_s, cov_s, verts_s, mean_t, cov_t, verts_t, cross, to
     N = mean_s.shape[0]
     p = np.zeros(N)
     err = np.zeros(N)
-    rs, _, _ = _cov_rank2(cov_s)
-    rt, hit, _ = _cov_rank2(cov_t)
+    rs, _ = _cov_rank2(cov_s)
+    rt, hit = _cov_rank2(cov_t)
     done = np.zeros(N, dtype=bool)
     # zero covariance at s: x_s = m_s, independent of x_t
     z = rs == 0
@@ -1072,7 +1079,7 @@ def _polygon_pair_mass(mean_s, cov_s, verts_s, mean_t, cov_t, verts_t, cross, to
         B = np.stack([bt1, bt2], axis=1).transpose(0, 2, 1)
         C = cov_t[idx] - B @ np.swapaxes(B, 1, 2)
         C = 0.5 * (C + np.swapaxes(C, 1, 2))
-        lo, hi, v = _eig2(C)
+        lo, hi = _eig2_values(C)
         scale = np.maximum(hit[idx], 1e-300)
         badc = (lo < -1e-8 * scale) | (hi < -1e-8 * scale)
         if np.any(badc):
