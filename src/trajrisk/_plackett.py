@@ -297,9 +297,10 @@ def _interval_rule(E, rows, lo, hi, target, X, WK, WG, n):
     each interval; X, WK, WG (M, 15) the nodes on [-1, 1], Kronrod and Gauss
     weights of each interval's rule (padded by zero weights), n (M,) its
     number of nodes.
-    Nodes whose contributions are provably small (|c f_y| w times the 1D
-    bound R_b = min(P(w1 in I1), P(w2 in I2)) of R) take the midpoint of
-    their range, half of it as error, while these errors add up to at most
+    Nodes whose contributions are provably pinned down (|c f_y| w times the
+    width of the Frechet bounds max(0, P1 + P2 - 1) <= R <= min(P1, P2),
+    P1 = P(w1 in I1), P2 = P(w2 in I2)) take the midpoint of those bounds,
+    half their width as error, while these errors add up to at most
     _SKIP_FRAC of the interval's target.
     """
     half = 0.5 * (hi - lo)
