@@ -11,6 +11,8 @@ from trajrisk.distribution import TrajectoryDistribution
 from trajrisk.events import EventProbabilities, event_probabilities, obstacle_masses
 from trajrisk.geometry import Environment, Polytope
 
+from oracles.cell_pairs import std_pair_mass_cells
+
 
 def ar1_distribution(T=10, d=2, rho=0.9, sigma=0.08, seed=0):
     """A dense AR(1)-like joint Gaussian of T+1 positions; x_0 exact."""
@@ -176,7 +178,8 @@ def test_bounds_agree_with_the_unoptimized_kernel(name, monkeypatch):
     sc = load_scenario(path)
     dist = sc.distribution()
     fast = event_probabilities(dist, sc.environment, pairs="all")
-    monkeypatch.setattr(G, "_PAIR_METHOD", "cells")
+    # the same pipeline with the pair kernel swapped for the oracle
+    monkeypatch.setattr(G, "_pair_kernel", lambda zs, wt, K, tol, marginals=None: std_pair_mass_cells(zs, wt, K, tol))
     slow = event_probabilities(dist, sc.environment, pairs="all")
     assert np.max(np.abs(fast.p_pair - slow.p_pair)) <= 1e-10
     # the bounds' formulas on the two sets of values (the widening by the

@@ -2,8 +2,8 @@
 references: polynomial exactness of its rules, a separable closed form
 (boxes with a diagonal K: a product of two bivariate rectangles, each by
 adaptive scipy.integrate.quad), and the 2D conditioned cell quadrature of
-trajrisk.gaussian (a different method) on random pairs from weak to very
-strong correlation."""
+tests/oracles/cell_pairs.py (a different method) on random pairs from weak
+to very strong correlation."""
 
 from __future__ import annotations
 
@@ -15,6 +15,8 @@ from scipy.stats import norm
 
 from trajrisk import _plackett as PK
 from trajrisk import gaussian as G
+
+from oracles.cell_pairs import std_pair_mass_cells
 
 pytestmark = pytest.mark.filterwarnings("ignore::scipy.integrate.IntegrationWarning")
 
@@ -97,7 +99,7 @@ def _against_cells(kmag, n, seed):
     K *= (kmag / np.linalg.norm(K, ord=2, axis=(1, 2)))[:, None, None]
     c = np.einsum("nij,nj->ni", K, zs.mean(axis=1)) + rng.normal(0, 2, (n, 2))
     wt = np.stack([rand_poly(rng, c[i], rng.uniform(0.5, 3) * max(1.0, kmag / 2)) for i in range(n)])
-    ref, ref_err = G._std_pair_mass(zs, wt, K, np.full(n, 1e-14))
+    ref, ref_err = std_pair_mass_cells(zs, wt, K, np.full(n, 1e-14))
     p, e = PK.std_pair_mass_plackett(zs, wt, K, np.full(n, 1e-10))
     err = np.abs(p - ref)
     assert np.all(err <= 1e-10), err.max()
