@@ -23,9 +23,13 @@ both closed form (the rectangle by Owen's bivariate formula through Owen's
 T at its corners). So P = p_s p_t + int_0^1 g(lam) dlam with g analytic on
 [0, 1]: no 2D quadrature, and only the few edge pairs near the mass matter.
 
-Quadrature: Gauss-Kronrod on a mesh graded towards lam = 1, where the
-correlation peaks (initial breaks 1 - 2^-2k down to about 1 - r_max, the
-largest canonical correlation). Each interval first gets the (3, 7) rule
+Quadrature, per edge pair, in the angle theta = asin(rho), rho = lam c_ij /
+sqrt(var(b_j.x_t)) the correlation of the two normal coordinates (the
+substitution of Drezner and Wesolowsky 1990 for the bivariate normal): there
+f_y d lam = exp(-Q / 2) d theta / (2 pi |c_ij|), without the density's
+1 / sqrt(1 - rho^2), which peaks as rho nears 1. Gauss-Kronrod on a mesh
+graded towards theta_max = asin(rho(1)) (breaks lam = 1 - 2^-3k, mapped to
+theta, down to about 1 - rho(1)). Each interval first gets the (3, 7) rule
 (weak correlation) or the (7, 15) rule; where |K - G| exceeds the
 interval's share of the tolerance (and the estimates of the polygon pair
 do not fit its budget together), the (3, 7) interval gets the (7, 15) rule,
@@ -86,7 +90,8 @@ _RWG = np.stack([np.pad(r[2], (0, 15 - r[0].size)) for r in RULES])
 _RN = np.array([r[0].size for r in RULES])
 
 _LEVELS = 12  # bisections of an interval at most
-_GRADE = 2.0  # initial breaks at 1 - 2^(-GRADE k)
+_GRADE = 3.0  # initial breaks at lam = 1 - 2^(-GRADE k), mapped to theta (2D)
+_GRADE_3D = 2.0  # the same in lam (3D)
 _K15_FROM = 1.5  # |K| above which the (7, 15) rule, not (3, 7), is tried first
 _SCREEN_FRAC = 0.25  # share of tol for edge pairs skipped by the a-priori bound
 _TARGET_FRAC = 0.4  # share of tol for the quadrature (error estimates and skipped nodes)
@@ -122,22 +127,23 @@ def greedy_skip(bounds, budget):
     return skip
 
 
-def _graded_mesh(one_minus_r, owner):
+def _graded_mesh(one_minus_r, owner, grade):
     """Initial intervals of [0, 1] per edge (or facet) pair: breaks 0,
     1 - 2^-g, 1 - 2^-2g, ..., 1 with the last break about 1 - r_max
-    (g = _GRADE), where the integrand peaks as the correlation nears r_max.
+    (g = grade), where the integrand peaks as the correlation nears r_max.
 
-    one_minus_r : ndarray, shape (N,), 1 - r_max per pair of polytopes;
-    owner : ndarray, shape (E,), the polytope pair of each edge pair.
+    one_minus_r : ndarray, shape (N,), 1 - r_max per group (pair of
+    polytopes, or edge pair); owner : ndarray, shape (E,), the group of each
+    edge pair.
     Returns rows (M,) (edge pair of each interval), lo, hi (M,), and the
     number of intervals of each edge pair (E,).
     """
-    D = np.clip(np.ceil(np.log2(1.0 / one_minus_r) / _GRADE), 1, 40).astype(int)
+    D = np.clip(np.ceil(np.log2(1.0 / one_minus_r) / grade), 1, 40).astype(int)
     DE = D[owner]
     rows = np.repeat(np.arange(owner.size), DE)
     k = np.arange(rows.size) - np.repeat(np.cumsum(DE) - DE, DE)  # interval index within its edge pair
-    lo = np.where(k == 0, 0.0, 1.0 - np.exp2(-_GRADE * k.astype(float)))
-    hi = np.where(k == DE[rows] - 1, 1.0, 1.0 - np.exp2(-_GRADE * (k + 1.0)))
+    lo = np.where(k == 0, 0.0, 1.0 - np.exp2(-grade * k.astype(float)))
+    hi = np.where(k == DE[rows] - 1, 1.0, 1.0 - np.exp2(-grade * (k + 1.0)))
     return rows, lo, hi, DE
 
 
@@ -222,15 +228,18 @@ def std_pair_mass_plackett(zs, wt, K, tol, marginals=None):
     v2 = np.broadcast_to((1.0 + np.sum(KTb * KTb, -1))[:, None, :], c.shape)  # var(b.y); var(a.z) = 1
     val = np.zeros(N)
     err = np.zeros(N)
-    # A-priori bound per edge pair: f_y <= exp(-Qmin / 2) / (2 pi sqrt(v2 - c^2))
-    # over lam in [0, 1] (the determinant only shrinks as lam grows), R <= 1.
+    # A-priori bound per edge pair: in the angle theta = asin(rho), rho =
+    # lam c / sqrt(v2) the correlation of (a.z, b.y), the integrand is
+    # sign(c) exp(-Q / 2) R / (2 pi) (the density's 1 / sqrt(1 - rho^2)
+    # cancels against d lam / d theta), so with R <= 1 the integral is at
+    # most Theta exp(-Qmin / 2) / (2 pi), Theta = asin(|c| / sqrt(v2)).
     live = oka[:, :, None] & okb[:, None, :] & (c != 0)
     ln, la, lb = np.nonzero(live)
     cl_, v2l = c[ln, la, lb], v2[ln, la, lb]
     sv2 = np.sqrt(v2l)
     Qmin = _min_quadratic(al[ln, la], be[ln, lb] / sv2, cl_ / sv2)
     bound = np.zeros(c.shape)
-    bound[ln, la, lb] = np.abs(cl_) * np.exp(-0.5 * Qmin) / (_TWO_PI * np.sqrt(v2l - cl_ * cl_))
+    bound[ln, la, lb] = np.arcsin(np.minimum(np.abs(cl_) / sv2, 1.0)) * np.exp(-0.5 * Qmin) / _TWO_PI
     skip = greedy_skip(bound.reshape(N, -1), _SCREEN_FRAC * tol).reshape(bound.shape)
     err += np.sum(np.where(skip, bound, 0.0), axis=(1, 2))
     pi, ii, jj = np.nonzero(live & ~skip)
@@ -255,15 +264,20 @@ def std_pair_mass_plackett(zs, wt, K, tol, marginals=None):
         1.0 + np.einsum("ek,ek->e", KTs[pi, jj], KTs[pi, jj]),  # vw2 = var(sigma.y)
         l1[pi, ii], u1[pi, ii], l2[pi, jj], u2[pi, jj],
     ], axis=1)
-    # the largest canonical correlation is r_max = k / sqrt(1 + k^2), k = |K|_2
-    fro = np.sum(K * K, axis=(1, 2))
-    det = K[:, 0, 0] * K[:, 1, 1] - K[:, 0, 1] * K[:, 1, 0]
-    kn = np.sqrt(0.5 * (fro + np.sqrt(np.maximum(fro * fro - 4.0 * det * det, 0.0))))  # spectral norm
-    rows, lo, hi, DE = _graded_mesh(1.0 / ((1.0 + kn * kn) + kn * np.sqrt(1.0 + kn * kn)), pi)
+    # per edge pair, the correlation of (a.z, b.y) at lam = 1 and the mesh
+    # in theta = asin(lam r1), graded towards Theta = asin(r1)
+    r1 = np.minimum(np.abs(E[:, 0]) / np.sqrt(E[:, 1]), 1.0)
+    rows, lo, hi, DE = _graded_mesh(1.0 - r1, np.arange(r1.size), _GRADE)
+    lo, hi = np.arcsin(lo * r1[rows]), np.arcsin(hi * r1[rows])
     nE = np.bincount(pi, minlength=N)
     target = _TARGET_FRAC * tol[pi[rows]] / (nE[pi[rows]] * DE[rows])
     budget = _TARGET_FRAC * tol  # quadrature error allowed per polygon pair
     spent = np.zeros(N)  # error estimates of the intervals accepted so far
+    # the (7, 15) rule first where the polygon pair is strongly correlated:
+    # its largest canonical correlation is k / sqrt(1 + k^2), k = |K|_2
+    fro = np.sum(K * K, axis=(1, 2))
+    detK = K[:, 0, 0] * K[:, 1, 1] - K[:, 0, 1] * K[:, 1, 0]
+    kn = np.sqrt(0.5 * (fro + np.sqrt(np.maximum(fro * fro - 4.0 * detK * detK, 0.0))))  # spectral norm
     stage = np.where(kn[pi[rows]] > _K15_FROM, 1, 0)
     for level in range(_LEVELS + 2):
         vK, est = _interval_rule(E, rows, lo, hi, target, _RX[stage], _RWK[stage], _RWG[stage], _RN[stage])
@@ -304,13 +318,16 @@ def _interval_rule(E, rows, lo, hi, target, X, WK, WG, n):
     _SKIP_FRAC of the interval's target.
     """
     half = 0.5 * (hi - lo)
-    lam = (0.5 * (hi + lo))[:, None] + half[:, None] * X  # (M, 15)
+    th = (0.5 * (hi + lo))[:, None] + half[:, None] * X  # (M, 15), theta = asin(rho)
     Er = E[rows]
     cE, v2, A_, B_ = Er[:, 0:1], Er[:, 1:2], Er[:, 2:3], Er[:, 3:4]
+    r1 = np.abs(cE) / np.sqrt(v2)
+    lam = np.sin(th) / r1
     cl = lam * cE
-    det = v2 - cl * cl
+    det = v2 * np.cos(th) ** 2  # v2 - cl^2, without the cancellation near rho = 1
     Qf = (v2 * A_ * A_ - 2.0 * cl * A_ * B_ + B_ * B_) / det
-    g = cE * np.exp(-0.5 * Qf) / (_TWO_PI * np.sqrt(det))
+    # c f_y d lam / d theta = sign(c) exp(-Q / 2) / (2 pi)
+    g = np.sign(cE) * np.exp(-0.5 * Qf) / _TWO_PI
     wk = half[:, None] * WK
     gw = np.abs(g) * wk
     thr = (_SKIP_FRAC / n * target)[:, None]
@@ -470,7 +487,7 @@ def pair_mass_plackett_3d(mean_s, cov_s, fac_s, mean_t, cov_t, fac_t, cross, tol
     Ls, Lt = np.linalg.cholesky(cov_s), np.linalg.cholesky(cov_t)
     Kc = np.linalg.solve(Ls, np.swapaxes(np.linalg.solve(Lt, np.swapaxes(cross, 1, 2)), 1, 2))
     rmax = np.minimum(np.linalg.norm(Kc, ord=2, axis=(1, 2)), 1.0 - 1e-15)
-    rows, lo, hi, DE = _graded_mesh(1.0 - rmax, pi)
+    rows, lo, hi, DE = _graded_mesh(1.0 - rmax, pi, _GRADE_3D)
     nE = np.bincount(pi, minlength=N)
     target = _TARGET_FRAC * tol[pi[rows]] / (nE[pi[rows]] * DE[rows])
     # per facet pair: blocks of the joint law of y = (a.x_s, b.x_t), w = (T^T x_s, S^T x_t)
