@@ -59,7 +59,7 @@ def bivariate_rect(a, b, c, d, k):
     return sum(integrate.quad(f, u, v, epsabs=1e-17, epsrel=1e-13, limit=400)[0] for u, v in zip(pts[:-1], pts[1:]))
 
 
-@pytest.mark.parametrize("k1, k2", [(0.0, 0.3), (0.7, 2.0), (5.0, 12.0), (-3.0, 30.0)])
+@pytest.mark.parametrize("k1, k2", [(0.0, 0.3), (0.7, 2.0), (5.0, 12.0), (-3.0, 30.0), (300.0, -200.0), (1000.0, 3.0)])
 def test_separable_boxes_against_quad(k1, k2):
     rng = np.random.default_rng(int(10 * abs(k1) + k2))
     for _ in range(3):
