@@ -51,13 +51,17 @@ def distribution(steps: int | None = None, step: float | None = None):
     return closed_loop(system, tracker, plan)
 
 
-def median_time(fn, repeats: int) -> float:
-    """Median of ``repeats`` timed calls after one untimed warm-up call (a
-    cold process pays lazy imports, allocator growth and a CPU clock still
-    ramping up: measured up to 1.5x on the first calls here)."""
+def median_time(fn, repeats: int, min_seconds: float = 0.3) -> float:
+    """Median of at least ``repeats`` timed calls, and of as many more as fit
+    in ``min_seconds`` (a millisecond workload gets hundreds of samples, so
+    that one stall of this shared machine does not move its median), after
+    one untimed warm-up call (a cold process pays lazy imports, allocator
+    growth and a CPU clock still ramping up: measured up to 1.5x on the
+    first calls here)."""
     fn()
     ts = []
-    for _ in range(repeats):
+    start = time.perf_counter()
+    while len(ts) < repeats or (time.perf_counter() - start < min_seconds and len(ts) < 1000):
         t = time.perf_counter()
         fn()
         ts.append(time.perf_counter() - t)
