@@ -7,13 +7,11 @@ Kernels (all vectorized over a batch; no Python loop over the batch):
   for computing bivariate normal probabilities", Ann. Math. Stat. 27) on the
   whitened polygon (DESIGN.md sec. 3, "p_t in 2D").
 * :func:`polygon_pair_mass` -- P(x_s in P_l, x_t in P_m) for jointly Gaussian
-  2D points: condition x_t on x_s, inner probability exact, outer integral by
-  tensor Gauss-Legendre on an adaptive mesh of the whitened outer polygon,
-  with Bernstein-ellipse a-priori bounds or paired-rule a-posteriori error
-  estimates per cell (DESIGN.md sec. 3, "p_st in 2D").
+  2D points: Plackett's identity reduces it to p_s p_t plus a 1D integral
+  over the correlation of closed-form terms (:mod:`trajrisk._plackett`).
 * :func:`polytope_mass_3d` -- 3D mass by slicing along a whitened axis
-  (DESIGN.md sec. 3, "p_t in 3D"); :func:`polytope_pair_mass_3d` returns only
-  the free (Frechet) interval for now (valid, loose).
+  (DESIGN.md sec. 3, "p_t in 3D"); :func:`polytope_pair_mass_3d` -- the same
+  identity over facet pairs, each term a 2D pair mass.
 * :func:`polytope_mass`, :func:`polytope_pair_mass` dispatch by dimension.
 
 These replace the paper's ``mvncdf`` of the constraint Gaussian
@@ -888,6 +886,9 @@ def _hull_halfspaces(verts):
     return A, b
 
 
+_CHUNK_3D = 32  # values per call of the 3D pair kernel
+
+
 def polytope_pair_mass_3d(mean_s, cov_s, polytope_s, mean_t, cov_t, polytope_t, cross, tol=1e-10):
     """Joint mass P(x_s in P_s, x_t in P_t) of jointly Gaussian 3D points.
 
@@ -947,11 +948,16 @@ def polytope_pair_mass_3d(mean_s, cov_s, polytope_s, mean_t, cov_t, polytope_t, 
         if np.any(jl[:, 0] < -1e-8 * np.maximum(jl[:, -1], 1e-300)):
             i = int(np.flatnonzero(ok)[np.flatnonzero(jl[:, 0] < -1e-8 * np.maximum(jl[:, -1], 1e-300))[0]])
             raise ValueError(f"cross: cross[{i}] is inconsistent with cov_s and cov_t (joint covariance not PSD)")
-        v, e = pair_mass_plackett_3d(
-            mean_s[ok], cov_s[ok], facets_3d(vs), mean_t[ok], cov_t[ok], facets_3d(vt), cross[ok], tol[ok],
-            (ps[ok], es[ok], pt[ok], et[ok]), polygon_pair_mass,
-        )
-        p[ok], err[ok] = np.clip(v, 0.0, 1.0), e
+        fs, ft = facets_3d(vs), facets_3d(vt)
+        idx = np.flatnonzero(ok)
+        # in chunks of _CHUNK_3D values: the kernel's work arrays grow with
+        # values x facet pairs x nodes (x the inner 2D kernel's)
+        for k in range(0, idx.size, _CHUNK_3D):
+            i = idx[k : k + _CHUNK_3D]
+            v, e = pair_mass_plackett_3d(
+                mean_s[i], cov_s[i], fs, mean_t[i], cov_t[i], ft, cross[i], tol[i], (ps[i], es[i], pt[i], et[i]), polygon_pair_mass,
+            )
+            p[i], err[i] = np.clip(v, 0.0, 1.0), e
     return p, err
 
 
