@@ -52,7 +52,7 @@ import numpy as np
 
 from scipy.special import ndtr, owens_t
 
-from .gaussian import _chol2, _fast_std_polygon_mass, _whiten2, polygon_mass
+from .gaussian import _chol2, _fast_std_polygon_mass, _whiten2
 
 _TWO_PI = 2.0 * math.pi
 _EPS = np.finfo(float).eps
@@ -91,7 +91,8 @@ _RN = np.array([r[0].size for r in RULES])
 
 _LEVELS = 12  # bisections of an interval at most
 _GRADE = 3.0  # initial breaks at lam = 1 - 2^(-GRADE k), mapped to theta (2D)
-_CHUNK_3D = 2048  # inner pair masses per call of the 2D kernel (bounds its work arrays)
+_GRADE_3D = 2.0  # the same in lam (3D)
+_CHUNK_3D = 2048  # inner pair masses per call of the 2D kernel
 _K15_FROM = 1.5  # |K| above which the (7, 15) rule, not (3, 7), is tried first
 _SCREEN_FRAC = 0.25  # share of tol for edge pairs skipped by the a-priori bound
 _TARGET_FRAC = 0.4  # share of tol for the quadrature (error estimates and skipped nodes)
@@ -435,12 +436,9 @@ def pair_mass_plackett_3d(mean_s, cov_s, fac_s, mean_t, cov_t, fac_t, cross, tol
         P = p_s p_t + sum_{i, j} (a_i^T C b_j) int_0^1 f_y(alpha_i, beta_j)
             P(w_s in F_i, w_t in G_j | y) dlam.
 
-    Gauss-Kronrod (7, 15) in theta = asin(rho) per facet pair (as in 2D) on
-    the graded mesh, bisected where |K15 - G7| exceeds the interval's share
-    of ``tol``; nodes whose pair mass is pinned down by its Frechet bounds
-    (from the two facet masses) are skipped within a quarter of it, and the
-    inner pair masses are asked for an error that keeps their weighted sum
-    within a fifth of it.
+    Gauss-Kronrod (7, 15) on the graded mesh, bisected where |K15 - G7|
+    exceeds the interval's share of ``tol``; the inner pair masses are asked
+    for an error that keeps their weighted sum within a fifth of it.
 
     Parameters
     ----------
@@ -474,23 +472,23 @@ def pair_mass_plackett_3d(mean_s, cov_s, fac_s, mean_t, cov_t, fac_t, cross, tol
     B1 = (be[None, :] - my2) / np.sqrt(v2)
     V12 = v1[:, :, None] * v2[:, None, :]
     r = c / np.sqrt(V12)
-    # a-priori bound per facet pair, as in 2D: Theta exp(-Qmin / 2) / (2 pi)
+    # a-priori bound per facet pair, as in 2D
     live = np.abs(r) > 0
     ln, la, lb = np.nonzero(live)
-    rl = r[ln, la, lb]
-    Qmin = _min_quadratic(A1[ln, la], B1[ln, lb], rl)
+    Qmin = _min_quadratic(A1[ln, la], B1[ln, lb], r[ln, la, lb])
     bound = np.zeros(c.shape)
-    bound[ln, la, lb] = np.arcsin(np.minimum(np.abs(rl), 1.0)) * np.exp(-0.5 * Qmin) / _TWO_PI
+    cl_ = c[ln, la, lb]
+    bound[ln, la, lb] = np.abs(cl_) * np.exp(-0.5 * Qmin) / (_TWO_PI * np.sqrt(np.maximum(V12[ln, la, lb] - cl_ * cl_, 1e-300)))
     skip = greedy_skip(bound.reshape(N, -1), _SCREEN_FRAC * tol).reshape(c.shape)
     err += np.sum(np.where(skip, bound, 0.0), axis=(1, 2))
     pi, ii, jj = np.nonzero(live & ~skip)
     if pi.size == 0:
         return val, err
-    # per facet pair, the mesh in theta = asin(lam r1), r1 the correlation of
-    # (a.x_s, b.x_t), graded towards asin(r1) (as in 2D)
-    r1 = np.minimum(np.abs(r[pi, ii, jj]), 1.0 - 1e-15)
-    rows, lo, hi, DE = _graded_mesh(1.0 - r1, np.arange(r1.size), _GRADE)
-    lo, hi = np.arcsin(lo * r1[rows]), np.arcsin(hi * r1[rows])
+    # graded mesh from the largest canonical correlation
+    Ls, Lt = np.linalg.cholesky(cov_s), np.linalg.cholesky(cov_t)
+    Kc = np.linalg.solve(Ls, np.swapaxes(np.linalg.solve(Lt, np.swapaxes(cross, 1, 2)), 1, 2))
+    rmax = np.minimum(np.linalg.norm(Kc, ord=2, axis=(1, 2)), 1.0 - 1e-15)
+    rows, lo, hi, DE = _graded_mesh(1.0 - rmax, pi, _GRADE_3D)
     nE = np.bincount(pi, minlength=N)
     target = _TARGET_FRAC * tol[pi[rows]] / (nE[pi[rows]] * DE[rows])
     # per facet pair: blocks of the joint law of y = (a.x_s, b.x_t), w = (T^T x_s, S^T x_t)
@@ -498,7 +496,7 @@ def pair_mass_plackett_3d(mean_s, cov_s, fac_s, mean_t, cov_t, fac_t, cross, tol
     Sa, St_, Cn = cov_s[n_], cov_t[n_], cross[n_]
     aa, bb = a[ii], b[jj]
     blk = dict(
-        v1=v1[n_, ii], v2=v2[n_, jj], c=c[n_, ii, jj], r1=r1,
+        v1=v1[n_, ii], v2=v2[n_, jj], c=c[n_, ii, jj],
         dy=np.stack([al[ii] - my1[n_, ii], be[jj] - my2[n_, jj]], axis=1),  # (alpha, beta) - mu_y
         mw=np.concatenate([np.einsum("eki,ek->ei", TA, mean_s[n_]), np.einsum("eki,ek->ei", TB, mean_t[n_])], axis=1),
         wss=np.einsum("eki,ekl,elj->eij", TA, Sa, TA), wtt=np.einsum("eki,ekl,elj->eij", TB, St_, TB),
@@ -523,23 +521,16 @@ def pair_mass_plackett_3d(mean_s, cov_s, fac_s, mean_t, cov_t, fac_t, cross, tol
 
 
 def _interval_rule_3d(blk, FA, FB, rows, lo, hi, target, pair2d):
-    """K15 value and |K15 - G7| (+ inner errors, skipped nodes) per interval
-    in theta (as :func:`_interval_rule`), 3D: each node's inner probability
-    is the 2D pair mass of the two facet polygons under the conditional law
-    of the tangential coordinates. Nodes are skipped greedily (at most
-    _SKIP_FRAC of the target) where |c f_y| w times the width of the Frechet
-    bounds of that mass, from the two facet masses, is small; the others get
-    the pair mass, in batches of _CHUNK_3D."""
+    """K15 value and |K15 - G7| (+ inner errors, skipped nodes) per interval, 3D."""
     half = 0.5 * (hi - lo)
-    th = (0.5 * (hi + lo))[:, None] + half[:, None] * X15[None, :]
+    lam = (0.5 * (hi + lo))[:, None] + half[:, None] * X15[None, :]
     v1, v2, cE = blk["v1"][rows][:, None], blk["v2"][rows][:, None], blk["c"][rows][:, None]
-    lam = np.sin(th) / blk["r1"][rows][:, None]
     dy = blk["dy"][rows]
     cl = lam * cE
-    det = v1 * v2 * np.cos(th) ** 2  # v1 v2 - cl^2
+    det = v1 * v2 - cl * cl
     A_, B_ = dy[:, 0:1], dy[:, 1:2]
     Qf = (v2 * A_ * A_ - 2.0 * cl * A_ * B_ + v1 * B_ * B_) / det
-    g = np.sign(cE) * np.exp(-0.5 * Qf) / _TWO_PI  # c f_y d lam / d theta
+    g = cE * np.exp(-0.5 * Qf) / (_TWO_PI * np.sqrt(det))
     wk = half[:, None] * W15[None, :]
     gw = np.abs(g) * wk
     R = np.full(lam.shape, 0.5)
@@ -569,27 +560,14 @@ def _interval_rule_3d(blk, FA, FB, rows, lo, hi, target, pair2d):
         Sww[:, 2:, :2] = np.swapaxes(Sww[:, :2, 2:], 1, 2)
         cov = Sww - G_ @ np.swapaxes(Swy, 1, 2)
         cov = 0.5 * (cov + np.swapaxes(cov, 1, 2))
-        # the two facet masses, and the Frechet bounds of the pair mass
-        m1, e1 = polygon_mass(mean[:, :2], cov[:, :2, :2], FA[e])
-        m2, e2 = polygon_mass(mean[:, 2:], cov[:, 2:, 2:], FB[e])
-        Rhi = np.minimum(m1 + e1, m2 + e2)
-        Rlo = np.maximum(m1 - e1 + m2 - e2 - 1.0, 0.0)
-        B = gw.copy()
-        B[mi, qi] *= Rhi - Rlo
-        sk = greedy_skip(0.5 * B, _SKIP_FRAC * target)
-        small = sk[mi, qi]
-        R[mi, qi] = 0.5 * (Rhi + Rlo)
-        Rerr[mi, qi] = np.where(small, 0.5 * B[mi, qi], 0.0)
-        f_ = np.flatnonzero(~small)
-        mf, qf = mi[f_], qi[f_]
-        itol = np.maximum(0.2 * target[mf] / (15.0 * gw[mf, qf]), 1e-14)
-        for k in range(0, f_.size, _CHUNK_3D):
-            c_ = f_[k : k + _CHUNK_3D]
-            ef = e[c_]
-            Rv, Re = pair2d(mean[c_, :2], cov[c_, :2, :2], FA[ef], mean[c_, 2:], cov[c_, 2:, 2:], FB[ef],
-                            cov[c_, :2, 2:], itol[k : k + _CHUNK_3D], marginals=(m1[c_], e1[c_], m2[c_], e2[c_]))
-            R[mf[k : k + _CHUNK_3D], qf[k : k + _CHUNK_3D]] = Rv
-            Rerr[mf[k : k + _CHUNK_3D], qf[k : k + _CHUNK_3D]] = gw[mf[k : k + _CHUNK_3D], qf[k : k + _CHUNK_3D]] * Re
+        itol = np.maximum(0.2 * target[mi] / (15.0 * gw[mi, qi]), 1e-14)
+        # in batches: the 2D kernel's work arrays grow with the batch
+        for k in range(0, mi.size, _CHUNK_3D):
+            c_ = slice(k, k + _CHUNK_3D)
+            ec = e[c_]
+            Rv, Re = pair2d(mean[c_, :2], cov[c_, :2, :2], FA[ec], mean[c_, 2:], cov[c_, 2:, 2:], FB[ec], cov[c_, :2, 2:], itol[c_])
+            R[mi[c_], qi[c_]] = Rv
+            Rerr[mi[c_], qi[c_]] = gw[mi[c_], qi[c_]] * Re
     gR = g * R
     vK = np.sum(gR * wk, axis=1)
     vG = np.sum(gR * (half[:, None] * W7[None, :]), axis=1)
