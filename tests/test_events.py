@@ -154,6 +154,17 @@ def test_3d_environment():
     assert np.all(np.abs(emp - ep.p_pair) <= ep.p_pair_err + 5 * se)
 
 
+def test_3d_pairs_report_progress():
+    dist = ar1_distribution(T=4, d=3)
+    env = Environment(Polytope.box([0, 0, 0], [1, 1, 1]), [Polytope.box([0.3, 0.4, 0.4], [0.5, 0.6, 0.6])])
+    calls = []
+    ep = event_probabilities(dist, env, pairs="consecutive", progress=lambda done, total: calls.append((done, total)))
+    assert calls and calls[-1][0] == calls[-1][1] and [d for d, _ in calls] == list(range(1, len(calls) + 1))
+    # the same values as without it
+    ref = event_probabilities(dist, env, pairs="consecutive")
+    assert np.array_equal(ep.p_consecutive, ref.p_consecutive)
+
+
 def test_bad_arguments():
     dist = ar1_distribution(T=3)
     with pytest.raises(ValueError, match="pairs"):

@@ -69,7 +69,7 @@ def _bound_names(text: str | None):
 def _report(scenario, args, label: str):
     from .report import evaluate
 
-    progress = Progress(f"{label}: Monte Carlo")
+    progress = Progress(label)  # the 3D pair probabilities, then Monte Carlo
     try:
         return evaluate(
             scenario,

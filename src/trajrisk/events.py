@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
-from typing import Literal
+from typing import Callable, Literal
 
 import numpy as np
 
@@ -216,7 +216,9 @@ def _check_inputs(distribution, environment) -> None:
         raise ValueError(f"environment: has dimension {environment.workspace.dim} but the distribution has {d}")
 
 
-def event_probabilities(distribution, environment, pairs: Pairs = "all", tol: float = 1e-10) -> EventProbabilities:
+def event_probabilities(
+    distribution, environment, pairs: Pairs = "all", tol: float = 1e-10, progress: Callable[[int, int], None] | None = None
+) -> EventProbabilities:
     """p_t and p_st of the collision events E_t = {x_t in some obstacle}.
 
     Obstacles are disjoint, so p_t = sum_l p_{t,l} and
@@ -247,6 +249,10 @@ def event_probabilities(distribution, environment, pairs: Pairs = "all", tol: fl
     pairs : {'all', 'consecutive', 'none'}
     tol : float
         Target absolute error of each value.
+    progress : callable(done, total), optional
+        Called as the 3D pair probabilities go (they take about a second per
+        chunk of 8 step pairs and obstacle pair; 2D takes milliseconds and
+        does not call it).
 
     Returns
     -------
@@ -279,7 +285,7 @@ def event_probabilities(distribution, environment, pairs: Pairs = "all", tol: fl
         t_idx = s_idx + 1
     else:
         s_idx, t_idx = np.triu_indices(T1, k=1)
-    val, err = _pair_values(distribution, environment, pl, el, p, p_err, s_idx, t_idx, pairs, tol)
+    val, err = _pair_values(distribution, environment, pl, el, p, p_err, s_idx, t_idx, pairs, tol, progress)
     if pairs == "consecutive":
         return EventProbabilities(p, p_err, val, err, seconds=time.perf_counter() - t0)
     P = np.zeros((T1, T1))
@@ -297,9 +303,10 @@ def event_probabilities(distribution, environment, pairs: Pairs = "all", tol: fl
 
 _FLOOR = 1e-20  # obstacle masses below _FLOOR * tol are bounded, not integrated
 _PAIR_CHUNK = 2048  # obstacle pairs per kernel call
+_CHUNK_3D = 8  # step pairs per 3D kernel call
 
 
-def _pair_values(distribution, environment, pl, el, p, p_err, s_idx, t_idx, pairs, tol):
+def _pair_values(distribution, environment, pl, el, p, p_err, s_idx, t_idx, pairs, tol, progress=None):
     """Screened, batched p_st for the pairs (s_idx[k], t_idx[k]); (value, err)."""
     npairs = s_idx.size
     val = np.zeros(npairs)
@@ -353,14 +360,19 @@ def _pair_values(distribution, environment, pl, el, p, p_err, s_idx, t_idx, pair
         obs = environment.obstacles
         v = np.empty(kk.size)
         e = np.empty(kk.size)
-        # 3D: one call per obstacle pair (at most L^2), vectorized over steps
+        # 3D: per obstacle pair (at most L^2), vectorized over steps in chunks
+        # of _CHUNK_3D (the unit of progress: about a second each at tol 1e-10)
+        jobs = []
         for a in range(L):
             for b in range(L):
-                sel = (ll == a) & (mm == b)
-                if sel.any():
-                    v[sel], e[sel] = polytope_pair_mass(
-                        mean[s[sel]], cov[s[sel]], obs[a], mean[t[sel]], cov[t[sel]], obs[b], cross[sel], tol=ktol[sel]
-                    )
+                sel = np.flatnonzero((ll == a) & (mm == b))
+                jobs += [(a, b, sel[k : k + _CHUNK_3D]) for k in range(0, sel.size, _CHUNK_3D)]
+        for done, (a, b, sel) in enumerate(jobs):
+            v[sel], e[sel] = polytope_pair_mass(
+                mean[s[sel]], cov[s[sel]], obs[a], mean[t[sel]], cov[t[sel]], obs[b], cross[sel], tol=ktol[sel]
+            )
+            if progress is not None:
+                progress(done + 1, len(jobs))
     np.add.at(val, pair, v)
     np.add.at(err, pair, e)
     # the joint mass is at most min(p_s, p_t): clip without losing validity

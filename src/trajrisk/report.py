@@ -138,7 +138,7 @@ def evaluate_distribution(
     tol : float
         Requested absolute accuracy of each event probability.
     progress : callable(done, total), optional
-        Called by Monte Carlo as it goes.
+        Called by the 3D pair probabilities and by Monte Carlo as they go.
     setup_seconds : float
         Time already spent building the distribution, added to ``seconds``.
     importance : int
@@ -168,7 +168,7 @@ def evaluate_distribution(
         level = pairs_needed([name])
         if level not in by_level:
             t0 = time.perf_counter()
-            ev = event_probabilities(distribution, environment, pairs=level, tol=tol)
+            ev = event_probabilities(distribution, environment, pairs=level, tol=tol, progress=progress)
             by_level[level] = (ev, time.perf_counter() - t0)
         ev, ev_seconds = by_level[level]
         t0 = time.perf_counter()
@@ -217,6 +217,7 @@ def evaluate(
     tol : float
         Requested accuracy of each event probability.
     progress : callable(done, total), optional
+        Called by the 3D pair probabilities and by Monte Carlo as they go.
     importance : int
         Importance-sampling samples (0 skips it).
     """
