@@ -88,6 +88,7 @@ _RX = np.stack([np.pad(r[0], (0, 15 - r[0].size)) for r in RULES])
 _RWK = np.stack([np.pad(r[1], (0, 15 - r[0].size)) for r in RULES])
 _RWG = np.stack([np.pad(r[2], (0, 15 - r[0].size)) for r in RULES])
 _RN = np.array([r[0].size for r in RULES])
+_PAD_MAX = 400  # intervals up to which mixed rules share one padded evaluation
 
 _LEVELS = 12  # bisections of an interval at most
 _GRADE = 3.0  # initial breaks at lam = 1 - 2^(-GRADE k), mapped to theta (2D)
@@ -281,7 +282,7 @@ def std_pair_mass_plackett(zs, wt, K, tol, marginals=None):
     kn = np.sqrt(0.5 * (fro + np.sqrt(np.maximum(fro * fro - 4.0 * detK * detK, 0.0))))  # spectral norm
     stage = np.where(kn[pi[rows]] > _K15_FROM, 1, 0)
     for level in range(_LEVELS + 2):
-        vK, est = _interval_rule(E, rows, lo, hi, target, _RX[stage], _RWK[stage], _RWG[stage], _RN[stage])
+        vK, est = _rules(E, rows, lo, hi, target, stage)
         # accept an interval whose estimate meets its share of the budget, and
         # every interval of a polygon pair whose estimates all together fit
         # in what is left of its budget (global acceptance, as in QUADPACK's qag)
@@ -305,13 +306,28 @@ def std_pair_mass_plackett(zs, wt, K, tol, marginals=None):
     return val, err + spent
 
 
+def _rules(E, rows, lo, hi, target, stage):
+    """:func:`_interval_rule` with each interval's rule (``stage``): one
+    evaluation with the rules padded to 15 nodes for small batches, where
+    the call overhead dominates; one per rule for large ones, where the
+    padded nodes' arithmetic would."""
+    split = rows.size > _PAD_MAX and 0 < np.count_nonzero(stage) < stage.size
+    if not split:
+        return _interval_rule(E, rows, lo, hi, target, _RX[stage], _RWK[stage], _RWG[stage], _RN[stage])
+    vK, est = np.empty(rows.size), np.empty(rows.size)
+    for r, (X, WK, WG) in enumerate(RULES):
+        i = np.flatnonzero(stage == r)
+        vK[i], est[i] = _interval_rule(E, rows[i], lo[i], hi[i], target[i], X[None, :], WK[None, :], WG[None, :], X.size)
+    return vK, est
+
+
 def _interval_rule(E, rows, lo, hi, target, X, WK, WG, n):
     """Kronrod value and error estimate of int_lo^hi c f_y R dlam per interval.
 
     E holds the edge-pair constants (one row each), rows the edge pair of
     each interval; X, WK, WG (M, 15) the nodes on [-1, 1], Kronrod and Gauss
     weights of each interval's rule (padded by zero weights), n (M,) its
-    number of nodes.
+    number of nodes (or (1, n) and n: one rule for all).
     Nodes whose contributions are provably pinned down (|c f_y| w times the
     width of the Frechet bounds max(0, P1 + P2 - 1) <= R <= min(P1, P2),
     P1 = P(w1 in I1), P2 = P(w2 in I2)) take the midpoint of those bounds,
