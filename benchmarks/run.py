@@ -13,7 +13,8 @@ Two 2D workloads, each with its fine discretizations (the same plan
 resampled to 50 ... 1000 steps): the paper-like one of bench_events.py
 (61 steps, 6 polygons, the plan passing near 3 of them; issue 7's) and
 the bundled demo (64 steps, 7 polygons, the plan threading four gaps;
-issue 4's "all bounds in under 50 ms").
+issue 4's "all bounds in under 50 ms"; issue 7's ratio and fine-step targets
+are judged on the paper-like workload only, the demo shows its ratios).
 """
 
 from __future__ import annotations
@@ -145,11 +146,14 @@ def main(argv=None) -> int:
         dist = make()
         alone = {name: median(lambda d: bounds_from_distribution(d, env, [name]), rep, make) for name in PAPER}
         boole = max(alone["boole"], 1e-9)
+        # issue 7's ratio and fine-step targets are the paper-like workload's;
+        # the demo's rows show the same ratios for comparison
+        judged = label == "paper-like"
         for name in PAPER:
             target, ok = "", None
-            if name == "hunter":
+            if judged and name == "hunter":
                 target, ok = "<= 20x Boole", alone[name] <= 20 * boole
-            elif name == "hunter_chain":
+            elif judged and name == "hunter_chain":
                 target, ok = "<= 3x Boole", alone[name] <= 3 * boole
             tab.add(f"{label} ({dist.T} steps, {len(env.obstacles)} polygons): {name} alone", alone[name], None,
                     "boole", boole, target, ok)
@@ -173,8 +177,8 @@ def main(argv=None) -> int:
             mem = peak_mb(lambda: bounds_from_distribution(d_mem, env, PAPER))
             t_fine.append(ta)
             t_chain.append(tc)
-            lim_all = {206: 0.3, 1000: 2.0}.get(T)
-            lim_chain = {206: 0.01, 1000: 0.05}.get(T)
+            lim_all = {206: 0.3, 1000: 2.0}.get(T) if judged else None
+            lim_chain = {206: 0.01, 1000: 0.05}.get(T) if judged else None
             tab.add(f"{label} plan at {T} steps: all eight bounds", ta, mem, "boole", tb,
                     f"< {lim_all:g} s, < 1 GB" if lim_all else "", (ta < lim_all and mem < 1024) if lim_all else None)
             tab.add(f"{label} plan at {T} steps: hunter_chain", tc, None, "boole", tb,
