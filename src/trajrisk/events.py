@@ -250,9 +250,9 @@ def event_probabilities(
     tol : float
         Target absolute error of each value.
     progress : callable(done, total), optional
-        Called as the 3D pair probabilities go (they take about a second per
-        chunk of 8 step pairs and obstacle pair; 2D takes milliseconds and
-        does not call it).
+        Called as the 3D pair probabilities go, after each chunk of 8 step
+        pairs of one obstacle pair (0.1 to 10 s each at tol 1e-10, see
+        benchmarks/bench_3d.py; 2D takes milliseconds and does not call it).
 
     Returns
     -------

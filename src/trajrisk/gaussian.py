@@ -903,10 +903,10 @@ def polytope_pair_mass_3d(mean_s, cov_s, polytope_s, mean_t, cov_t, polytope_t, 
     is returned instead (value its midpoint, error its half-width): valid for
     any correlation, but loose.
 
-    Cost: the inner pair masses make this a nested quadrature, 0.4 to 0.9 s
-    per value for boxes or tetrahedra and strongly correlated steps at
-    tol = 1e-10 (about 0.1 s at 1e-6), against milliseconds for a whole 2D
-    trajectory.
+    Cost: the inner pair masses make this a nested quadrature: per pair of
+    steps, from 0.02 s (the 3D ground robot of benchmarks/bench_3d.py, tol
+    1e-10) to 1.5 s (its wide, strongly correlated hard case; 0.4 s at 1e-6),
+    against milliseconds for a whole 2D trajectory.
 
     Parameters
     ----------
