@@ -93,7 +93,7 @@ _PAD_MAX = 400  # intervals up to which mixed rules share one padded evaluation
 _LEVELS = 12  # bisections of an interval at most
 _GRADE = 3.0  # initial breaks at lam = 1 - 2^(-GRADE k), mapped to theta (2D)
 _GRADE_3D = 2.0  # the same in lam (3D)
-_CHUNK_3D = 2048  # inner pair masses per call of the 2D kernel
+_INNER_CHUNK_3D = 2048  # inner pair masses per call of the 2D kernel
 _K15_FROM = 1.5  # |K| above which the (7, 15) rule, not (3, 7), is tried first
 _SCREEN_FRAC = 0.25  # share of tol for edge pairs skipped by the a-priori bound
 _TARGET_FRAC = 0.4  # share of tol for the quadrature (error estimates and skipped nodes)
@@ -578,8 +578,8 @@ def _interval_rule_3d(blk, FA, FB, rows, lo, hi, target, pair2d):
         cov = 0.5 * (cov + np.swapaxes(cov, 1, 2))
         itol = np.maximum(0.2 * target[mi] / (15.0 * gw[mi, qi]), 1e-14)
         # in batches: the 2D kernel's work arrays grow with the batch
-        for k in range(0, mi.size, _CHUNK_3D):
-            c_ = slice(k, k + _CHUNK_3D)
+        for k in range(0, mi.size, _INNER_CHUNK_3D):
+            c_ = slice(k, k + _INNER_CHUNK_3D)
             ec = e[c_]
             Rv, Re = pair2d(mean[c_, :2], cov[c_, :2, :2], FA[ec], mean[c_, 2:], cov[c_, 2:, 2:], FB[ec], cov[c_, :2, 2:], itol[c_])
             R[mi[c_], qi[c_]] = Rv

@@ -303,7 +303,7 @@ def event_probabilities(
 
 _FLOOR = 1e-20  # obstacle masses below _FLOOR * tol are bounded, not integrated
 _PAIR_CHUNK = 2048  # obstacle pairs per kernel call
-_CHUNK_3D = 8  # step pairs per 3D kernel call
+_STEP_CHUNK_3D = 8  # step pairs per 3D kernel call
 
 
 def _pair_values(distribution, environment, pl, el, p, p_err, s_idx, t_idx, pairs, tol, progress=None):
@@ -361,12 +361,12 @@ def _pair_values(distribution, environment, pl, el, p, p_err, s_idx, t_idx, pair
         v = np.empty(kk.size)
         e = np.empty(kk.size)
         # 3D: per obstacle pair (at most L^2), vectorized over steps in chunks
-        # of _CHUNK_3D (the unit of progress: about a second each at tol 1e-10)
+        # of _STEP_CHUNK_3D step pairs (the unit of progress)
         jobs = []
         for a in range(L):
             for b in range(L):
                 sel = np.flatnonzero((ll == a) & (mm == b))
-                jobs += [(a, b, sel[k : k + _CHUNK_3D]) for k in range(0, sel.size, _CHUNK_3D)]
+                jobs += [(a, b, sel[k : k + _STEP_CHUNK_3D]) for k in range(0, sel.size, _STEP_CHUNK_3D)]
         for done, (a, b, sel) in enumerate(jobs):
             v[sel], e[sel] = polytope_pair_mass(
                 mean[s[sel]], cov[s[sel]], obs[a], mean[t[sel]], cov[t[sel]], obs[b], cross[sel], tol=ktol[sel]
