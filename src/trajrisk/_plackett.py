@@ -93,7 +93,7 @@ _PAD_MAX = 400  # intervals up to which mixed rules share one padded evaluation
 _LEVELS = 12  # bisections of an interval at most
 _GRADE = 3.0  # initial breaks at lam = 1 - 2^(-GRADE k), mapped to theta (2D)
 _GRADE_3D = 2.0  # the same in lam (3D)
-_INNER_CHUNK_3D = 2048  # inner pair masses per call of the 2D kernel
+_INNER_CHUNK_3D = 512  # inner pair masses per call of the 2D kernel
 _K15_FROM = 1.5  # |K| above which the (7, 15) rule, not (3, 7), is tried first
 _SCREEN_FRAC = 0.25  # share of tol for edge pairs skipped by the a-priori bound
 _TARGET_FRAC = 0.4  # share of tol for the quadrature (error estimates and skipped nodes)
