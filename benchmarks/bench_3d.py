@@ -10,7 +10,8 @@ and strongly correlated) through the same kind of obstacles. p_t is the
 sliced formula; each p_st is Plackett's identity over facet pairs with a 2D
 pair mass per node (a nested quadrature). Prints the time of p_t, of the
 consecutive pairs at tol 1e-6 and 1e-10 (--quick: the ground robot at 1e-6
-only), the time per nonzero value, and the ratio to p_t.
+only), the time per nonzero value, and the ratio to p_t; then the time and
+peak memory of all pairs of the hard case at 11 steps (about a minute).
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+import tracemalloc
 
 import numpy as np
 
@@ -46,10 +48,10 @@ def distribution():
     return closed_loop(system, lqg_tracker(system, Q=1.0, R=1.0), plan)
 
 
-def hard_case():
-    """The AR(1) trajectory of tests/test_events.py (T = 5, d = 3, rho = 0.95)
-    and a box and a tetrahedron in its way."""
-    T, d, rho, sigma = 5, 3, 0.95, 0.08
+def hard_case(T=5):
+    """The AR(1) trajectory of tests/test_events.py (d = 3, rho = 0.95) of T
+    steps, and a box and a tetrahedron in its way."""
+    d, rho, sigma = 3, 0.95, 0.08
     rng = np.random.default_rng(0)
     t = np.arange(T + 1)
     mean = np.stack([np.linspace(0.1, 0.9, T + 1), 0.5 + 0.1 * np.sin(t), 0.5 + 0 * t], axis=1)
@@ -81,13 +83,24 @@ def main(argv=None) -> int:
     for label, dist, env, tols in cases:
         dist.consecutive_cov  # the distribution's cost is not ours
         event_probabilities(dist, env, pairs="none")  # warm-up
-        ev0, t_p = timed(lambda: event_probabilities(dist, env, pairs="none"))
+        runs = [timed(lambda: event_probabilities(dist, env, pairs="none")) for _ in range(5)]
+        ev0, t_p = runs[0][0], float(np.median([r[1] for r in runs]))
         print(f"{label}: 3D, {dist.steps} steps, {len(env.obstacles)} obstacles: p_t {t_p * 1e3:.1f} ms, max p_t {ev0.p.max():.3g}")
         for tol in tols:
             ev, t = timed(lambda: event_probabilities(dist, env, pairs="consecutive", tol=tol))
             nz = int(np.count_nonzero(ev.p_consecutive > 0))
             print(f"  consecutive pairs, tol {tol:g}: {t:.2f} s ({t / t_p:.0f}x p_t), {nz} nonzero values, "
                   f"{t / max(nz, 1):.2f} s per value, max error bound {ev.p_consecutive_err.max():.1e}")
+    if not args.quick:
+        # all pairs of the hard case, 11 steps: the memory the chunked kernel
+        # needs (numpy allocations, by tracemalloc; before chunking, 7.5 GB RSS)
+        dist, env = hard_case(T=10)
+        tracemalloc.start()
+        ev, t = timed(lambda: event_probabilities(dist, env, pairs="all"))
+        peak = tracemalloc.get_traced_memory()[1] / 2**20
+        tracemalloc.stop()
+        print(f"hard case, {dist.steps} steps, all pairs: {t:.1f} s, peak {peak:.0f} MB, "
+              f"max error bound {ev.p_pair_err.max():.1e}")
     return 0
 
 
