@@ -386,11 +386,7 @@ def _interval_rule(E, rows, lo, hi, target, X, WK, WG, n):
         # stay within _SKIP_FRAC of the target
         B = gw.copy()
         B[mi, qi] *= Rb
-        order = np.argsort(B, axis=1)
-        cum = np.cumsum(np.take_along_axis(0.5 * B, order, axis=1), axis=1)
-        sk = np.empty(B.shape, dtype=bool)
-        np.put_along_axis(sk, order, cum <= _SKIP_FRAC * target[:, None], axis=1)
-        small = sk[mi, qi]
+        small = greedy_skip(0.5 * B, _SKIP_FRAC * target)[mi, qi]
         R[mi[small], qi[small]] = 0.5 * (Rhi + Rlo)[small]
         Rerr[mi, qi] = np.where(small, 0.5 * B[mi, qi], 0.0)
         full = ~small
