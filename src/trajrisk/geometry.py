@@ -11,6 +11,7 @@ Gaussian kernels work on them.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+
 import numpy as np
 
 # scipy.optimize and scipy.spatial are imported where needed (d >= 3, half-space
