@@ -51,19 +51,21 @@ def distribution(steps: int | None = None, step: float | None = None):
     return closed_loop(system, tracker, plan)
 
 
-def median_time(fn, repeats: int, min_seconds: float = 0.3) -> float:
-    """Median of at least ``repeats`` timed calls, and of as many more as fit
-    in ``min_seconds`` (a millisecond workload gets hundreds of samples, so
-    that one stall of this shared machine does not move its median), after
-    one untimed warm-up call (a cold process pays lazy imports, allocator
-    growth and a CPU clock still ramping up: measured up to 1.5x on the
-    first calls here)."""
-    fn()
+def median_time(fn, repeats: int, setup=None, min_seconds: float = 0.3) -> float:
+    """Median wall time of ``fn()`` (or ``fn(setup())``, setup untimed) over
+    at least ``repeats`` calls and as many more as fit in ``min_seconds``
+    (setups included; up to 1000 calls), so that a millisecond workload gets
+    hundreds of samples and one stall of this shared machine does not move
+    its median. One untimed warm-up call first (a cold process pays lazy
+    imports, allocator growth and a CPU clock still ramping up: measured up
+    to 1.5x on the first calls here)."""
+    fn() if setup is None else fn(setup())
     ts = []
     start = time.perf_counter()
     while len(ts) < repeats or (time.perf_counter() - start < min_seconds and len(ts) < 1000):
+        arg = setup() if setup is not None else None
         t = time.perf_counter()
-        fn()
+        fn() if setup is None else fn(arg)
         ts.append(time.perf_counter() - t)
     return float(np.median(ts))
 

@@ -43,20 +43,7 @@ from trajrisk.systems import ground_robot  # noqa: E402
 PAPER = ("boole", "kwerel", "kounias", "hunter", "hunter_chain", "frechet", "bonferroni", "dawson_sankoff")
 
 
-def median(fn, repeat, setup=None, min_seconds=0.3):
-    """Median wall time of ``fn()`` (or ``fn(setup())``, setup untimed) over
-    at least ``repeat`` calls and as many more as fit in ``min_seconds``
-    (setups included; up to 1000 calls), after one untimed warm-up call (see
-    bench_events.median_time)."""
-    fn() if setup is None else fn(setup())
-    times = []
-    start = time.perf_counter()
-    while len(times) < repeat or (time.perf_counter() - start < min_seconds and len(times) < 1000):
-        arg = setup() if setup is not None else None
-        t0 = time.perf_counter()
-        fn() if setup is None else fn(arg)
-        times.append(time.perf_counter() - t0)
-    return float(np.median(times))
+median = bench_events.median_time  # median(fn, repeat, setup=None): see there
 
 
 def peak_mb(fn):
