@@ -23,13 +23,12 @@ import tracemalloc
 
 import numpy as np
 
-from trajrisk.closed_loop import closed_loop
+from trajrisk.closed_loop import closed_loop_distribution
 from trajrisk.distribution import TrajectoryDistribution
 from trajrisk.events import event_probabilities
 from trajrisk.geometry import Environment, Polytope
-from trajrisk.lqg import lqg_tracker
 from trajrisk.plans import Plan
-from trajrisk.systems import ground_robot
+from trajrisk.models import ground_robot
 
 WAYPOINTS = np.array([[0.1, 0.1, 0.1], [0.5, 0.45, 0.5], [0.9, 0.9, 0.6]])
 
@@ -45,7 +44,7 @@ def environment() -> Environment:
 def distribution():
     plan = Plan.from_waypoints(WAYPOINTS, steps=20)
     system = ground_robot(plan, Z=1e-3, V=1e-3)
-    return closed_loop(system, lqg_tracker(system, Q=1.0, R=1.0), plan)
+    return closed_loop_distribution(system, plan, Q=1.0, R=1.0)
 
 
 def hard_case(T=5):

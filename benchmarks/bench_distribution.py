@@ -23,13 +23,13 @@ from scipy.linalg import block_diag
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 from conftest import double_integrator  # noqa: E402
 
-from trajrisk.closed_loop import augmented_system, closed_loop  # noqa: E402
+from trajrisk.closed_loop import augmented_system, closed_loop_distribution  # noqa: E402
 from trajrisk.lqg import lqg_tracker  # noqa: E402
 
 
 def build(T):
     system, plan = double_integrator(T)
-    dist = closed_loop(system, lqg_tracker(system, Q=1.0, R=0.5), plan)
+    dist = closed_loop_distribution(system, plan, Q=1.0, R=0.5)
     dist.consecutive_cov
     return dist
 

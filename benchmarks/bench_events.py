@@ -21,12 +21,11 @@ import time
 import numpy as np
 from scipy.stats import multivariate_normal
 
-from trajrisk.closed_loop import closed_loop
+from trajrisk.closed_loop import closed_loop_distribution
 from trajrisk.events import event_probabilities
 from trajrisk.geometry import Environment, Polytope
-from trajrisk.lqg import lqg_tracker
 from trajrisk.plans import Plan
-from trajrisk.systems import ground_robot
+from trajrisk.models import ground_robot
 
 WAYPOINTS = np.array([[0.08, 0.1], [0.45, 0.42], [0.62, 0.75], [0.92, 0.9]])
 
@@ -47,8 +46,7 @@ def environment() -> Environment:
 def distribution(steps: int | None = None, step: float | None = None):
     plan = Plan.from_waypoints(WAYPOINTS, step=step) if steps is None else Plan.from_waypoints(WAYPOINTS, steps=steps)
     system = ground_robot(plan, Z=1e-3, V=1e-3)
-    tracker = lqg_tracker(system, Q=1.0, R=1.0)
-    return closed_loop(system, tracker, plan)
+    return closed_loop_distribution(system, plan, Q=1.0, R=1.0)
 
 
 def median_time(fn, repeats: int, setup=None, min_seconds: float = 0.3) -> float:

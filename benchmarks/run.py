@@ -32,13 +32,12 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import bench_events  # noqa: E402  (the naive mvncdf baseline)
 
 from trajrisk.bounds import BOUNDS, pairs_needed  # noqa: E402
-from trajrisk.closed_loop import closed_loop  # noqa: E402
+from trajrisk.closed_loop import closed_loop_distribution  # noqa: E402
 from trajrisk.estimators import monte_carlo  # noqa: E402
 from trajrisk.events import event_probabilities  # noqa: E402
-from trajrisk.lqg import lqg_tracker  # noqa: E402
 from trajrisk.plans import Plan  # noqa: E402
 from trajrisk.scenario import bundled_path, load_scenario  # noqa: E402
-from trajrisk.systems import ground_robot  # noqa: E402
+from trajrisk.models import ground_robot  # noqa: E402
 
 PAPER = ("boole", "kwerel", "kounias", "hunter", "hunter_chain", "frechet", "bonferroni", "dawson_sankoff")
 
@@ -71,7 +70,7 @@ def fresh_distribution(waypoints, steps=None, step=None):
     else:
         plan = Plan.from_waypoints(waypoints, steps=steps)
     system = ground_robot(plan, Z=1e-3, V=1e-3)
-    return closed_loop(system, lqg_tracker(system, Q=1.0, R=1.0), plan)
+    return closed_loop_distribution(system, plan, Q=1.0, R=1.0)
 
 
 def process_time(args, repeat):

@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 from trajrisk.plans import Plan
-from trajrisk.systems import LinearGaussianSystem, ground_robot
+from trajrisk.models import ground_robot
+from trajrisk.systems import LinearGaussianSystem
 
 
 def double_integrator(T: int, seed: int = 0) -> tuple[LinearGaussianSystem, Plan]:

@@ -252,17 +252,16 @@ def test_hunter_keeps_edges_lighter_than_1e_8():
 def test_bounds_bracket_monte_carlo_on_a_ground_robot():
     """End to end: event probabilities of an LQG-tracked plan, every lower
     bound below and every upper bound above a Monte Carlo estimate (4 SE)."""
-    from trajrisk.closed_loop import closed_loop
+    from trajrisk.closed_loop import closed_loop_distribution
     from trajrisk.estimators import monte_carlo
     from trajrisk.events import event_probabilities
     from trajrisk.geometry import Environment, Polytope
-    from trajrisk.lqg import lqg_tracker
     from trajrisk.plans import Plan
-    from trajrisk.systems import ground_robot
+    from trajrisk.models import ground_robot
 
     plan = Plan.from_waypoints([[0.1, 0.1], [0.5, 0.8], [0.9, 0.9]], steps=40)
     system = ground_robot(plan, Z=1e-3, V=1e-3)
-    dist = closed_loop(system, lqg_tracker(system), plan)
+    dist = closed_loop_distribution(system, plan)
     # polygons beside the two legs of the plan, ~2.5 position sd away
     d = 0.03
     t1, n1 = np.array([0.4, 0.7]) / np.hypot(0.4, 0.7), np.array([0.7, -0.4]) / np.hypot(0.4, 0.7)

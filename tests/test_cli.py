@@ -34,9 +34,12 @@ def test_evaluate_json_contract(capsys):
     assert set(d) == {"steps", "seconds", "event_probabilities", "bounds", "estimates"}
     assert set(BOUND_NAMES) <= set(d["bounds"])
     for name, b in d["bounds"].items():
-        assert set(b) == {"kind", "value", "seconds"}
+        assert set(b) == {"kind", "value", "seconds", "certified"}
         assert b["kind"] in ("upper", "lower") and 0 <= b["value"] <= 1 and b["seconds"] >= 0
     assert len(d["event_probabilities"]["p"]) == d["steps"]
+    # Boole's inputs are closed forms; the pair bounds' include quadrature estimates
+    assert d["bounds"]["boole"]["certified"] and not d["bounds"]["hunter"]["certified"]
+    assert d["event_probabilities"]["certified"] is False
     mc = d["estimates"]["monte_carlo"]
     assert mc["samples"] == 2000 and mc["ci95"][0] <= mc["value"] <= mc["ci95"][1]
 

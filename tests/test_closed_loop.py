@@ -9,7 +9,7 @@ from conftest import double_integrator
 from trajrisk.closed_loop import augmented_system, closed_loop
 from trajrisk.lqg import lqg_tracker
 from trajrisk.plans import Plan
-from trajrisk.systems import ground_robot
+from trajrisk.models import ground_robot
 
 
 def _dense_position_cov(system, tracker):

@@ -1,9 +1,8 @@
 import numpy as np
 import pytest
 
-from trajrisk.closed_loop import closed_loop
+from trajrisk.closed_loop import closed_loop_distribution
 from trajrisk.distribution import TrajectoryDistribution
-from trajrisk.lqg import lqg_tracker
 
 
 def test_from_dense_reproduces_any_gaussian():
@@ -20,7 +19,7 @@ def test_from_dense_reproduces_any_gaussian():
 
 
 def test_sample_matches_covariance(ground_plan, ground_system):
-    dist = closed_loop(ground_system, lqg_tracker(ground_system), ground_plan)
+    dist = closed_loop_distribution(ground_system, ground_plan)
     x = dist.sample(50_000, rng=0)
     assert x.shape == (50_000, dist.steps, 2)
     np.testing.assert_array_equal(x[:, 0], np.broadcast_to(dist.mean[0], (50_000, 2)))
@@ -34,7 +33,7 @@ def test_sample_matches_covariance(ground_plan, ground_system):
 
 
 def test_cov_bad_index(ground_plan, ground_system):
-    dist = closed_loop(ground_system, lqg_tracker(ground_system), ground_plan)
+    dist = closed_loop_distribution(ground_system, ground_plan)
     with pytest.raises(ValueError, match="t: must be an integer step"):
         dist.cov(0, dist.steps)
     with pytest.raises(ValueError, match="n: must be a non-negative integer"):

@@ -3,6 +3,8 @@ the screening rules, and the EventProbabilities contract."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -11,7 +13,6 @@ from trajrisk.distribution import TrajectoryDistribution
 from trajrisk.events import EventProbabilities, event_probabilities, obstacle_masses
 from trajrisk.geometry import Environment, Polytope
 
-from oracles.cell_pairs import std_pair_mass_cells
 
 
 def ar1_distribution(T=10, d=2, rho=0.9, sigma=0.08, seed=0):
@@ -176,35 +177,29 @@ def test_bad_arguments():
         obstacle_masses(dist, env3)
 
 
-@pytest.mark.parametrize("name", ["demo", "rare", "corridor"])
-def test_bounds_agree_with_the_unoptimized_kernel(name, monkeypatch):
-    # Issue 7, "no result changes": every bound from the Plackett pair kernel
-    # agrees to 1e-9 with the one from the 2D cell quadrature it replaced.
-    from pathlib import Path
+def test_values_unchanged_by_the_core_rework():
+    # Every bound of the demo, the bundled examples and two harder plans
+    # (the demo with its noise tripled, and a drone between two boxes) equals
+    # the value the code had before the numerical core was reorganized
+    # (commit fb88e28), within the sum of the two versions' numerical error
+    # widths: |bound at the safe inputs - bound at the nominal inputs|.
+    import dataclasses
+    import json
+
+    import yaml
 
     from trajrisk.bounds import compute_bounds
-    from trajrisk.scenario import bundled_path, load_scenario
+    from trajrisk.scenario import parse_scenario
 
-    path = bundled_path("demo") if name == "demo" else Path(__file__).parent.parent / "examples" / f"{name}.yaml"
-    sc = load_scenario(path)
-    dist = sc.distribution()
-    fast = event_probabilities(dist, sc.environment, pairs="all")
-    # the same pipeline with the pair kernel swapped for the oracle
-    monkeypatch.setattr(G, "_pair_kernel", lambda zs, wt, K, tol, marginals=None: std_pair_mass_cells(zs, wt, K, tol))
-    slow = event_probabilities(dist, sc.environment, pairs="all")
-    assert np.max(np.abs(fast.p_pair - slow.p_pair)) <= 1e-10
-    # the bounds' formulas on the two sets of values (the widening by the
-    # reported errors differs between kernels, as their error bars do)
-    def exact(ev):
-        z = np.zeros_like
-        return EventProbabilities(ev.p, z(ev.p), ev.p_consecutive, z(ev.p_consecutive), ev.p_pair, z(ev.p_pair))
-
-    a, b = compute_bounds(exact(fast)), compute_bounds(exact(slow))
-    assert a.keys() == b.keys() and len(a) == 10
-    for k in a:
-        assert abs(a[k] - b[k]) <= 1e-9, (k, a[k], b[k])
-    # and the widened bounds differ by no more than both error budgets
-    wa, wb = compute_bounds(fast), compute_bounds(slow)
-    budget = np.sum(np.triu(fast.p_pair_err + slow.p_pair_err, 1)) + np.sum(fast.p_err + slow.p_err)
-    for k in wa:
-        assert abs(wa[k] - wb[k]) <= budget + 1e-9, (k, wa[k], wb[k], budget)
+    here = Path(__file__).parent
+    ref = json.loads((here / "data" / "reference_bounds.json").read_text())
+    for name, rec in ref["scenarios"].items():
+        sc = parse_scenario(yaml.safe_load((here.parent / rec["file"]).read_text()) if "file" in rec else rec["scenario"])
+        ev = event_probabilities(sc.distribution(), sc.environment, pairs="all")
+        zero = lambda a: np.zeros_like(a)  # noqa: E731
+        nominal = compute_bounds(dataclasses.replace(ev, p_err=zero(ev.p_err), p_consecutive_err=zero(ev.p_consecutive_err),
+                                                     p_pair_err=zero(ev.p_pair_err)))
+        got = compute_bounds(ev)
+        for bound, old in rec["bounds"].items():
+            width = abs(got[bound] - nominal[bound])
+            assert abs(got[bound] - old["value"]) <= old["width"] + width + 1e-15, (name, bound, got[bound], old)

@@ -13,6 +13,7 @@ from scipy.spatial import ConvexHull
 from scipy.stats import norm
 
 from trajrisk import gaussian as G
+from trajrisk.gaussian._owens import corner_wedge, owens_t_rel
 from trajrisk.geometry import Polytope
 
 import mpmath as mp  # test extra: the high-precision reference of the far tails
@@ -126,7 +127,7 @@ def rand_pair(rng, rho_max):
 @pytest.mark.parametrize("h", [0.5, 3.0, 7.5, 12.0, 25.0])
 def test_owens_t_identity_at_one(h):
     # T(h, 1) = Phi(h) Phi(-h) / 2 (Owen 1956)
-    got = G._owens_t(np.array([h]), np.array([1.0]))[0]
+    got = owens_t_rel(np.array([h]), np.array([1.0]))[0]
     want = 0.5 * norm.cdf(h) * norm.sf(h)
     assert abs(got - want) <= 1e-13 * want
 
@@ -141,7 +142,7 @@ def test_corner_wedge_against_mpmath():
         c = hh * hh * a + hh
         f = lambda v: mp.exp(-hh * hh * (2 * a * (v / c) + (v / c) ** 2) / 2) / (1 + (a + v / c) ** 2)  # noqa: E731
         want = mp.exp(-hh * hh * (1 + a * a) / 2) / (2 * mp.pi) / c * mp.quad(f, [0, 0.5, 1, 3, 10, 30, 100, mp.inf])
-        got = G._corner_wedge(np.array([h]), np.array([t]))[0]
+        got = corner_wedge(np.array([h]), np.array([t]))[0]
         assert abs(got - float(want)) <= 1e-12 * float(want), (h, t)
 
 

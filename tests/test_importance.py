@@ -200,15 +200,14 @@ def test_validation_and_trivial_cases():
 
 
 def ground_robot_case(steps=60, rare=False):
-    from trajrisk.closed_loop import closed_loop
+    from trajrisk.closed_loop import closed_loop_distribution
     from trajrisk.events import obstacle_masses
-    from trajrisk.lqg import lqg_tracker
     from trajrisk.plans import Plan
-    from trajrisk.systems import ground_robot
+    from trajrisk.models import ground_robot
 
     plan = Plan.from_waypoints([[0.1, 0.1], [0.5, 0.8], [0.9, 0.9]], steps=steps)
     system = ground_robot(plan, Z=1e-3, V=1e-3)
-    dist = closed_loop(system, lqg_tracker(system), plan)
+    dist = closed_loop_distribution(system, plan)
     # convex polygons beside the two legs of the plan, at about 3 (moderate)
     # or 5 (rare) position standard deviations (sd ~ 0.0125)
     d = 0.062 if rare else 0.04

@@ -142,14 +142,13 @@ def test_progress_and_validation():
 
 
 def ground_case(steps):
-    from trajrisk.closed_loop import closed_loop
-    from trajrisk.lqg import lqg_tracker
+    from trajrisk.closed_loop import closed_loop_distribution
     from trajrisk.plans import Plan
-    from trajrisk.systems import ground_robot
+    from trajrisk.models import ground_robot
 
     plan = Plan.from_waypoints([[0.1, 0.1], [0.5, 0.8], [0.9, 0.9]], steps=steps)
     system = ground_robot(plan, Z=1e-3, V=1e-3)
-    dist = closed_loop(system, lqg_tracker(system), plan)
+    dist = closed_loop_distribution(system, plan)
     env = Environment(Polytope.box([0, 0], [1, 1]), [
         Polytope.from_vertices([[0.35, 0.3], [0.5, 0.35], [0.42, 0.55]]),
         Polytope.box([0.55, 0.55], [0.7, 0.7]),

@@ -1,4 +1,4 @@
-"""Tests of the Plackett pair kernel (trajrisk._plackett) against independent
+"""Tests of the Plackett pair kernel (trajrisk.gaussian._plackett) against independent
 references: polynomial exactness of its rules, a separable closed form
 (boxes with a diagonal K: a product of two bivariate rectangles, each by
 adaptive scipy.integrate.quad), and the 2D conditioned cell quadrature of
@@ -13,8 +13,9 @@ from scipy import integrate
 from scipy.spatial import ConvexHull
 from scipy.stats import norm
 
-from trajrisk import _plackett as PK
 from trajrisk import gaussian as G
+from trajrisk.gaussian import _plackett as PK
+from trajrisk.gaussian._frames import chol2, whiten2
 
 from oracles.cell_pairs import std_pair_mass_cells
 
@@ -48,6 +49,18 @@ def test_padded_rule_tables_are_the_rules():
         assert not PK._RWK[r, n:].any() and not PK._RWG[r, n:].any()
 
 
+def pair_kernel(zs, wt, K, tol):
+    """The production pair kernel on whitened polygons, its marginals
+    computed here: p_s from zs, p_t from wt in the marginal frame of
+    y = K z + u (covariance I + K K^T)."""
+    n = zs.shape[0]
+    St = K @ np.swapaxes(K, 1, 2) + np.eye(2)
+    ps, pse = G.std_polygon_mass(zs)
+    pt, pte = G.std_polygon_mass(whiten2(wt, np.zeros((n, 2)), *chol2(St)))
+    p, e, _ = PK.std_pair_mass_plackett(zs, wt, K, np.asarray(tol, float), (ps, pse, pt, pte))
+    return p, e
+
+
 def box(lo, hi):
     return np.array([[lo[0], lo[1]], [hi[0], lo[1]], [hi[0], hi[1]], [lo[0], hi[1]]], dtype=float)
 
@@ -71,7 +84,7 @@ def test_separable_boxes_against_quad(k1, k2):
         half = rng.uniform(0.5, 3, 2) * np.maximum(1.0, np.abs([k1, k2]))
         lo2, hi2 = c - half, c + half
         want = bivariate_rect(lo[0], hi[0], lo2[0], hi2[0], k1) * bivariate_rect(lo[1], hi[1], lo2[1], hi2[1], k2)
-        p, e = PK.std_pair_mass_plackett(box(lo, hi)[None], box(lo2, hi2)[None], K[None], np.array([1e-12]))
+        p, e = pair_kernel(box(lo, hi)[None], box(lo2, hi2)[None], K[None], np.array([1e-12]))
         assert abs(p[0] - want) <= max(e[0], 1e-15) + 1e-14, (p[0], want, e[0])
         assert abs(p[0] - want) <= 1e-11
 
@@ -80,7 +93,7 @@ def test_independent_is_the_product():
     rng = np.random.default_rng(3)
     zs = box([-1, -2], [0.5, 1])[None]
     wt = box([0, 0], [2, 2])[None]
-    p, e = PK.std_pair_mass_plackett(zs, wt, np.zeros((1, 2, 2)), np.array([1e-10]))
+    p, e = pair_kernel(zs, wt, np.zeros((1, 2, 2)), np.array([1e-10]))
     want = (norm.cdf(0.5) - norm.cdf(-1)) * (norm.cdf(1) - norm.cdf(-2)) * (norm.cdf(2) - norm.cdf(0)) ** 2
     assert abs(p[0] - want) < 1e-15 and e[0] < 1e-13
     del rng
@@ -100,7 +113,7 @@ def _against_cells(kmag, n, seed):
     c = np.einsum("nij,nj->ni", K, zs.mean(axis=1)) + rng.normal(0, 2, (n, 2))
     wt = np.stack([rand_poly(rng, c[i], rng.uniform(0.5, 3) * max(1.0, kmag / 2)) for i in range(n)])
     ref, ref_err = std_pair_mass_cells(zs, wt, K, np.full(n, 1e-14))
-    p, e = PK.std_pair_mass_plackett(zs, wt, K, np.full(n, 1e-10))
+    p, e = pair_kernel(zs, wt, K, np.full(n, 1e-10))
     err = np.abs(p - ref)
     assert np.all(err <= 1e-10), err.max()
     # the reported error covers the measured one (up to the oracle's own)
@@ -125,12 +138,12 @@ def test_far_and_degenerate_polygons():
     zs = box([-1, -1], [1, 1])[None]
     far = box([80, 80], [81, 81])[None]
     K = np.array([[[1.5, 0.2], [0.1, 0.9]]])
-    p, e = PK.std_pair_mass_plackett(zs, far, K, np.array([1e-10]))
+    p, e = pair_kernel(zs, far, K, np.array([1e-10]))
     assert p[0] < 1e-300 and e[0] < 1e-12
     tri = np.array([[0.0, -1.0], [2.0, 0.0], [0.0, 1.0]])
     tri_pad = np.concatenate([tri, tri[-1:], tri[-1:]])
-    a, _ = PK.std_pair_mass_plackett(zs, tri[None], K, np.array([1e-12]))
-    b, _ = PK.std_pair_mass_plackett(zs, tri_pad[None], K, np.array([1e-12]))
+    a, _ = pair_kernel(zs, tri[None], K, np.array([1e-12]))
+    b, _ = pair_kernel(zs, tri_pad[None], K, np.array([1e-12]))
     assert abs(a[0] - b[0]) < 1e-13
 
 

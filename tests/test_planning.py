@@ -132,7 +132,7 @@ def test_bad_iterations():
 def test_scenario_dict_round_trip():
     env = demo_environment()
     res = plan_safe(env, START, GOAL, 0.5, seed=0)
-    d = scenario_dict(env, res, Z=1e-3, V=1e-3, Q=1.0, R=1.0, monte_carlo={"samples": 1000, "seed": 0})
+    d = scenario_dict(env, res, monte_carlo={"samples": 1000, "seed": 0})
     text = yaml.safe_dump(d)
     back = yaml.safe_load(text)
     assert back["workspace"] == {"low": [0.0, 0.0], "high": [1.0, 1.0]}
@@ -145,7 +145,12 @@ def test_scenario_dict_round_trip():
     np.testing.assert_array_equal(plan.states, res.plan.states)
     d2 = scenario_dict(env, res.plan)
     np.testing.assert_array_equal(d2["plan"]["states"], res.plan.states)
-    d3 = scenario_dict(env, [[0.0, 0.0], [1.0, 1.0]], step=0.1, Z=np.eye(2) * 2e-3)
+    from trajrisk.closed_loop import Execution
+    from trajrisk.models import ModelSpec
+
+    ex = Execution(ModelSpec("ground_robot", {"Z": np.eye(2) * 2e-3}), Q=2.0, R=0.5)
+    d3 = scenario_dict(env, [[0.0, 0.0], [1.0, 1.0]], step=0.1, execution=ex)
+    assert d3["controller"] == {"Q": 2.0, "R": 0.5} and d3["noise"]["V"] == 1e-3
     assert d3["plan"] == {"waypoints": [[0.0, 0.0], [1.0, 1.0]], "step": 0.1}
     assert d3["noise"]["Z"] == [[2e-3, 0.0], [0.0, 2e-3]]
     with pytest.raises(ValueError, match="step"):

@@ -60,7 +60,9 @@ def test_all_obstacle_forms_and_general_system(tmp_path):
     assert s.system.n == 4 and s.system.d == 2
     assert s.distribution().marginal_cov.shape == (3, 2, 2)
     np.testing.assert_allclose(s.environment.obstacles[2].vertices.min(0), [0.1, 0.6])
-    out = save_scenario(data, tmp_path / "sub" / "s.yaml")
+    with pytest.raises(OSError, match="no such directory"):  # directories are not created behind the user's back
+        save_scenario(data, tmp_path / "sub" / "s.yaml")
+    out = save_scenario(data, tmp_path / "s.yaml")
     again = load_scenario(out)
     np.testing.assert_array_equal(again.plan.states, s.plan.states)
 

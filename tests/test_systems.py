@@ -2,7 +2,8 @@ import numpy as np
 import pytest
 
 from trajrisk.plans import Plan
-from trajrisk.systems import LinearGaussianSystem, ground_robot
+from trajrisk.models import ground_robot
+from trajrisk.systems import LinearGaussianSystem
 
 
 def test_ground_robot_noise_grows_with_distance():

@@ -29,7 +29,10 @@ _EXPORTS = {
     "RiskReport": "report",
     "Plan": "plans",
     "LinearGaussianSystem": "systems",
-    "ground_robot": "systems",
+    "ground_robot": "models",
+    "ModelSpec": "models",
+    "Execution": "closed_loop",
+    "closed_loop_distribution": "closed_loop",
     "lqg_tracker": "lqg",
     "LQGTracker": "lqg",
     "TrajectoryDistribution": "distribution",
@@ -46,7 +49,7 @@ __all__ = sorted(_EXPORTS) + ["__version__"]
 
 # Not exported here: ``closed_loop``, which names both a submodule and its
 # function (importing the submodule would shadow a lazy export); use
-# ``from trajrisk.closed_loop import closed_loop``.
+# ``from trajrisk.closed_loop import closed_loop`` (or closed_loop_distribution).
 
 
 def __getattr__(name: str):

@@ -138,21 +138,24 @@ def _cmd_plan(args) -> int:
     from .planning import PlanningError, plan_nominal, plan_safe, random_environment, scenario_dict
     from .scenario import load_scenario, save_scenario
 
+    execution = None
     if args.scenario:
         base = load_scenario(args.scenario)
         env, start, goal = base.environment, base.plan.states[0], base.plan.states[-1]
+        execution = base.execution
     else:
         env, start, goal = random_environment(args.seed)
     start = np.asarray(args.start if args.start is not None else start, dtype=float)
     goal = np.asarray(args.goal if args.goal is not None else goal, dtype=float)
     try:
         if args.nominal:
-            result = plan_nominal(env, start, goal, step=args.step, seed=args.seed, iterations=args.iterations)
+            result = plan_nominal(env, start, goal, step=args.step, seed=args.seed, execution=execution, iterations=args.iterations)
         else:
-            result = plan_safe(env, start, goal, args.safety, step=args.step, seed=args.seed, iterations=args.iterations)
+            result = plan_safe(env, start, goal, args.safety, step=args.step, execution=execution, seed=args.seed,
+                               iterations=args.iterations)
     except PlanningError as e:
         return _fail(f"planning failed: {e}")
-    data = scenario_dict(env, result, monte_carlo={"samples": 100_000, "seed": args.seed})
+    data = scenario_dict(env, result, execution=execution, monte_carlo={"samples": 100_000, "seed": args.seed})
     path = save_scenario(data, args.out)
     kind = "nominally safe" if args.nominal else f"safe at level {args.safety:g}"
     print(f"wrote {path}: a plan of {result.plan.T} steps, {kind}")

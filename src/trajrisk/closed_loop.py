@@ -11,14 +11,18 @@ wbar_t = [B F G v_t + w_t;  (A + B F) G v_t].
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
+from typing import Any
+
 import numpy as np
 
 from .distribution import TrajectoryDistribution
-from .lqg import LQGTracker
+from .lqg import LQGTracker, lqg_tracker
+from .models import ModelSpec
 from .plans import Plan
 from .systems import LinearGaussianSystem
 
-__all__ = ["closed_loop", "augmented_system"]
+__all__ = ["closed_loop", "closed_loop_distribution", "augmented_system", "Execution"]
 
 
 def augmented_system(system: LinearGaussianSystem, tracker: LQGTracker):
@@ -84,3 +88,54 @@ def closed_loop(system: LinearGaussianSystem, tracker: LQGTracker, plan: Plan) -
     position_map = np.concatenate([system.position, np.zeros_like(system.position)], axis=1)
     mean = plan.states @ system.position.T
     return TrajectoryDistribution.from_chain(mean, Abar, Wbar, position_map, np.zeros((2 * n, 2 * n)))
+
+
+def closed_loop_distribution(system: LinearGaussianSystem, plan: Plan, Q=1.0, R=1.0) -> TrajectoryDistribution:
+    """The executed trajectory's distribution under the LQG tracker of ``system``.
+
+    The chain system -> tracker -> closed loop in one call:
+    ``closed_loop(system, lqg_tracker(system, Q, R), plan)``.
+
+    Parameters
+    ----------
+    system : LinearGaussianSystem
+        T steps (e.g. ``trajrisk.models.ground_robot(plan)``).
+    plan : Plan
+        T steps.
+    Q, R : float or ndarray
+        LQG weights (:func:`trajrisk.lqg.lqg_tracker`).
+
+    Returns
+    -------
+    TrajectoryDistribution
+    """
+    return closed_loop(system, lqg_tracker(system, Q=Q, R=R), plan)
+
+
+@dataclass(frozen=True, eq=False)
+class Execution:
+    """How a plan is executed: the robot's model and the LQG tracker's weights.
+
+    Everything of a scenario but the environment and the plan, so that a
+    planner or an experiment can evaluate any plan under the same settings
+    as a scenario file.
+
+    Attributes
+    ----------
+    model : ModelSpec
+        The robot model and its noise parameters.
+    Q, R : float or ndarray
+        LQG weights on the state and the control (a scalar is that multiple of I).
+    """
+
+    model: ModelSpec = field(default_factory=ModelSpec)
+    Q: Any = 1.0
+    R: Any = 1.0
+
+    def system(self, plan: Plan) -> LinearGaussianSystem:
+        """The model's system along ``plan``."""
+        return self.model.system(plan)
+
+    def distribution(self, plan: Plan) -> TrajectoryDistribution:
+        """The closed-loop distribution of ``plan`` under this execution."""
+        return closed_loop_distribution(self.system(plan), plan, self.Q, self.R)

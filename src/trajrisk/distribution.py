@@ -14,23 +14,15 @@ from functools import cached_property
 
 import numpy as np
 
+from ._linalg import psd_factor
 from ._validate import as_array, check_psd
 
 __all__ = ["TrajectoryDistribution"]
 
 
-def psd_factor(S: np.ndarray, rtol: float = 1e-13) -> np.ndarray:
-    """Factors L (..., N, r) with L L^T = S for PSD S (..., N, N), keeping only
-    the r = max rank columns over the stack (eigendecomposition; exact for
-    singular S; eigenvalues below rtol times the largest, and negative
-    rounding, clipped to zero)."""
-    S = 0.5 * (S + np.swapaxes(S, -1, -2))
-    lam, U = np.linalg.eigh(S)
-    top = np.abs(lam).max(axis=-1, keepdims=True)
-    lam = np.where(lam > rtol * top, lam, 0.0)
-    L = U * np.sqrt(lam)[..., None, :]
-    keep = np.any(lam > 0, axis=tuple(range(lam.ndim - 1))) if lam.ndim > 1 else lam > 0
-    return np.ascontiguousarray(L[..., keep])
+def _check_count(n) -> None:
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 0:
+        raise ValueError(f"n: must be a non-negative integer, got {n!r}")
 
 
 @dataclass(frozen=True, eq=False)
@@ -221,8 +213,51 @@ class TrajectoryDistribution:
         """L_0 with L_0 L_0^T = Sigma_0, shape (N, r0)."""
         return psd_factor(self.state_cov[0])
 
+    def simulate(self, n: int, rng=None):
+        """Simulate n trajectories of the chain, step by step.
+
+        The one simulator of the package: :meth:`sample` and the Monte Carlo
+        estimator use it. States are stored transposed, one column per
+        trajectory, so that the small matrix products run over contiguous
+        rows; the work arrays are allocated once and reused across steps.
+
+        Parameters
+        ----------
+        n : int
+            Number of trajectories.
+        rng : None, int or numpy.random.Generator
+
+        Yields
+        ------
+        t : int
+            The step, 0..T.
+        x : ndarray, shape (N, n)
+            The augmented deviations xbar_t of the n trajectories (a reused
+            buffer: copy what you keep).
+        """
+        _check_count(n)
+        rng = np.random.default_rng(rng)
+        N = self.state_cov.shape[1]
+        L0, L = self.initial_factor, self.noise_factor
+        x = np.zeros((N, n))
+        xn = np.empty((N, n))
+        tmp = np.empty((N, n))
+        r = L.shape[2] if self.T else 0
+        z = np.empty((r, n))
+        if L0.shape[1]:
+            np.matmul(L0, rng.standard_normal((L0.shape[1], n)), out=x)
+        yield 0, x
+        for t in range(self.T):
+            np.matmul(self.transition[t], x, out=xn)
+            if r:
+                rng.standard_normal(out=z)
+                np.matmul(L[t], z, out=tmp)
+                xn += tmp
+            x, xn = xn, x
+            yield t + 1, x
+
     def sample(self, n: int, rng=None) -> np.ndarray:
-        """Sample whole trajectories of positions by simulating the chain.
+        """Sample whole trajectories of positions (:meth:`simulate`).
 
         Parameters
         ----------
@@ -234,17 +269,9 @@ class TrajectoryDistribution:
         -------
         positions : ndarray, shape (n, T+1, d)
         """
-        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 0:
-            raise ValueError(f"n: must be a non-negative integer, got {n!r}")
-        rng = np.random.default_rng(rng)
-        N = self.transition.shape[1] if self.T else self.state_cov.shape[1]
+        _check_count(n)
         out = np.empty((n, self.steps, self.dim))
-        L0, L = self.initial_factor, self.noise_factor
-        x = rng.standard_normal((n, L0.shape[1])) @ L0.T if L0.shape[1] else np.zeros((n, N))
-        P = self.position_map
-        out[:, 0] = x @ P.T
-        for t in range(self.T):
-            x = x @ self.transition[t].T + rng.standard_normal((n, L.shape[2])) @ L[t].T
-            out[:, t + 1] = x @ P.T
+        for t, x in self.simulate(n, rng):
+            out[:, t] = (self.position_map @ x).T
         out += self.mean
         return out

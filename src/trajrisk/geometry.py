@@ -11,28 +11,19 @@ Gaussian kernels work on them.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
+
+from ._validate import as_array
 
 # scipy.optimize and scipy.spatial are imported where needed (d >= 3, half-space
 # input): together they cost about 0.4 s at start-up, and 2D needs neither.
 
-__all__ = ["Polytope", "Environment"]
+__all__ = ["Polytope", "Environment", "Facets"]
 
 # Relative tolerance for "a point lies on a facet" in the validity checks.
 _TOL = 1e-9
-
-
-def _finite_array(x, what: str, ndim: int) -> np.ndarray:
-    try:
-        arr = np.array(x, dtype=float)
-    except (TypeError, ValueError):
-        raise ValueError(f"{what}: expected numbers, got {x!r}") from None
-    if arr.ndim != ndim:
-        raise ValueError(f"{what}: expected a {ndim}-dimensional array, got shape {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{what}: contains NaN or inf")
-    return arr
 
 
 def _chebyshev_center(A: np.ndarray, b: np.ndarray):
@@ -103,7 +94,7 @@ class Polytope:
         others (the list does not describe a convex polytope), if the points
         span less than d dimensions, or on NaN/inf.
         """
-        pts = _finite_array(points, "vertices", 2)
+        pts = as_array(points, "vertices", ndim=2)
         k, d = pts.shape
         if d < 2:
             raise ValueError(f"vertices: points must have at least 2 coordinates, got {d}")
@@ -138,8 +129,8 @@ class Polytope:
     @classmethod
     def box(cls, low, high, name: str = "") -> "Polytope":
         """Axis-aligned box ``[low, high]`` in any dimension."""
-        lo = _finite_array(low, "low", 1)
-        hi = _finite_array(high, "high", 1)
+        lo = as_array(low, "low", ndim=1)
+        hi = as_array(high, "high", ndim=1)
         if lo.shape != hi.shape:
             raise ValueError(f"box: low has {lo.size} coordinates but high has {hi.size}")
         if lo.size < 2:
@@ -157,8 +148,8 @@ class Polytope:
 
         Raises ValueError if the set is empty, unbounded or flat.
         """
-        A = _finite_array(A, "A", 2)
-        b = _finite_array(b, "b", 1)
+        A = as_array(A, "A", ndim=2)
+        b = as_array(b, "b", ndim=1)
         if A.shape[0] != b.shape[0]:
             raise ValueError(f"halfspaces: A has {A.shape[0]} rows but b has {b.shape[0]} entries")
         m, d = A.shape
@@ -179,6 +170,16 @@ class Polytope:
         hs = HalfspaceIntersection(np.hstack([-A, b[:, None]]), center)
         return cls.from_vertices(hs.intersections, name=name)
 
+    # -------------------------------------------------------------- structure
+    @cached_property
+    def facets(self) -> "Facets":
+        """The facets as polygons, and the edges (cached: the 3D kernels use
+        them at every step, and the facet-vertex incidence is invariant under
+        the affine maps that whiten a Gaussian). Defined for d = 3."""
+        if self.dim != 3:
+            raise ValueError(f"facets: defined for 3D polytopes, this one has dimension {self.dim}")
+        return _facets_3d(self.A, self.b, self.vertices)
+
     # ---------------------------------------------------------------- queries
     def contains(self, points) -> np.ndarray:
         """Whether each point lies in the (closed) polytope.
@@ -197,6 +198,60 @@ class Polytope:
     def __repr__(self) -> str:
         label = f" {self.name!r}" if self.name else ""
         return f"Polytope{label}(dim={self.dim}, facets={len(self.b)}, vertices={len(self.vertices)})"
+
+
+@dataclass(frozen=True, eq=False)
+class Facets:
+    """The facets of a 3D polytope (:attr:`Polytope.facets`).
+
+    Attributes
+    ----------
+    index : ndarray of int, shape (F, Vmax)
+        Vertex indices of each facet polygon, counter-clockwise seen from
+        outside, padded by repeating the last one.
+    count : ndarray of int, shape (F,)
+        Number of vertices of each facet.
+    bases : ndarray, shape (F, 3, 2)
+        Orthonormal tangent bases (t1, t2) of the facet planes, with
+        t1 x t2 the outward normal.
+    polygons : ndarray, shape (F, Vmax, 2)
+        The facets in their bases' coordinates, counter-clockwise.
+    edges : ndarray of int, shape (E, 2)
+        Vertex index pairs of the polytope's edges.
+    """
+
+    index: np.ndarray
+    count: np.ndarray
+    bases: np.ndarray
+    polygons: np.ndarray
+    edges: np.ndarray
+
+
+def _facets_3d(A: np.ndarray, b: np.ndarray, vertices: np.ndarray) -> Facets:
+    """Facet polygons from the H-form (inward unit normals) and the vertices."""
+    scale = max(1.0, float(np.abs(vertices).max()))
+    idx, bases, polys = [], [], []
+    for a, off in zip(A, b):
+        on = np.flatnonzero(np.abs(vertices @ a - off) <= _TOL * scale)
+        n = -a  # outward
+        t1 = np.cross(n, [1.0, 0.0, 0.0] if abs(n[0]) < 0.9 else [0.0, 1.0, 0.0])
+        t1 /= np.linalg.norm(t1)
+        t2 = np.cross(n, t1)  # t1 x t2 = n
+        Tb = np.stack([t1, t2], axis=1)
+        w = vertices[on] @ Tb
+        cen = w.mean(axis=0)
+        order = np.argsort(np.arctan2(w[:, 1] - cen[1], w[:, 0] - cen[0]))
+        idx.append(on[order])
+        polys.append(w[order])
+        bases.append(Tb)
+    vmax = max(len(i) for i in idx)
+    index = np.stack([np.concatenate([i, np.repeat(i[-1:], vmax - len(i))]) for i in idx])
+    polygons = np.stack([np.concatenate([w, np.repeat(w[-1:], vmax - len(w), axis=0)]) for w in polys])
+    pairs = np.concatenate([np.stack([i, np.roll(i, -1)], axis=1) for i in idx])
+    edges = np.unique(np.sort(pairs, axis=1), axis=0)
+    for arr in (index, polygons, edges):
+        arr.flags.writeable = False
+    return Facets(index=index, count=np.array([len(i) for i in idx]), bases=np.stack(bases), polygons=polygons, edges=edges)
 
 
 def _hull_2d(pts: np.ndarray, tol: float) -> np.ndarray:

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .scenario import write_atomic
+
 __all__ = ["draw_environment", "draw_plan", "plan_figure", "ellipse_points", "save_figure"]
 
 OBSTACLE_STYLE = dict(facecolor="#d62728", edgecolor="#7f0000", alpha=0.75, linewidth=1.0)
@@ -89,31 +91,12 @@ def plan_figure(environment, mean, covs, title: str, radius: float = 2.0, legend
     return fig
 
 
-def _atomic_write(path, write) -> None:
-    """Create the parent folder, write to a unique temporary file beside
-    ``path`` with ``write(tmp_path)``, then rename it into place."""
-    import os
-    import tempfile
-    from pathlib import Path
-
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(fd)
-    try:
-        write(tmp)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-
-
 def save_figure(fig, path) -> None:
     """Write a figure (PNG by the suffix of ``path``) atomically, and close it."""
     from pathlib import Path
 
     fmt = Path(path).suffix.lstrip(".") or "png"
-    _atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=130, format=fmt))
+    write_atomic(path, lambda tmp: fig.savefig(tmp, dpi=130, format=fmt))
     _plt().close(fig)
 
 
@@ -214,7 +197,7 @@ def write_csv(path, header, rows) -> None:
             w.writerow(header)
             w.writerows(rows)
 
-    _atomic_write(path, write)
+    write_atomic(path, write)
 
 
 def write_text(path, text: str) -> None:
@@ -224,7 +207,7 @@ def write_text(path, text: str) -> None:
         with open(tmp, "w") as f:
             f.write(text)
 
-    _atomic_write(path, write)
+    write_atomic(path, write)
 
 
 def step_colors(n: int) -> list:

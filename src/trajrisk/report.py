@@ -1,8 +1,9 @@
 """The risk report of a scenario: every bound, the estimates, and their timings.
 
 ``evaluate(scenario)`` runs the pipeline distribution -> event probabilities
--> bounds (-> Monte Carlo) and returns a :class:`RiskReport`, whose
-``to_dict()`` is the JSON object of DESIGN.md section 4.
+-> bounds (-> estimators) and returns a :class:`RiskReport`, whose
+``to_dict()`` is the JSON object of ``trajrisk evaluate --json``
+(``docs/design.md``, "Contracts").
 """
 
 from __future__ import annotations
@@ -13,11 +14,10 @@ from typing import Any, Callable, Iterable
 
 import numpy as np
 
-from .bounds import BOUNDS, pairs_needed
+from .bounds import BOUNDS, is_certified, pairs_needed
 from .distribution import TrajectoryDistribution
-from .estimators.importance import importance_sampling
-from .estimators.monte_carlo import Estimate, monte_carlo
-from .events import EventProbabilities, event_probabilities, obstacle_masses
+from .estimators import ESTIMATORS, Estimate
+from .events import EventProbabilities, event_probabilities
 from .geometry import Environment
 
 __all__ = ["BoundResult", "RiskReport", "evaluate", "evaluate_distribution"]
@@ -35,12 +35,16 @@ class BoundResult:
     seconds : float
         Wall time of this bound alone from the distribution: the event
         probabilities it needs plus the bound itself (as in the paper's Table I).
+    certified : bool
+        Whether the value is proven valid: every error bound of the inputs it
+        reads is proven, none an a-posteriori estimate.
     """
 
     name: str
     kind: str
     value: float
     seconds: float
+    certified: bool = True
 
 
 @dataclass(frozen=True, eq=False)
@@ -66,27 +70,20 @@ class RiskReport:
     estimates: dict = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
-        """The JSON object of DESIGN.md section 4 (plain Python types)."""
+        """The JSON object of ``trajrisk evaluate --json`` (plain Python types)."""
         return {
             "steps": self.steps,
             "seconds": round(self.seconds, 6),
             "event_probabilities": {
                 "p": [float(x) for x in self.events.p],
                 "max_abs_error": float(self.events.max_abs_error),
+                "certified": bool(self.events.certified),
             },
             "bounds": {
-                b.name: {"kind": b.kind, "value": float(b.value), "seconds": round(b.seconds, 6)}
+                b.name: {"kind": b.kind, "value": float(b.value), "seconds": round(b.seconds, 6), "certified": b.certified}
                 for b in self.bounds.values()
             },
-            "estimates": {
-                name: {
-                    "value": float(e.value),
-                    "ci95": [float(e.ci95[0]), float(e.ci95[1])],
-                    "samples": int(e.samples),
-                    "seconds": round(float(e.seconds), 6),
-                }
-                for name, e in self.estimates.items()
-            },
+            "estimates": {name: e.to_dict() for name, e in self.estimates.items()},
         }
 
     def table(self) -> str:
@@ -104,6 +101,12 @@ class RiskReport:
             f"{self.steps} positions ({self.steps - 1} steps); event probabilities within {self.events.max_abs_error:.1e}; "
             f"bounds in {self.seconds:.3f} s"
         )
+        estimated = [b.name for b in self.bounds.values() if not b.certified]
+        if not estimated:
+            rows.append("certified: every error bound is proven")
+        else:
+            rows.append(f"certified: {'no' if len(estimated) == len(self.bounds) else 'partly'}; the error bounds of "
+                        f"{', '.join(estimated)} include a-posteriori quadrature estimates")
         return "\n".join(rows)
 
 
@@ -173,23 +176,21 @@ def evaluate_distribution(
         ev, ev_seconds = by_level[level]
         t0 = time.perf_counter()
         value = float(bound.func(ev))
-        results[name] = BoundResult(name, bound.kind, value, ev_seconds + time.perf_counter() - t0)
+        results[name] = BoundResult(name, bound.kind, value, ev_seconds + time.perf_counter() - t0, is_certified(name, ev))
     if not by_level:  # no bound asked: still report p
         by_level["none"] = (event_probabilities(distribution, environment, pairs="none", tol=tol), 0.0)
     seconds = setup_seconds + time.perf_counter() - t_start
     richest = max(by_level, key=lambda lv: {"none": 0, "consecutive": 1, "all": 2}[lv])
+    events = by_level[richest][0]
     estimates: dict[str, Estimate] = {}
-    if samples:
-        estimates["monte_carlo"] = monte_carlo(distribution, environment, samples=samples, rng=gen, progress=progress)
-    if importance:
-        p_obstacle, _ = obstacle_masses(distribution, environment)
-        # a child stream: the result does not depend on whether Monte Carlo ran
-        estimates["importance_sampling"] = importance_sampling(
-            distribution, environment, p_obstacle, samples=importance, rng=gen.spawn(1)[0], progress=progress
-        )
-    return RiskReport(
-        steps=distribution.steps, seconds=seconds, events=by_level[richest][0], bounds=results, estimates=estimates
-    )
+    # Monte Carlo draws from rng itself, every other estimator from a child
+    # stream of its own: a result does not depend on which others ran
+    names = list(ESTIMATORS)
+    streams = dict(zip(names, [gen, *gen.spawn(len(names) - 1)]))
+    for name, n in (("monte_carlo", samples), ("importance_sampling", importance)):
+        if n:
+            estimates[name] = ESTIMATORS[name](distribution, environment, n, rng=streams[name], progress=progress, events=events)
+    return RiskReport(steps=distribution.steps, seconds=seconds, events=events, bounds=results, estimates=estimates)
 
 
 def evaluate(

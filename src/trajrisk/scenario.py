@@ -1,6 +1,6 @@
 """Scenario files: the one reader (and writer) of user files.
 
-A scenario is a YAML mapping (DESIGN.md section 4)::
+A scenario is a YAML mapping (the format of ``docs/design.md``, "Scenario files")::
 
     workspace: {low: [0, 0], high: [1, 1]}
     obstacles:
@@ -30,12 +30,13 @@ from typing import Any
 import numpy as np
 import yaml
 
-from .closed_loop import closed_loop
+from .closed_loop import Execution, closed_loop
 from .distribution import TrajectoryDistribution
 from .geometry import Environment, Polytope
 from .lqg import LQGTracker, lqg_tracker
+from .models import MODELS, ModelSpec
 from .plans import Plan
-from .systems import LinearGaussianSystem, ground_robot
+from .systems import LinearGaussianSystem
 
 __all__ = [
     "Scenario",
@@ -44,6 +45,8 @@ __all__ = [
     "parse_scenario",
     "save_scenario",
     "bundled_scenario",
+    "bundled_path",
+    "write_atomic",
     "DEFAULTS",
 ]
 
@@ -56,7 +59,6 @@ DEFAULTS: dict[str, Any] = {
     "monte_carlo": {"samples": 100_000, "seed": 0},
 }
 _TOP_KEYS = {"workspace", "obstacles", "plan", "model", "noise", "controller", "monte_carlo", "system", "name"}
-_MODELS = ("ground_robot",)
 
 
 class ScenarioError(ValueError):
@@ -79,9 +81,8 @@ class Scenario:
     ----------
     environment : Environment
     plan : Plan
-    system : LinearGaussianSystem
-    Q, R : float or ndarray
-        Controller weights as given.
+    execution : Execution
+        The robot model (with its noise) and the LQG weights.
     monte_carlo : MonteCarloSettings
     name : str
     data : dict
@@ -90,12 +91,25 @@ class Scenario:
 
     environment: Environment
     plan: Plan
-    system: LinearGaussianSystem
-    Q: Any = 1.0
-    R: Any = 1.0
+    execution: Execution = field(default_factory=Execution)
     monte_carlo: MonteCarloSettings = field(default_factory=MonteCarloSettings)
     name: str = ""
     data: dict = field(default_factory=dict, repr=False)
+
+    @property
+    def Q(self):  # noqa: N802 (the paper's name)
+        """State weight of the LQG tracker, as given."""
+        return self.execution.Q
+
+    @property
+    def R(self):  # noqa: N802
+        """Control weight of the LQG tracker, as given."""
+        return self.execution.R
+
+    @cached_property
+    def system(self) -> LinearGaussianSystem:
+        """The model's system along the plan."""
+        return self.execution.system(self.plan)
 
     @cached_property
     def tracker(self) -> LQGTracker:
@@ -250,19 +264,19 @@ def parse_scenario(data: Any, source: str = "") -> Scenario:
     if "system" in data and ("model" in data or "noise" in data):
         raise _err("system", "give either system or model/noise, not both")
     if "system" in data:
-        system_spec = _general_system(data["system"])
-        n = system_spec["A"].shape[0]
+        parameters = _general_system(data["system"])
+        kind, n = "linear", parameters["A"].shape[0]
     else:
-        model = data.get("model", DEFAULTS["model"])
-        if model not in _MODELS:
-            raise _err("model", f"unknown model {model!r} (expected one of {', '.join(_MODELS)}, or give system)")
-        noise = _mapping(data.get("noise", DEFAULTS["noise"]), "noise", {"Z", "V"})
-        Z = _matrix_or_scalar(noise.get("Z", DEFAULTS["noise"]["Z"]), "noise.Z", dim)
-        V = _matrix_or_scalar(noise.get("V", DEFAULTS["noise"]["V"]), "noise.V", dim)
-        system_spec = None
-        n = dim
-    plan = _plan(data["plan"], n, dim, general=system_spec is not None)
-    position = system_spec["position"] if system_spec is not None else np.eye(dim)
+        kind = data.get("model", DEFAULTS["model"])
+        noise_models = [name for name, m in MODELS.items() if m.section == "noise"]
+        if kind not in noise_models:
+            raise _err("model", f"unknown model {kind!r} (expected one of {', '.join(noise_models)}, or give system)")
+        defaults = MODELS[kind].defaults
+        noise = _mapping(data.get("noise", {}), "noise", set(defaults))
+        parameters = {k: _matrix_or_scalar(v, f"noise.{k}", dim) for k, v in noise.items()}
+        n = MODELS[kind].state_dim(dim)
+    plan = _plan(data["plan"], n, dim, general=kind == "linear")
+    position = parameters["position"] if kind == "linear" else np.eye(dim)
     if position.shape[0] != dim:
         raise _err("system.position", f"maps to {position.shape[0]} coordinates but the workspace has {dim}")
     pos = plan.states @ position.T
@@ -273,11 +287,9 @@ def parse_scenario(data: Any, source: str = "") -> Scenario:
     if outside.size:
         t = int(outside[0])
         raise _err("plan", f"leaves the workspace at step {t} ({np.round(pos[t], 6).tolist()})")
-    if system_spec is None:
-        system = _wrap("noise", ground_robot, plan, Z=Z, V=V)
-    else:
-        s = system_spec
-        system = _wrap("system", LinearGaussianSystem.time_invariant, s["A"], s["B"], s["C"], s["W"], s["V"], s["position"], plan.T)
+    section = MODELS[kind].section
+    model = _wrap(section, ModelSpec, kind, parameters)
+    system = _wrap(section, model.system, plan)
     m = system.B.shape[2]
     ctl = _mapping(data.get("controller", DEFAULTS["controller"]), "controller", {"Q", "R"})
     Q = _matrix_or_scalar(ctl.get("Q", DEFAULTS["controller"]["Q"]), "controller.Q", n)
@@ -292,13 +304,12 @@ def parse_scenario(data: Any, source: str = "") -> Scenario:
     scenario = Scenario(
         environment=environment,
         plan=plan,
-        system=system,
-        Q=Q,
-        R=R,
+        execution=Execution(model, Q, R),
         monte_carlo=MonteCarloSettings(samples=samples, seed=seed),
         name=str(data.get("name", source)),
         data=data,
     )
+    scenario.__dict__["system"] = system  # built above, checked: keep it
     _wrap("controller", lambda: scenario.tracker)
     return scenario
 
@@ -378,7 +389,7 @@ def load_scenario(path) -> Scenario:
     Parameters
     ----------
     path : str or Path
-        A YAML file in the format of DESIGN.md section 4.
+        A YAML file (the format of ``docs/design.md``, "Scenario files").
 
     Raises
     ------
@@ -427,6 +438,33 @@ def _plain(x):
     return x
 
 
+def write_atomic(path, write) -> Path:
+    """Write a file atomically: ``write(tmp_path)`` fills a temporary file
+    beside ``path``, which is then renamed into place, so that a reader (or
+    a run killed mid-write) never sees a half-written file.
+
+    The file gets the permissions of a newly created file (0666 minus the
+    umask); the folder must exist.
+
+    Returns the path written.
+    """
+    path = Path(path)
+    if not path.parent.is_dir():
+        raise OSError(f"{path}: no such directory {str(path.parent)!r}")
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    os.close(fd)
+    try:
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)  # mkstemp creates 0600
+        write(tmp)
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+    return path
+
+
 def save_scenario(data: dict, path) -> Path:
     """Validate ``data`` and write it as YAML atomically (nothing half-written).
 
@@ -434,15 +472,9 @@ def save_scenario(data: dict, path) -> Path:
     """
     data = _plain(data)
     parse_scenario(data)
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as f:
+
+    def write(tmp):
+        with open(tmp, "w") as f:
             yaml.safe_dump(data, f, sort_keys=False, default_flow_style=None)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
+
+    return write_atomic(path, write)

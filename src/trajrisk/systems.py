@@ -3,7 +3,8 @@
 x_{t+1} = A_t x_t + B_t u_t + w_t,  w_t ~ N(0, W_t)
 y_t     = C_t x_t + v_t,            v_t ~ N(0, V_t),     t = 0..T-1
 (paper, Sec. III.A, eq. "deviation from the planned path"); the robot's
-position is ``position @ x``.
+position is ``position @ x``. The models that build such systems along a
+plan are in :mod:`trajrisk.models`.
 """
 
 from __future__ import annotations
@@ -13,9 +14,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from ._validate import as_array, check_psd, per_step
-from .plans import Plan
 
-__all__ = ["LinearGaussianSystem", "ground_robot"]
+__all__ = ["LinearGaussianSystem"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -104,46 +104,3 @@ class LinearGaussianSystem:
             raise ValueError(f"C: expected {n} columns (the state dimension), got shape {C.shape}")
         rep = lambda M: np.broadcast_to(M, (T, *M.shape))  # noqa: E731
         return cls(A=rep(A), B=rep(B), C=rep(C), W=W, V=V, position=position)
-
-
-def _matrix(x, name: str, d: int) -> np.ndarray:
-    M = as_array(x, name)
-    if M.ndim == 0:
-        return M * np.eye(d)
-    if M.shape != (d, d):
-        raise ValueError(f"{name}: expected a scalar or a {d}x{d} matrix, got shape {M.shape}")
-    return M
-
-
-def ground_robot(plan: Plan, Z=1e-3, V=1e-3) -> LinearGaussianSystem:
-    """The paper's ground robot (Sec. IV): x_{t+1} = x_t + u_t + w_t, y_t = x_t + v_t.
-
-    W_t = |x_{t+1}^plan - x_t^plan| Z: the location uncertainty grows
-    linearly with the distance travelled.
-
-    Parameters
-    ----------
-    plan : Plan
-        States of shape (T+1, d) are positions.
-    Z : float or ndarray, shape (d, d)
-        Process noise per unit length (a scalar is that multiple of I).
-    V : float or ndarray, shape (d, d)
-        Measurement noise covariance (C = I).
-    """
-    if not isinstance(plan, Plan):
-        raise ValueError(f"plan: expected a Plan (e.g. Plan.from_waypoints(points, step=0.02)), got {type(plan).__name__}")
-    d = plan.states.shape[1]
-    Zm = _matrix(Z, "Z", d)
-    Vm = _matrix(V, "V", d)
-    check_psd(Zm[None], "Z")
-    lengths = np.linalg.norm(np.diff(plan.states, axis=0), axis=1)
-    eye = np.eye(d)
-    T = plan.T
-    return LinearGaussianSystem(
-        A=np.broadcast_to(eye, (T, d, d)),
-        B=np.broadcast_to(eye, (T, d, d)),
-        C=np.broadcast_to(eye, (T, d, d)),
-        W=lengths[:, None, None] * Zm,
-        V=np.broadcast_to(Vm, (T, d, d)),
-        position=eye,
-    )

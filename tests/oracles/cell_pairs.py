@@ -1,16 +1,16 @@
 """The 2D conditioned quadrature for pairs: trajrisk's first pair kernel,
 kept as an independent oracle for the Plackett kernel
-(:mod:`trajrisk._plackett`).
+(:mod:`trajrisk.gaussian._plackett`).
 
 P(z in P_s', K z + u in P_t') for z, u ~ N(0, I_2) independent, as
 int_{P_s'} phi_2(z) f(z) dz with the inner probability f(z) = P(u in P_t' - K z)
-exact (Owen's T, :func:`trajrisk.gaussian._fast_std_polygon_mass`) and the
+exact (Owen's T, :func:`_fast_std_polygon_mass` below) and the
 outer integral by tensor Gauss-Legendre on an adaptive mesh of trapezoid
 cells over the whitened polygon of x_s, refined where f is steep (large
 |K|), each cell certified by an a-priori bound or by a pair of rules.
 
 Entry point: :func:`std_pair_mass_cells` (the arguments of
-:func:`trajrisk._plackett.std_pair_mass_plackett`, without marginals).
+:func:`trajrisk.gaussian._plackett.std_pair_mass_plackett`, without marginals).
 """
 
 from __future__ import annotations
@@ -18,16 +18,66 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.special import ndtr, ndtri
+from scipy.special import ndtr, ndtri, owens_t
 
-from trajrisk.gaussian import (
-    _EPS,
-    _TWO_PI,
-    _clip_halfplane,
-    _fast_std_polygon_mass,
-    _unit_halfplanes,
-    std_polygon_mass,
-)
+from trajrisk.gaussian import std_polygon_mass
+from trajrisk.gaussian._frames import EPS, TWO_PI, clip_halfplane, unit_halfplanes
+
+_EPS, _TWO_PI, _clip_halfplane, _unit_halfplanes = EPS, TWO_PI, clip_halfplane, unit_halfplanes
+
+
+_H_SKIP = 9.0
+_PHI_H_SKIP = float(ndtr(-_H_SKIP))  # 1.1e-19
+
+
+def _fast_std_polygon_mass(w: np.ndarray):
+    """Standard normal mass of convex polygons to absolute accuracy ~1e-15.
+
+    The same fan of Owen's T terms as :func:`std_polygon_mass` (Owen 1956), T(h, t2/h) - T(h, t1/h) per edge with |a| <= 1 via
+    T(h, a) = (Phi(-h) + Phi(-a h))/2 - Phi(-h) Phi(-a h) - T(a h, 1/a), but
+    without the splitting that keeps relative accuracy in the far tail: one
+    owens_t call on the whole (N, V, 2) array. Used for the inner
+    probabilities of pairs, where only absolute accuracy matters.
+    """
+    q = np.roll(w, -1, axis=1)
+    e = q - w
+    elen = np.hypot(e[..., 0], e[..., 1])
+    valid = elen > 0
+    safe = np.where(valid, elen, 1.0)
+    tx, ty = e[..., 0] / safe, e[..., 1] / safe
+    h = w[..., 0] * ty - w[..., 1] * tx
+    use = valid & (h != 0)
+    ha = np.where(use, np.abs(h), 1.0)
+    # An edge at distance |h| from the origin contributes at most 2 Phi(-|h|)
+    # (each T term below is at most Phi(-|h|)): beyond _H_SKIP it is dropped,
+    # with that bound added to the error. Most edges of an inner polygon are
+    # far from the conditional mean, so this saves most owens_t calls.
+    near = use & (ha <= _H_SKIP)
+    hn = ha[near]
+    tn = np.stack([w[..., 0] * tx + w[..., 1] * ty, q[..., 0] * tx + q[..., 1] * ty], axis=-1)[near]  # (k, 2)
+    at = np.abs(tn)
+    small = at <= hn[:, None]
+    hh = np.where(small, hn[:, None], at)
+    aa = np.where(small, at / hn[:, None], hn[:, None] / np.where(at > 0, at, 1.0))
+    Tv = owens_t(hh, aa)
+    Ph = ndtr(-hn)[:, None]
+    Pt = ndtr(-at)
+    T = np.sign(tn) * np.where(small, Tv, 0.5 * (Ph + Pt) - Ph * Pt - Tv)
+    terms = np.zeros(h.shape)
+    terms[near] = np.sign(h[near]) * (T[:, 1] - T[:, 0])
+    skipped = np.sum(use & ~near, axis=1)
+    # a polygon with no edge of positive length (a point: e.g. a clip that emptied it) has no mass
+    strict_in = np.all(np.where(valid, h > 0, True), axis=1) & valid.any(axis=1)
+    outside = np.any(valid & (h < 0), axis=1)
+    W = np.where(strict_in, 1.0, 0.0)
+    boundary = ~strict_in & ~outside
+    if boundary.any():
+        wb, qb = w[boundary], q[boundary]
+        ang = np.arctan2(wb[..., 0] * qb[..., 1] - wb[..., 1] * qb[..., 0], np.einsum("nvk,nvk->nv", wb, qb))
+        W[boundary] = np.sum(np.where(use[boundary], ang, 0.0), axis=1) / TWO_PI
+    p = W - terms.sum(axis=1)
+    return np.clip(p, 0.0, 1.0), 1e-15 + 64 * EPS + 2.0 * _PHI_H_SKIP * skipped
+
 
 def _clip_box(P, R):
     """Clip convex polygons P (N, V, 2) to the square [-R, R]^2."""
@@ -246,7 +296,7 @@ def std_pair_mass_cells(zs, wt, K, tol):
         # budget by magnitude: a cell whose Gaussian mass m times the
         # deviation of f from a constant (0 <= f <= 1 always: constant 1/2,
         # deviation 1/2) is provably below its target needs no nodes
-        cm, cme = std_polygon_mass(_cell_quads(cells), fast=True)
+        cm, cme = _fast_std_polygon_mass(_cell_quads(cells))
         half = delta0 >= 0.5
         c0 = np.where(half, 0.5, c0)
         delta0 = np.where(half, 0.5, delta0)

@@ -145,7 +145,7 @@ def test_error_widening_is_monotone(space):
 def test_dawson_sankoff_monotone_for_fixed_k_and_optimal_k(S1, S2, d1, d2):
     """The claim behind the error widening: each member is increasing in S1,
     decreasing in S2, and the formula's k is the best integer."""
-    from trajrisk.bounds import _dawson_sankoff_value
+    from trajrisk.bounds.lower import _dawson_sankoff_value
 
     ks = np.arange(1, 400, dtype=float)
     L = lambda a, b: 2 / (ks + 1) * a - 2 / (ks * (ks + 1)) * b

@@ -2,7 +2,7 @@
 
 Owen, Maximov and Chertkov, "Importance sampling the union of rare events
 with an application to power systems analysis", Electronic Journal of
-Statistics 13 (2019) 231-254 (ALOE: "at least one event"); DESIGN.md Sec. 3.
+Statistics 13 (2019) 231-254 (ALOE: "at least one event").
 
 The events are E_{t,l} = {position at step t in obstacle l}, with known
 probabilities p_{t,l}, S1 = sum p_{t,l}. Each sample
@@ -34,7 +34,9 @@ from typing import Callable
 import numpy as np
 from scipy.special import log_ndtr, ndtr, ndtri, ndtri_exp
 
-from trajrisk.estimators.monte_carlo import Estimate, _Collision, _psd_factor
+from .._linalg import pinv_psd, psd_eig, psd_factor
+from .collision import Collision
+from .estimate import Estimate
 
 __all__ = ["importance_sampling"]
 
@@ -154,26 +156,18 @@ class _TruncatedSampler:
 
 
 # --------------------------------------------------------------------------- the estimator
-def _factor_or_zero(X: np.ndarray, tol: float = 1e-12):
+def _factor_or_zero(X: np.ndarray):
     """Cholesky factor of the d x d covariance X, or None if X == 0; raises
     for a singular but non-zero X."""
-    lam = np.linalg.eigvalsh(X)
-    top = max(abs(lam[-1]), 0.0)
-    if top == 0.0 or top < 1e-300:
+    lam, _ = psd_eig(X, "position covariance")
+    if lam[-1] == 0.0:
         return None
-    if lam[0] <= tol * top:
+    if lam[0] == 0.0:
         raise ValueError(
             "importance_sampling: a step's position covariance is singular but non-zero; "
             "the truncated sampler needs full rank or zero"
         )
     return np.linalg.cholesky(0.5 * (X + X.T))
-
-
-def _pinv_psd(S: np.ndarray, rtol: float = 1e-10) -> np.ndarray:
-    lam, U = np.linalg.eigh(0.5 * (S + S.T))
-    top = np.abs(lam).max(initial=0.0)
-    inv = np.where(lam > rtol * top, 1.0 / np.where(lam > 0, lam, 1.0), 0.0) if top > 0 else np.zeros_like(lam)
-    return (U * inv) @ U.T
 
 
 def importance_sampling(
@@ -259,18 +253,18 @@ def importance_sampling(
     K = np.empty((T1, N, d))
     Fc = []
     for t in range(T1):
-        K[t] = Sig[t] @ P.T @ _pinv_psd(X[t])
+        K[t] = Sig[t] @ P.T @ pinv_psd(X[t])
         Fc.append(K[t] @ (P @ Sig[t]))
-    Fc = _psd_factor(Sig - np.stack(Fc))  # (T+1, N, rc)
+    Fc = psd_factor(Sig - np.stack(Fc))  # (T+1, N, rc)
     # forward noise and backward (RTS) recursion
-    Lw = _psd_factor(np.asarray(distribution.noise_cov, float)) if T else np.zeros((0, N, 0))
+    Lw = distribution.noise_factor
     J = np.empty((T, N, N))
     D = np.empty((T, N, N))
     for s in range(T):
-        J[s] = Sig[s] @ A[s].T @ _pinv_psd(Sig[s + 1])
+        J[s] = Sig[s] @ A[s].T @ pinv_psd(Sig[s + 1])
         D[s] = Sig[s] - J[s] @ (A[s] @ Sig[s])
-    Fb = _psd_factor(D) if T else np.zeros((0, N, 0))
-    coll = _Collision(environment, P, mean)  # no screening: exact counts
+    Fb = psd_factor(D) if T else np.zeros((0, N, 0))
+    coll = Collision(environment, P, mean)  # no screening: exact counts
 
     chunk = 8192 if chunk is None else int(chunk)
     if chunk <= 0:

@@ -33,10 +33,9 @@ from pathlib import Path
 import numpy as np
 
 from .. import plotting
-from ..closed_loop import closed_loop
-from ..lqg import lqg_tracker
+from ..closed_loop import closed_loop_distribution
+from ..models import ground_robot
 from ..plans import Plan
-from ..systems import ground_robot
 from . import safety_levels
 from .common import as_list, evaluate_rows, label, paper_environment
 
@@ -88,9 +87,7 @@ def refined_distribution(waypoints, T: int, step_ref: float, Z=1e-3, V=1e-3, Q=1
     plan = Plan.from_waypoints(waypoints, steps=T)
     step = float(np.linalg.norm(np.diff(plan.states, axis=0), axis=1).mean())
     ratio = step_ref / step
-    system = ground_robot(plan, Z=Z, V=V * ratio)
-    tracker = lqg_tracker(system, Q=Q / ratio, R=R * ratio)
-    return closed_loop(system, tracker, plan)
+    return closed_loop_distribution(ground_robot(plan, Z=Z, V=V * ratio), plan, Q=Q / ratio, R=R * ratio)
 
 
 def run(config: Config, progress=None) -> dict:

@@ -5,14 +5,15 @@
   check (Pedram et al. 2021, used by Patil and Tanaka, Sec. IV).
 - :func:`plan_safe`, :func:`plan_nominal`: plans for the paper's ground robot.
 - :func:`random_environment`: seeded random environments.
-- :func:`scenario_dict`: a plan and its environment as a scenario-file dict
-  (DESIGN.md section 4); writing it is the CLI's job.
+- :func:`scenario_dict`: a plan and its environment as a scenario-file dict;
+  writing it is the CLI's job.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from ..closed_loop import Execution
 from ..geometry import Environment
 from ..plans import Plan
 from .random_env import grid_path_exists, polygon_distance, random_environment
@@ -20,7 +21,6 @@ from .rrt_star import ClearanceChecker, PlanningError, rrt_star, shortcut
 from .safety import (
     PlanResult,
     confidence_radius,
-    ground_robot_distribution,
     is_safe,
     mahalanobis_distances,
     plan_nominal,
@@ -40,7 +40,6 @@ __all__ = [
     "PlanResult",
     "plan_safe",
     "plan_nominal",
-    "ground_robot_distribution",
     "random_environment",
     "grid_path_exists",
     "polygon_distance",
@@ -58,13 +57,10 @@ def scenario_dict(
     environment: Environment,
     plan: "Plan | PlanResult | np.ndarray",
     step: float | None = None,
-    Z=1e-3,
-    V=1e-3,
-    Q=1.0,
-    R=1.0,
+    execution: Execution | None = None,
     monte_carlo: dict | None = None,
 ) -> dict:
-    """The scenario-file mapping (DESIGN.md section 4) of a plan.
+    """The scenario-file mapping of a plan.
 
     Parameters
     ----------
@@ -76,10 +72,9 @@ def scenario_dict(
         ``{states}``; an array as waypoints with ``step`` (required).
     step : float, optional
         Resampling step for waypoints given as an array.
-    Z, V : float or ndarray
-        Ground-robot noise (``noise: {Z, V}``).
-    Q, R : float or ndarray
-        LQG weights (``controller: {Q, R}``).
+    execution : Execution, optional
+        The model, its noise and the LQG weights (``model``/``noise`` or
+        ``system``, and ``controller``); the paper's ground robot if None.
     monte_carlo : dict, optional
         e.g. ``{"samples": 100000, "seed": 0}``.
 
@@ -112,9 +107,15 @@ def scenario_dict(
         if step is None:
             raise ValueError("step: required with waypoints")
         out["plan"] = {"waypoints": _plain(wp), "step": float(step)}
-    out["model"] = "ground_robot"
-    out["noise"] = {"Z": _plain(Z), "V": _plain(V)}
-    out["controller"] = {"Q": _plain(Q), "R": _plain(R)}
+    execution = Execution() if execution is None else execution
+    model = execution.model
+    params = {k: _plain(v) for k, v in model.parameters.items() if v is not None}
+    if model.type.section == "noise":
+        out["model"] = model.kind
+        out["noise"] = params
+    else:
+        out[model.type.section] = params
+    out["controller"] = {"Q": _plain(execution.Q), "R": _plain(execution.R)}
     if monte_carlo is not None:
         out["monte_carlo"] = dict(monte_carlo)
     return out

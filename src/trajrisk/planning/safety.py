@@ -20,12 +20,10 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.stats import chi2
 
-from ..closed_loop import closed_loop
+from ..closed_loop import Execution
 from ..distribution import TrajectoryDistribution
 from ..geometry import Environment, Polytope
-from ..lqg import lqg_tracker
 from ..plans import Plan
-from ..systems import ground_robot
 from .rrt_star import ClearanceChecker, PlanningError, check_endpoints, rrt_star
 
 __all__ = [
@@ -36,7 +34,6 @@ __all__ = [
     "PlanResult",
     "plan_safe",
     "plan_nominal",
-    "ground_robot_distribution",
 ]
 
 
@@ -173,12 +170,6 @@ def is_safe(distribution: TrajectoryDistribution, environment: Environment, alph
     return bool(np.all(safety_margins(distribution, environment, alpha) > 0))
 
 
-def ground_robot_distribution(plan: Plan, Z=1e-3, V=1e-3, Q=1.0, R=1.0) -> TrajectoryDistribution:
-    """Closed-loop distribution of the paper's LQG-tracked ground robot on ``plan``."""
-    system = ground_robot(plan, Z=Z, V=V)
-    return closed_loop(system, lqg_tracker(system, Q=Q, R=R), plan)
-
-
 @dataclass(frozen=True, eq=False)
 class PlanResult:
     """A planned trajectory and how it was obtained.
@@ -193,7 +184,7 @@ class PlanResult:
     plan : Plan
         The resampled plan, states (T+1, 2).
     distribution : TrajectoryDistribution
-        Its closed-loop distribution under the given model parameters.
+        Its closed-loop distribution under the given execution.
     alpha : float or None
         The safety level (None for a nominal plan).
     margins : ndarray, shape (T+1,) or None
@@ -225,6 +216,16 @@ def _sigma_max(distribution: TrajectoryDistribution) -> float:
     return float(np.sqrt(np.linalg.eigvalsh(distribution.marginal_cov).max()))
 
 
+def _check_execution(execution: Execution | None) -> Execution:
+    if execution is None:
+        return Execution()
+    if not isinstance(execution, Execution):
+        raise ValueError(f"execution: expected an Execution (trajrisk.closed_loop.Execution), got {type(execution).__name__}")
+    if execution.model.type.state_dim is None:
+        raise ValueError(f"execution: planning needs a model whose state is the position, not {execution.model.kind!r}")
+    return execution
+
+
 def _check_step(step: float) -> float:
     step = float(step)
     if not np.isfinite(step) or step <= 0:
@@ -238,10 +239,7 @@ def plan_safe(
     goal,
     alpha: float,
     step: float = 0.02,
-    Z=1e-3,
-    V=1e-3,
-    Q=1.0,
-    R=1.0,
+    execution: Execution | None = None,
     *,
     seed: int = 0,
     iterations: int = 2000,
@@ -272,9 +270,10 @@ def plan_safe(
         Safety level in (0, 1).
     step : float
         Largest resampling step (``Plan.from_waypoints(step=...)``).
-    Z, V, Q, R : float or ndarray
-        Ground-robot noise and LQG weights (:func:`trajrisk.systems.ground_robot`,
-        :func:`trajrisk.lqg.lqg_tracker`).
+    execution : Execution, optional
+        The robot model, its noise and the LQG weights (the paper's ground
+        robot with the scenario defaults if None); its state must be the
+        position.
     seed : int
         OMPL seed of the first run (see :mod:`trajrisk.planning.rrt_star`).
     iterations, time_limit : int, float
@@ -296,13 +295,14 @@ def plan_safe(
     """
     r = confidence_radius(alpha)
     step = _check_step(step)
+    execution = _check_execution(execution)
     start = np.asarray(start, dtype=float)
     goal = np.asarray(goal, dtype=float)
     _check_endpoints(environment, start, goal)
     # reference: a straight plan at least twice as long as the start-goal distance
     length = max(2.0 * float(np.linalg.norm(goal - start)), 4 * step)
     ref = Plan.from_waypoints(np.array([start, start + [length, 0.0]]), step=step)
-    clearance = max(1.01 * r * _sigma_max(ground_robot_distribution(ref, Z, V, Q, R)), 0.5 * step * 1.001)
+    clearance = max(1.01 * r * _sigma_max(execution.distribution(ref)), 0.5 * step * 1.001)
     attempts, run_seed, last = 0, int(seed), "no attempt"
     while attempts < max_attempts:
         wp, used, run_seed, last = _find_path(environment, start, goal, clearance, run_seed, max_attempts - attempts,
@@ -312,7 +312,7 @@ def plan_safe(
         if wp is None:
             break
         plan = _resample(wp, step)
-        dist = ground_robot_distribution(plan, Z, V, Q, R)
+        dist = execution.distribution(plan)
         margins = safety_margins(dist, environment, alpha)
         if np.all(margins > 0) and _nominally_free(environment, plan.states):
             return PlanResult(wp, step, plan, dist, float(alpha), margins, clearance, attempts)
@@ -332,10 +332,7 @@ def plan_nominal(
     goal,
     step: float = 0.02,
     seed: int = 0,
-    Z=1e-3,
-    V=1e-3,
-    Q=1.0,
-    R=1.0,
+    execution: Execution | None = None,
     *,
     clearance: float | None = None,
     iterations: int = 2000,
@@ -358,8 +355,8 @@ def plan_nominal(
         Largest resampling step.
     seed : int
         OMPL seed of the first run; a run that finds no path is retried with the next seed.
-    Z, V, Q, R : float or ndarray
-        Model parameters for the returned distribution.
+    execution : Execution, optional
+        The model of the returned distribution (the paper's ground robot if None).
     clearance : float, optional
         Euclidean clearance of the polyline; ``step / 2`` (times 1.001) if None.
     iterations, time_limit, max_attempts, fresh_process
@@ -371,6 +368,7 @@ def plan_nominal(
         ``alpha`` and ``margins`` are None.
     """
     step = _check_step(step)
+    execution = _check_execution(execution)
     start = np.asarray(start, dtype=float)
     goal = np.asarray(goal, dtype=float)
     _check_endpoints(environment, start, goal)
@@ -385,7 +383,7 @@ def plan_nominal(
             break
         plan = _resample(wp, step)
         if _nominally_free(environment, plan.states):
-            return PlanResult(wp, step, plan, ground_robot_distribution(plan, Z, V, Q, R), None, None,
+            return PlanResult(wp, step, plan, execution.distribution(plan), None, None,
                               clearance, attempts)
         last = f"the resampled plan at clearance {clearance:.4g} hit an obstacle"
         clearance = max(2 * clearance, 0.5 * step * 1.001)

@@ -1,7 +1,6 @@
 """Joint Gaussian mass of two polygons as a 1D integral over the correlation.
 
-The kernel behind :func:`trajrisk.gaussian.polygon_pair_mass` for all but
-the most strongly correlated pairs. With x_s, x_t jointly Gaussian, scale
+The kernel behind :func:`trajrisk.gaussian.polygon_pair_mass`. With x_s, x_t jointly Gaussian, scale
 their cross-covariance C by lam in [0, 1]: at lam = 0 the two points are
 independent and P(0) = p_s p_t; Plackett's identity (Plackett 1954,
 "A reduction formula for normal multivariate integrals", Biometrika 41;
@@ -46,16 +45,14 @@ Timings and accuracy: ``python benchmarks/bench_events.py`` and
 
 from __future__ import annotations
 
-import math
 
 import numpy as np
 
 from scipy.special import ndtr, owens_t
 
-from .gaussian import _chol2, _fast_std_polygon_mass, _whiten2
+from ..screening import greedy_skip
+from ._frames import EPS, TWO_PI, edge_frames
 
-_TWO_PI = 2.0 * math.pi
-_EPS = np.finfo(float).eps
 
 # Gauss-Kronrod 7/15 on [-1, 1] (QUADPACK qk15; exactness checked in the tests)
 _XGK = np.array([0.991455371120812639206854697526329, 0.949107912342758524526189684047851,
@@ -92,41 +89,10 @@ _PAD_MAX = 400  # intervals up to which mixed rules share one padded evaluation
 
 _LEVELS = 12  # bisections of an interval at most
 _GRADE = 3.0  # initial breaks at lam = 1 - 2^(-GRADE k), mapped to theta (2D)
-_GRADE_3D = 2.0  # the same in lam (3D)
-_INNER_CHUNK_3D = 512  # inner pair masses per call of the 2D kernel
 _K15_FROM = 1.5  # |K| above which the (7, 15) rule, not (3, 7), is tried first
 _SCREEN_FRAC = 0.25  # share of tol for edge pairs skipped by the a-priori bound
 _TARGET_FRAC = 0.4  # share of tol for the quadrature (error estimates and skipped nodes)
 _SKIP_FRAC = 0.25  # share of an interval's target that negligible nodes may take
-
-
-def _edge_frames(P):
-    """Per edge of ccw polygons P (N, V, 2): outward unit normal (N, V, 2),
-    unit tangent, offset a.v, tangential range [lo, hi], and a mask of edges
-    of positive length (padding repeats a vertex)."""
-    q = np.roll(P, -1, axis=1)
-    e = q - P
-    L = np.hypot(e[..., 0], e[..., 1])
-    ok = L > 0
-    tau = e / np.where(ok, L, 1.0)[..., None]
-    a = np.stack([tau[..., 1], -tau[..., 0]], axis=-1)
-    off = np.einsum("nvk,nvk->nv", a, P)
-    lo = np.einsum("nvk,nvk->nv", tau, P)
-    return a, tau, off, lo, lo + L, ok
-
-
-def greedy_skip(bounds, budget):
-    """Which entries of each row to skip: the smallest upper bounds, in
-    increasing order, while their running sum stays <= ``budget`` (per row).
-
-    bounds : ndarray, shape (N, M); budget : ndarray, shape (N,) or (N, 1).
-    Returns a boolean mask of shape (N, M).
-    """
-    order = np.argsort(bounds, axis=1, kind="stable")
-    csum = np.cumsum(np.take_along_axis(bounds, order, axis=1), axis=1)
-    skip = np.empty(bounds.shape, dtype=bool)
-    np.put_along_axis(skip, order, csum <= np.reshape(budget, (-1, 1)), axis=1)
-    return skip
 
 
 def _graded_mesh(one_minus_r, owner, grade):
@@ -197,7 +163,7 @@ def _min_quadratic(al, be, r):
     return (al * al - 2.0 * rho * np.abs(al * b) * pos + b * b) / (1.0 - rho * rho)
 
 
-def std_pair_mass_plackett(zs, wt, K, tol, marginals=None):
+def std_pair_mass_plackett(zs, wt, K, tol, marginals):
     """P(z in zs, K z + u in wt) for z, u ~ N(0, I_2) independent.
 
     Parameters
@@ -209,18 +175,22 @@ def std_pair_mass_plackett(zs, wt, K, tol, marginals=None):
     K : ndarray, shape (N, 2, 2)
     tol : ndarray, shape (N,)
         Absolute tolerance per value.
-    marginals : tuple of 4 ndarray, shape (N,), optional
-        (p_s, err_s, p_t, err_t) if known; else computed here.
+    marginals : tuple of 4 ndarray, shape (N,)
+        (p_s, err_s, p_t, err_t): the two marginal masses and their error
+        bounds (P(0) = p_s p_t).
 
     Returns
     -------
     p : ndarray, shape (N,)
     err : ndarray, shape (N,)
-        Estimated bound on the absolute error (see the module docstring).
+        Bound on the absolute error (see the module docstring).
+    certified : ndarray of bool, shape (N,)
+        True where no quadrature estimate is part of ``err`` (every edge
+        pair screened by its rigorous a-priori bound).
     """
     N = zs.shape[0]
-    a, tau, al, l1, u1, oka = _edge_frames(zs)
-    b, sig, be, l2, u2, okb = _edge_frames(wt)
+    a, tau, al, l1, u1, oka = edge_frames(zs)
+    b, sig, be, l2, u2, okb = edge_frames(wt)
     # In this frame Cov(z) = I, Cov(y) = I + K K^T, Cov(z, y) = K^T.
     Ka = np.einsum("nij,naj->nai", K, a)
     Kt = np.einsum("nij,naj->nai", K, tau)
@@ -241,21 +211,18 @@ def std_pair_mass_plackett(zs, wt, K, tol, marginals=None):
     sv2 = np.sqrt(v2l)
     Qmin = _min_quadratic(al[ln, la], be[ln, lb] / sv2, cl_ / sv2)
     bound = np.zeros(c.shape)
-    bound[ln, la, lb] = np.arcsin(np.minimum(np.abs(cl_) / sv2, 1.0)) * np.exp(-0.5 * Qmin) / _TWO_PI
+    bound[ln, la, lb] = np.arcsin(np.minimum(np.abs(cl_) / sv2, 1.0)) * np.exp(-0.5 * Qmin) / TWO_PI
     skip = greedy_skip(bound.reshape(N, -1), _SCREEN_FRAC * tol).reshape(bound.shape)
     err += np.sum(np.where(skip, bound, 0.0), axis=(1, 2))
     pi, ii, jj = np.nonzero(live & ~skip)
     # P(0) = p_s p_t
-    if marginals is None:
-        St = K @ np.swapaxes(K, 1, 2) + np.eye(2)
-        ps, pse = _fast_std_polygon_mass(zs)
-        pt, pte = _fast_std_polygon_mass(_whiten2(wt, np.zeros((N, 2)), *_chol2(St)))
-    else:
-        ps, pse, pt, pte = marginals
+    ps, pse, pt, pte = marginals
     val += ps * pt
-    err += pse * pt + pte * ps + pse * pte + 4 * _EPS
+    err += pse * pt + pte * ps + pse * pte + 4 * EPS
+    # a value is certified when no quadrature estimate enters its error
+    certified = np.bincount(pi, minlength=N) == 0
     if pi.size == 0:
-        return val, err
+        return val, err, certified
     # edge-pair constants, one row per live edge pair (columns as unpacked in _interval_rule)
     E = np.stack([
         c[pi, ii, jj], v2[pi, ii, jj], al[pi, ii], be[pi, jj],
@@ -303,7 +270,7 @@ def std_pair_mass_plackett(zs, wt, K, tol, marginals=None):
         rows = np.concatenate([rows[up], np.tile(rows[sp], 2)])
         target = np.concatenate([target[up], np.tile(0.5 * target[sp], 2)])
         stage = np.ones(rows.size, dtype=int)
-    return val, err + spent
+    return val, err + spent, certified
 
 
 def _rules(E, rows, lo, hi, target, stage):
@@ -344,7 +311,7 @@ def _interval_rule(E, rows, lo, hi, target, X, WK, WG, n):
     det = v2 * np.cos(th) ** 2  # v2 - cl^2, without the cancellation near rho = 1
     Qf = (v2 * A_ * A_ - 2.0 * cl * A_ * B_ + B_ * B_) / det
     # c f_y d lam / d theta = sign(c) exp(-Q / 2) / (2 pi)
-    g = np.sign(cE) * np.exp(-0.5 * Qf) / _TWO_PI
+    g = np.sign(cE) * np.exp(-0.5 * Qf) / TWO_PI
     wk = half[:, None] * WK
     gw = np.abs(g) * wk
     thr = (_SKIP_FRAC / n * target)[:, None]
@@ -401,187 +368,5 @@ def _interval_rule(E, rows, lo, hi, target, X, WK, WG, n):
     gR = g * R
     vK = np.sum(gR * wk, axis=1)
     vG = np.sum(gR * (half[:, None] * WG), axis=1)
-    est = np.abs(vK - vG) + np.sum(Rerr, axis=1) + 16 * _EPS * np.sum(gw, axis=1)
-    return vK, est
-
-
-# ------------------------------------------------------------------- 3D pairs
-def facets_3d(verts):
-    """Facets of the convex hull of ``verts`` (V, 3): outward unit normals
-    (F, 3), offsets (F,) (a.x <= offset inside), orthonormal tangent bases
-    (F, 3, 2) and the facet polygons in those coordinates, ccw and padded by
-    repeating a vertex (F, Vmax, 2). Coplanar hull triangles are merged."""
-    from scipy.spatial import ConvexHull
-
-    hull = ConvexHull(verts)
-    eq = hull.equations  # outward normal n, offset e: n.x + e <= 0 inside
-    scale = max(1.0, float(np.abs(verts).max()))
-    key = np.round(np.concatenate([eq[:, :3], eq[:, 3:] / scale], axis=1), 9)
-    _, first = np.unique(key, axis=0, return_index=True)
-    eq = eq[np.sort(first)]
-    normals, offsets = eq[:, :3], -eq[:, 3]
-    polys, bases = [], []
-    for n, off in zip(normals, offsets):
-        on = np.abs(verts @ n - off) <= 1e-9 * scale
-        P = verts[on]
-        t1 = np.cross(n, [1.0, 0.0, 0.0] if abs(n[0]) < 0.9 else [0.0, 1.0, 0.0])
-        t1 /= np.linalg.norm(t1)
-        t2 = np.cross(n, t1)
-        Tb = np.stack([t1, t2], axis=1)
-        w = P @ Tb
-        cen = w.mean(axis=0)
-        w = w[np.argsort(np.arctan2(w[:, 1] - cen[1], w[:, 0] - cen[0]))]
-        polys.append(w)
-        bases.append(Tb)
-    vmax = max(len(w) for w in polys)
-    F = np.stack([np.concatenate([w, np.repeat(w[-1:], vmax - len(w), axis=0)]) for w in polys])
-    return normals, offsets, np.stack(bases), F
-
-
-def pair_mass_plackett_3d(mean_s, cov_s, fac_s, mean_t, cov_t, fac_t, cross, tol, marginals, pair2d):
-    """P(x_s in P_s, x_t in P_t) for jointly Gaussian 3D points, by the same
-    identity one dimension up: the edges become facets, and the rectangle
-    probability of the 2D kernel a 2D *pair* probability of the two facet
-    polygons under the conditional law of the four tangential coordinates,
-    computed by ``pair2d`` (:func:`trajrisk.gaussian.polygon_pair_mass`):
-
-        P = p_s p_t + sum_{i, j} (a_i^T C b_j) int_0^1 f_y(alpha_i, beta_j)
-            P(w_s in F_i, w_t in G_j | y) dlam.
-
-    Gauss-Kronrod (7, 15) on the graded mesh, bisected where |K15 - G7|
-    exceeds the interval's share of ``tol``; the inner pair masses are asked
-    for an error that keeps their weighted sum within a fifth of it.
-
-    Parameters
-    ----------
-    mean_s, mean_t : ndarray, shape (N, 3)
-    cov_s, cov_t : ndarray, shape (N, 3, 3), positive definite
-    fac_s, fac_t : tuple
-        :func:`facets_3d` of each polytope.
-    cross : ndarray, shape (N, 3, 3)
-    tol : ndarray, shape (N,)
-    marginals : tuple of 4 ndarray, shape (N,)
-        (p_s, err_s, p_t, err_t).
-    pair2d : callable
-        The 2D pair kernel.
-
-    Returns
-    -------
-    p, err : ndarray, shape (N,)
-    """
-    N = mean_s.shape[0]
-    a, al, Ta, FA = fac_s
-    b, be, Tb, FB = fac_t
-    ps, pse, pt, pte = marginals
-    val = ps * pt
-    err = pse * pt + pte * ps + pse * pte + 4 * _EPS
-    v1 = np.einsum("ik,nkl,il->ni", a, cov_s, a)  # (N, Fa)
-    v2 = np.einsum("jk,nkl,jl->nj", b, cov_t, b)
-    c = np.einsum("ik,nkl,jl->nij", a, cross, b)  # a^T C b
-    my1 = mean_s @ a.T
-    my2 = mean_t @ b.T
-    A1 = (al[None, :] - my1) / np.sqrt(v1)
-    B1 = (be[None, :] - my2) / np.sqrt(v2)
-    V12 = v1[:, :, None] * v2[:, None, :]
-    r = c / np.sqrt(V12)
-    # a-priori bound per facet pair, as in 2D
-    live = np.abs(r) > 0
-    ln, la, lb = np.nonzero(live)
-    Qmin = _min_quadratic(A1[ln, la], B1[ln, lb], r[ln, la, lb])
-    bound = np.zeros(c.shape)
-    cl_ = c[ln, la, lb]
-    bound[ln, la, lb] = np.abs(cl_) * np.exp(-0.5 * Qmin) / (_TWO_PI * np.sqrt(np.maximum(V12[ln, la, lb] - cl_ * cl_, 1e-300)))
-    skip = greedy_skip(bound.reshape(N, -1), _SCREEN_FRAC * tol).reshape(c.shape)
-    err += np.sum(np.where(skip, bound, 0.0), axis=(1, 2))
-    pi, ii, jj = np.nonzero(live & ~skip)
-    if pi.size == 0:
-        return val, err
-    # graded mesh from the largest canonical correlation
-    Ls, Lt = np.linalg.cholesky(cov_s), np.linalg.cholesky(cov_t)
-    Kc = np.linalg.solve(Ls, np.swapaxes(np.linalg.solve(Lt, np.swapaxes(cross, 1, 2)), 1, 2))
-    rmax = np.minimum(np.linalg.norm(Kc, ord=2, axis=(1, 2)), 1.0 - 1e-15)
-    rows, lo, hi, DE = _graded_mesh(1.0 - rmax, pi, _GRADE_3D)
-    nE = np.bincount(pi, minlength=N)
-    target = _TARGET_FRAC * tol[pi[rows]] / (nE[pi[rows]] * DE[rows])
-    # per facet pair: blocks of the joint law of y = (a.x_s, b.x_t), w = (T^T x_s, S^T x_t)
-    n_, TA, TB = pi, Ta[ii], Tb[jj]  # (E, 3, 2)
-    Sa, St_, Cn = cov_s[n_], cov_t[n_], cross[n_]
-    aa, bb = a[ii], b[jj]
-    blk = dict(
-        v1=v1[n_, ii], v2=v2[n_, jj], c=c[n_, ii, jj],
-        dy=np.stack([al[ii] - my1[n_, ii], be[jj] - my2[n_, jj]], axis=1),  # (alpha, beta) - mu_y
-        mw=np.concatenate([np.einsum("eki,ek->ei", TA, mean_s[n_]), np.einsum("eki,ek->ei", TB, mean_t[n_])], axis=1),
-        wss=np.einsum("eki,ekl,elj->eij", TA, Sa, TA), wtt=np.einsum("eki,ekl,elj->eij", TB, St_, TB),
-        wst=np.einsum("eki,ekl,elj->eij", TA, Cn, TB),  # times lam
-        wy_s1=np.einsum("eki,ekl,el->ei", TA, Sa, aa), wy_s2=np.einsum("eki,ekl,el->ei", TA, Cn, bb),  # 2nd times lam
-        wy_t1=np.einsum("eki,elk,el->ei", TB, Cn, aa), wy_t2=np.einsum("eki,ekl,el->ei", TB, St_, bb),  # 1st times lam
-    )
-    for level in range(_LEVELS + 1):
-        vK, est = _interval_rule_3d(blk, FA[ii], FB[jj], rows, lo, hi, target, pair2d)
-        acc = (est <= target) | (level == _LEVELS)
-        owner = pi[rows[acc]]
-        val += np.bincount(owner, weights=vK[acc], minlength=N)
-        err += np.bincount(owner, weights=est[acc], minlength=N)
-        if acc.all():
-            break
-        sp = ~acc
-        mid = 0.5 * (lo[sp] + hi[sp])
-        lo, hi = np.concatenate([lo[sp], mid]), np.concatenate([mid, hi[sp]])
-        rows = np.tile(rows[sp], 2)
-        target = np.tile(0.5 * target[sp], 2)
-    return val, err
-
-
-def _interval_rule_3d(blk, FA, FB, rows, lo, hi, target, pair2d):
-    """K15 value and |K15 - G7| (+ inner errors, skipped nodes) per interval, 3D."""
-    half = 0.5 * (hi - lo)
-    lam = (0.5 * (hi + lo))[:, None] + half[:, None] * X15[None, :]
-    v1, v2, cE = blk["v1"][rows][:, None], blk["v2"][rows][:, None], blk["c"][rows][:, None]
-    dy = blk["dy"][rows]
-    cl = lam * cE
-    det = v1 * v2 - cl * cl
-    A_, B_ = dy[:, 0:1], dy[:, 1:2]
-    Qf = (v2 * A_ * A_ - 2.0 * cl * A_ * B_ + v1 * B_ * B_) / det
-    g = cE * np.exp(-0.5 * Qf) / (_TWO_PI * np.sqrt(det))
-    wk = half[:, None] * W15[None, :]
-    gw = np.abs(g) * wk
-    R = np.full(lam.shape, 0.5)
-    Rerr = 0.5 * gw
-    cand = gw > (_SKIP_FRAC / 15.0) * target[:, None]
-    mi, qi = np.nonzero(cand)
-    if mi.size:
-        e = rows[mi]
-        lm = lam[mi, qi]
-        # Sigma_wy (M, 4, 2) and Sigma_yy^-1 (M, 2, 2)
-        Swy = np.zeros((mi.size, 4, 2))
-        Swy[:, :2, 0] = blk["wy_s1"][e]
-        Swy[:, :2, 1] = lm[:, None] * blk["wy_s2"][e]
-        Swy[:, 2:, 0] = lm[:, None] * blk["wy_t1"][e]
-        Swy[:, 2:, 1] = blk["wy_t2"][e]
-        dm = det[mi, qi]
-        Yi = np.empty((mi.size, 2, 2))
-        Yi[:, 0, 0] = blk["v2"][e] / dm
-        Yi[:, 1, 1] = blk["v1"][e] / dm
-        Yi[:, 0, 1] = Yi[:, 1, 0] = -cl[mi, qi] / dm
-        G_ = Swy @ Yi  # (M, 4, 2)
-        mean = blk["mw"][e] + np.einsum("mij,mj->mi", G_, blk["dy"][e])
-        Sww = np.zeros((mi.size, 4, 4))
-        Sww[:, :2, :2] = blk["wss"][e]
-        Sww[:, 2:, 2:] = blk["wtt"][e]
-        Sww[:, :2, 2:] = lm[:, None, None] * blk["wst"][e]
-        Sww[:, 2:, :2] = np.swapaxes(Sww[:, :2, 2:], 1, 2)
-        cov = Sww - G_ @ np.swapaxes(Swy, 1, 2)
-        cov = 0.5 * (cov + np.swapaxes(cov, 1, 2))
-        itol = np.maximum(0.2 * target[mi] / (15.0 * gw[mi, qi]), 1e-14)
-        # in batches: the 2D kernel's work arrays grow with the batch
-        for k in range(0, mi.size, _INNER_CHUNK_3D):
-            c_ = slice(k, k + _INNER_CHUNK_3D)
-            ec = e[c_]
-            Rv, Re = pair2d(mean[c_, :2], cov[c_, :2, :2], FA[ec], mean[c_, 2:], cov[c_, 2:, 2:], FB[ec], cov[c_, :2, 2:], itol[c_])
-            R[mi[c_], qi[c_]] = Rv
-            Rerr[mi[c_], qi[c_]] = gw[mi[c_], qi[c_]] * Re
-    gR = g * R
-    vK = np.sum(gR * wk, axis=1)
-    vG = np.sum(gR * (half[:, None] * W7[None, :]), axis=1)
-    est = np.abs(vK - vG) + np.sum(Rerr, axis=1) + 16 * _EPS * np.sum(gw, axis=1)
+    est = np.abs(vK - vG) + np.sum(Rerr, axis=1) + 16 * EPS * np.sum(gw, axis=1)
     return vK, est

@@ -1,0 +1,185 @@
+"""The joint Gaussian mass of two polygons at two correlated steps: the driver.
+
+Whitening and the degenerate cases are handled here; the general case goes
+to the Plackett kernel (:mod:`._plackett`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .._linalg import RANK_TOL
+from .._validate import as_array, check_batch
+from ._frames import chol2, clip_halfplane, cov_rank2, eig2_values, inside_closed, unit_halfplanes, whiten2
+from ._plackett import std_pair_mass_plackett
+from ._polygon import _polygon_mass, std_polygon_mass
+
+__all__ = ["polygon_pair_mass"]
+
+
+def polygon_pair_mass(mean_s, cov_s, verts_s, mean_t, cov_t, verts_t, cross, tol=1e-10, marginals=None):
+    """Joint mass P(x_s in P_s, x_t in P_t) of jointly Gaussian 2D points.
+
+    The paper's p_{st,lm} (Appendix, eq. p_stlm final). With
+    x_s = m_s + L_s z (z ~ N(0, I)), x_t | z ~ N(m_t + B z, C),
+    B = S_ts L_s^-T, C = S_t - B B^T = L_c L_c^T, both polygons are whitened
+    (P_s' in z, P_t' in the conditional frame y = L_c^-1 (x_t - m_t) =
+    K z + u, K = L_c^-1 B, u ~ N(0, I)) and the kernel computes
+    P(z in P_s', K z + u in P_t').
+
+    Kernel (:mod:`trajrisk._plackett`): Plackett's identity turns the 4D
+    integral into p_s p_t plus a 1D integral over the correlation, whose
+    integrand is a sum over edge pairs of a bivariate density times a
+    bivariate rectangle probability (both closed form). Gauss-Kronrod on a
+    mesh graded towards full correlation, adaptive bisection; edge pairs and
+    nodes that provably cannot matter are skipped with their bound in the
+    error. About ten times faster than trajrisk's first kernel, a 2D
+    conditioned quadrature (now the test oracle tests/oracles/cell_pairs.py),
+    on strongly correlated consecutive steps, with errors around 1e-13.
+
+    Error bound. Rigorous parts: the skipped edge pairs (an a-priori bound
+    of the bivariate density over the whole correlation path), skipped
+    nodes, and rounding. The quadrature part is the a-posteriori estimate
+    |K15 - G7| (or |K7 - G3|) per interval: the error of the lower rule,
+    far above that of the Kronrod value returned for an analytic integrand,
+    but an estimate, not a proof. In the tests (random pairs from |K| = 0.01
+    to 60 against the cell quadrature at 1e-14, separable boxes against
+    scipy.integrate, 300 pairs up to correlation 0.9995 against dblquad) the
+    measured error never exceeded the reported one.
+
+    Degenerate cases exactly: a zero covariance at either step factorizes
+    (indicator times the other mass); a zero conditional covariance makes
+    x_t an affine function of z, and p the exact mass of the polygon
+    {z in P_s', m_t + B z in P_t} (clipping). Rank-one covariances (marginal
+    or conditional) are not integrated: they get the free interval
+    [max(0, p_s + p_t - 1), min(p_s, p_t)] as value (midpoint) and error
+    (half-width), which is valid but loose.
+
+    Parameters
+    ----------
+    mean_s, mean_t : array_like, shape (N, 2)
+    cov_s, cov_t : array_like, shape (N, 2, 2)
+    verts_s, verts_t : array_like, shape (N, V, 2) or (V, 2)
+        Counter-clockwise convex polygons (padded by repeating a vertex).
+    cross : array_like, shape (N, 2, 2)
+        E[(x_s - m_s)(x_t - m_t)^T].
+    tol : float or array_like, shape (N,)
+        Target absolute error per value; the bound reported is what is
+        achieved (normally well below tol).
+    marginals : tuple of 4 array_like, shape (N,), optional
+        (p_s, err_s, p_t, err_t): the two marginal masses and their error
+        bounds, when the caller has them already (saves two polygon masses
+        per pair).
+
+    Returns
+    -------
+    p : ndarray, shape (N,)
+    err : ndarray, shape (N,)
+        Bound on the absolute error.
+    """
+    mean_s, cov_s, verts_s = check_batch(mean_s, cov_s, verts_s, 2, prefix="s: ")
+    mean_t, cov_t, verts_t = check_batch(mean_t, cov_t, verts_t, 2, prefix="t: ")
+    N = mean_s.shape[0]
+    if mean_t.shape[0] != N:
+        raise ValueError(f"mean_t: expected {N} rows like mean_s, got {mean_t.shape[0]}")
+    cross = as_array(cross, "cross", ndim=3, tail=(2, 2))
+    if cross.shape[0] != N:
+        raise ValueError(f"cross: expected shape ({N}, 2, 2), got {cross.shape}")
+    tol = np.broadcast_to(np.asarray(tol, dtype=float), (N,))
+    if not np.all((tol > 0) & np.isfinite(tol)):
+        raise ValueError("tol: must be positive numbers")
+    if marginals is not None:
+        marginals = tuple(np.asarray(m, dtype=float) for m in marginals)
+        if len(marginals) != 4 or any(m.shape != (N,) for m in marginals):
+            raise ValueError(f"marginals: expected 4 arrays of shape ({N},) (p_s, err_s, p_t, err_t)")
+    p, err, _ = _polygon_pair_mass(mean_s, cov_s, verts_s, mean_t, cov_t, verts_t, cross, tol, marginals)
+    return p, err
+
+
+def _polygon_pair_mass(mean_s, cov_s, verts_s, mean_t, cov_t, verts_t, cross, tol, marginals=None):
+    """:func:`polygon_pair_mass` on checked arrays (symmetric covariances,
+    ccw polygons (N, V, 2), tol (N,)): what event_probabilities calls, its
+    inputs validated once upstream.
+
+    Returns
+    -------
+    p, err : ndarray, shape (N,)
+    certified : ndarray of bool, shape (N,)
+        Whether ``err`` is a proven bound (closed forms and rigorous
+        screening only) rather than one with a quadrature estimate in it.
+    """
+    N = mean_s.shape[0]
+    p = np.zeros(N)
+    err = np.zeros(N)
+    certified = np.ones(N, dtype=bool)
+    if marginals is None:
+        marginals = _polygon_mass(mean_s, cov_s, verts_s) + _polygon_mass(mean_t, cov_t, verts_t)
+    rs, _ = cov_rank2(cov_s)
+    rt, hit = cov_rank2(cov_t)
+    done = np.zeros(N, dtype=bool)
+    # zero covariance at s: x_s = m_s, independent of x_t
+    z = rs == 0
+    if z.any():
+        ind = inside_closed(mean_s[z], verts_s[z]).astype(float)
+        pm, pe = marginals[2][z], marginals[3][z]
+        p[z], err[z] = ind * pm, ind * pe
+        done |= z
+    z = (rt == 0) & ~done
+    if z.any():
+        ind = inside_closed(mean_t[z], verts_t[z]).astype(float)
+        pm, pe = marginals[0][z], marginals[1][z]
+        p[z], err[z] = ind * pm, ind * pe
+        done |= z
+    gen = ~done & (rs == 2) & (rt == 2)
+    if gen.any():
+        idx = np.flatnonzero(gen)
+        l11, l21, l22 = chol2(cov_s[idx])
+        zs = whiten2(verts_s[idx], mean_s[idx], l11, l21, l22)
+        # B = S_ts L_s^-T: solve L_s B^T = S_st
+        Sst = cross[idx]
+        bt1 = Sst[:, 0, :] / l11[:, None]
+        bt2 = (Sst[:, 1, :] - l21[:, None] * bt1) / l22[:, None]
+        B = np.stack([bt1, bt2], axis=1).transpose(0, 2, 1)
+        C = cov_t[idx] - B @ np.swapaxes(B, 1, 2)
+        C = 0.5 * (C + np.swapaxes(C, 1, 2))
+        lo, hi = eig2_values(C)
+        scale = np.maximum(hit[idx], 1e-300)
+        badc = (lo < -1e-8 * scale) | (hi < -1e-8 * scale)
+        if np.any(badc):
+            i = int(idx[np.flatnonzero(badc)[0]])
+            raise ValueError(f"cross: cross[{i}] is inconsistent with cov_s and cov_t (joint covariance not PSD)")
+        crank = np.where(hi <= RANK_TOL * scale, 0, np.where(lo <= RANK_TOL * scale, 1, 2))
+        g2 = crank == 2
+        if g2.any():
+            c11, c21, c22 = chol2(C[g2])
+            wt = whiten2(verts_t[idx[g2]], mean_t[idx[g2]], c11, c21, c22)
+            Bg = B[g2]
+            k1 = Bg[:, 0, :] / c11[:, None]
+            k2 = (Bg[:, 1, :] - c21[:, None] * k1) / c22[:, None]
+            K = np.stack([k1, k2], axis=1)
+            sel = idx[g2]
+            v2, e2, c2 = std_pair_mass_plackett(zs[g2], wt, K, tol[sel], tuple(m[sel] for m in marginals))
+            p[sel], err[sel], certified[sel] = v2, e2, c2
+            done[idx[g2]] = True
+        g0 = crank == 0
+        if g0.any():
+            # x_t = m_t + B z exactly: clip P_s' by A_t (m_t + B z) >= b_t
+            Q = zs[g0]
+            nrm_t, off_t = unit_halfplanes(verts_t[idx[g0]])
+            Bg = B[g0]
+            for j in range(verts_t.shape[1]):
+                okj = np.isfinite(off_t[:, j])
+                nz = np.einsum("nk,nkl->nl", nrm_t[:, j], Bg)
+                cz = np.where(okj, off_t[:, j] - np.einsum("nk,nk->n", nrm_t[:, j], mean_t[idx[g0]]), -1.0)
+                nz = np.where(okj[:, None], nz, 0.0)
+                Q, _ = clip_halfplane(Q, nz, cz)
+            p[idx[g0]], err[idx[g0]] = std_polygon_mass(Q)
+            done[idx[g0]] = True
+    rest = ~done
+    if rest.any():
+        ps, pse, pt, pte = (m[rest] for m in marginals)
+        lo_b = np.maximum(0.0, ps + pt - 1.0)
+        hi_b = np.minimum(ps, pt)
+        p[rest] = 0.5 * (lo_b + hi_b)
+        err[rest] = 0.5 * (hi_b - lo_b) + pse + pte
+    return np.clip(p, 0.0, 1.0), err, certified

@@ -1,0 +1,205 @@
+"""The Gaussian mass of a convex polygon, exact via Owen's T function.
+
+Whiten (x = m + L z), so that the polygon stays convex and counter-clockwise
+and z ~ N(0, I); fan it into triangles from the origin; each edge
+contributes a difference of two sectors (Owen 1956), computed with full
+relative accuracy (:mod:`._owens`). This is the paper's p_{t,l}
+(Appendix, eq. p_tl final), computed exactly instead of by a randomized
+lattice rule.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.special import ndtr
+
+from .._validate import check_batch
+from ._frames import EPS, TWO_PI, chol2, cov_rank2, eig2, inside_closed, unit_halfplanes, whiten2
+from ._owens import sector_mass
+
+__all__ = ["std_polygon_mass", "polygon_mass", "polygon_mass_bound"]
+
+# Polygons beyond an edge line at distance > _UNDERFLOW_H have a mass below
+# Phi(-37.5) = 4.6e-308, under the smallest normal double.
+_UNDERFLOW_H = 37.5
+_PHI_UNDERFLOW = float(ndtr(-_UNDERFLOW_H))
+
+def std_polygon_mass(w: np.ndarray):
+    """Standard normal mass of convex polygons, exact via Owen's T.
+
+    Fan the polygon into triangles from the origin: each
+    edge with outward offset h and tangent coordinates t1 < t2 of its ends
+    contributes T(h, t2/h) - T(h, t1/h), and P = W - sum of contributions,
+    W = 1 (origin inside), 0 (outside), interior angle / 2 pi (on the
+    boundary, where edges with h = 0 are dropped). Each edge term is split at
+    the foot of the perpendicular into non-negative sector masses
+    (:func:`._owens.sector_mass`), so the only subtractions left are between
+    magnitudes of the size of the result (Owen 1956 for T).
+
+    Parameters
+    ----------
+    w : ndarray, shape (N, V, 2)
+        Counter-clockwise vertices (padding by repeating a vertex is fine).
+
+    Returns
+    -------
+    p : ndarray, shape (N,)
+    err : ndarray, shape (N,)
+        Bound on the rounding error: a few hundred ulps of the terms summed.
+    """
+    w = np.asarray(w, dtype=float)
+    # Polygons beyond an edge line at distance > _UNDERFLOW_H have a mass
+    # below Phi(-37.5) = 4.6e-308, under the smallest normal double: return 0
+    # with that bound as the error, without the tail quadrature.
+    _, off = unit_halfplanes(w)
+    far = np.max(off, axis=1) > _UNDERFLOW_H
+    if far.any():
+        p = np.zeros(w.shape[0])
+        err = np.where(far, _PHI_UNDERFLOW, 0.0)
+        if (~far).any():
+            p[~far], err[~far] = std_polygon_mass(w[~far])
+        return p, err
+    q = np.roll(w, -1, axis=1)
+    e = q - w
+    elen = np.hypot(e[..., 0], e[..., 1])
+    valid = elen > 0
+    safe = np.where(valid, elen, 1.0)
+    tx, ty = e[..., 0] / safe, e[..., 1] / safe
+    # outward normal of a ccw polygon is the right normal (ty, -tx)
+    h = w[..., 0] * ty - w[..., 1] * tx  # > 0 when the origin is on the inner side
+    t1 = w[..., 0] * tx + w[..., 1] * ty
+    t2 = q[..., 0] * tx + q[..., 1] * ty
+    use = valid & (h != 0)
+    ha = np.abs(h[use])
+    a1, a2 = t1[use], t2[use]
+    # pieces on each side of the foot, mirrored to t >= 0
+    lo = np.concatenate([np.maximum(a1, 0.0), np.maximum(-a2, 0.0)])
+    hi = np.concatenate([np.maximum(a2, 0.0), np.maximum(-a1, 0.0)])
+    F, mag = sector_mass(np.concatenate([ha, ha]), lo, hi)
+    n = ha.size
+    Fe = F[:n] + F[n:]
+    sgn = np.sign(h[use])
+    terms = np.zeros(h.shape)
+    mags = np.zeros(h.shape)
+    terms[use] = sgn * Fe
+    mags[use] = mag[:n] + mag[n:]
+    inside = np.all(h >= 0, axis=1) | ~np.any(valid, axis=1)
+    # a polygon with no edge of positive length (a point: e.g. a clip that emptied it) has no mass
+    strict_in = np.all(np.where(valid, h > 0, True), axis=1) & valid.any(axis=1)
+    outside = np.any(valid & (h < 0), axis=1)
+    W = np.where(strict_in, 1.0, 0.0)
+    boundary = inside & ~strict_in & ~outside
+    if boundary.any():
+        # angle subtended by the edges not through the origin
+        wb, qb = w[boundary], q[boundary]
+        ang = np.arctan2(wb[..., 0] * qb[..., 1] - wb[..., 1] * qb[..., 0], np.einsum("nvk,nvk->nv", wb, qb))
+        W[boundary] = np.sum(np.where(use[boundary], ang, 0.0), axis=1) / TWO_PI
+    S = terms.sum(axis=1)
+    p = W - S
+    err = 400.0 * EPS * mags.sum(axis=1) + 4.0 * EPS * W
+    return np.clip(p, 0.0, 1.0), err
+
+
+def _interval_mass(m, sigma_u, verts):
+    """P(m + s Z in polygon), Z ~ N(0, 1), s u = sigma_u (N, 2): a 1D interval.
+
+    Each edge v_i -> v_{i+1} with (unnormalized) inward normal n_i gives
+    n_i.(m - v_i) + (n_i.sigma_u) Z >= 0; the mass is Phi(hi) - Phi(lo),
+    evaluated on the side of the smaller tail.
+    """
+    e = np.roll(verts, -1, axis=1) - verts
+    n = np.stack([-e[..., 1], e[..., 0]], axis=-1)
+    c = np.einsum("nvk,nvk->nv", n, m[:, None, :] - verts)
+    d = np.einsum("nvk,nk->nv", n, sigma_u)
+    scale = np.hypot(n[..., 0], n[..., 1]) * np.hypot(sigma_u[:, 0], sigma_u[:, 1])[:, None]
+    par = np.abs(d) <= 1e-14 * scale
+    with np.errstate(divide="ignore", invalid="ignore"):
+        bnd = -c / d
+    lo = np.max(np.where(~par & (d > 0), bnd, -np.inf), axis=1)
+    hi = np.min(np.where(~par & (d < 0), bnd, np.inf), axis=1)
+    ok = np.all(~par | (c >= 0), axis=1) & (hi > lo)
+    p = np.where(lo >= 0, ndtr(-lo) - ndtr(-hi), ndtr(hi) - ndtr(lo))
+    return np.where(ok, np.maximum(p, 0.0), 0.0)
+
+
+def polygon_mass_bound(mean, cov, vertices):
+    """Cheap rigorous upper bound of the Gaussian mass of convex polygons.
+
+    Phi(-h) for the edge line that separates the polygon from the mean and
+    lies farthest from it in the whitened frame (the polygon is inside that
+    half-plane); 1 where the mean is inside, or the covariance is singular.
+
+    Parameters
+    ----------
+    mean : ndarray, shape (N, 2)
+    cov : ndarray, shape (N, 2, 2)
+    vertices : ndarray, shape (N, V, 2)
+        Counter-clockwise, padded by repeating a vertex.
+
+    Returns
+    -------
+    ub : ndarray, shape (N,)
+    """
+    mean = np.asarray(mean, dtype=float)
+    cov = np.asarray(cov, dtype=float)
+    vertices = np.asarray(vertices, dtype=float)
+    ub = np.ones(mean.shape[0])
+    a, c = cov[:, 0, 0], cov[:, 1, 1]
+    det = a * c - cov[:, 0, 1] * cov[:, 1, 0]
+    pd = (a > 0) & (det > 1e-12 * np.maximum(a * c, 1e-300))
+    if pd.any():
+        W = whiten2(vertices[pd], mean[pd], *chol2(cov[pd]))
+        _, off = unit_halfplanes(W)
+        h = np.max(off, axis=1)  # > 0: the mean violates that edge by h
+        ub[pd] = np.where(h > 0, ndtr(-h), 1.0)
+    return ub
+
+
+def polygon_mass(mean, cov, vertices):
+    """Gaussian mass of convex polygons, P(x in P_i) for x ~ N(mean_i, cov_i).
+
+    Exact via Owen's T on the whitened polygon (Owen 1956;
+    it computes the paper's p_{t,l}, Appendix eq. p_tl final). A zero
+    covariance gives the indicator of the closed polygon; a rank-one
+    covariance (smallest eigenvalue <= 1e-13 times the largest) the exact
+    mass of the 1D interval cut out of the line m + sigma u Z.
+
+    Parameters
+    ----------
+    mean : array_like, shape (N, 2)
+    cov : array_like, shape (N, 2, 2)
+        Symmetric positive semidefinite.
+    vertices : array_like, shape (N, V, 2) or (V, 2)
+        Counter-clockwise vertices of convex polygons, padded by repeating
+        the last vertex.
+
+    Returns
+    -------
+    p : ndarray, shape (N,)
+    err : ndarray, shape (N,)
+        Bound on the absolute error (rounding; relative ~1e-13 far in the tail).
+    """
+    mean, cov, vertices = check_batch(mean, cov, vertices, 2)
+    return _polygon_mass(mean, cov, vertices)
+
+
+def _polygon_mass(mean, cov, vertices):
+    """:func:`polygon_mass` on checked arrays (vertices (N, V, 2))."""
+    N = mean.shape[0]
+    p = np.zeros(N)
+    err = np.zeros(N)
+    rank, hi = cov_rank2(cov)
+    r0 = rank == 0
+    if r0.any():
+        p[r0] = inside_closed(mean[r0], vertices[r0]).astype(float)
+    r1 = rank == 1
+    if r1.any():
+        _, _, v = eig2(cov[r1])
+        p[r1] = _interval_mass(mean[r1], np.sqrt(hi[r1])[:, None] * v, vertices[r1])
+        err[r1] = 1e-15 + 64 * EPS * p[r1]
+    r2 = rank == 2
+    if r2.any():
+        l11, l21, l22 = chol2(cov[r2])
+        w = whiten2(vertices[r2], mean[r2], l11, l21, l22)
+        p[r2], err[r2] = std_polygon_mass(w)
+    return p, err

@@ -1,0 +1,119 @@
+"""Screening and the error budget: what need not be computed, and who gets which share of ``tol``.
+
+Every bound of :mod:`trajrisk.bounds` stays valid whatever the error of its
+inputs, as long as each input's error is bounded. So work that cannot
+matter at the requested accuracy is skipped, and what it could have
+contributed is counted in the error instead. The rules, all rigorous:
+
+* **Obstacle masses** p_{t,l} whose upper bound (one edge line separating
+  the polygon from the mean) is at most ``FLOOR`` times ``tol`` are not
+  integrated: value and error are both half the bound.
+* **Step pairs**: p_st <= min(p_s, p_t); a pair whose bound (from p + err)
+  is at most ``PAIR_SHARE`` of ``tol`` is skipped (value 0, error the bound).
+* **Obstacle pairs** of a live step pair: p_{st,lm} <= min(p_{s,l}, p_{t,m});
+  the smallest such bounds are skipped, in increasing order, while their
+  sum stays within ``PAIR_SHARE`` of ``tol`` (:func:`greedy_skip`).
+* **Kernel tolerance**: the ``n`` live obstacle pairs of a step pair are
+  each asked for an absolute error of ``KERNEL_SHARE * tol / n``.
+
+So every p_st is within its error, and its error is at most ``tol`` unless a
+kernel could not meet its share. Inside the kernels the same greedy rule
+skips edge pairs and quadrature nodes whose contribution is provably
+negligible (see :mod:`trajrisk.gaussian`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["FLOOR", "PAIR_SHARE", "KERNEL_SHARE", "greedy_skip", "screen_pairs", "PairWork"]
+
+FLOOR = 1e-20
+PAIR_SHARE = 0.25
+KERNEL_SHARE = 0.5
+
+
+def greedy_skip(bounds: np.ndarray, budget) -> np.ndarray:
+    """Which entries of each row to skip: the smallest upper bounds, in
+    increasing order, while their running sum stays <= ``budget`` (per row).
+
+    Parameters
+    ----------
+    bounds : ndarray, shape (N, M)
+        Upper bounds of the contributions (>= 0).
+    budget : ndarray, shape (N,) or (N, 1), or float
+
+    Returns
+    -------
+    skip : ndarray of bool, shape (N, M)
+    """
+    order = np.argsort(bounds, axis=1, kind="stable")
+    csum = np.cumsum(np.take_along_axis(bounds, order, axis=1), axis=1)
+    skip = np.empty(bounds.shape, dtype=bool)
+    np.put_along_axis(skip, order, csum <= np.reshape(budget, (-1, 1)), axis=1)
+    return skip
+
+
+@dataclass(frozen=True)
+class PairWork:
+    """The obstacle pairs left to integrate after screening.
+
+    Attributes
+    ----------
+    err : ndarray, shape (npairs,)
+        Error already committed per step pair (screened mass).
+    pair : ndarray of int, shape (n,)
+        Index of the step pair of each live obstacle pair.
+    obstacle_s, obstacle_t : ndarray of int, shape (n,)
+        Obstacle of step s and of step t.
+    tol : ndarray, shape (n,)
+        The absolute error each kernel call is asked for.
+    """
+
+    err: np.ndarray
+    pair: np.ndarray
+    obstacle_s: np.ndarray
+    obstacle_t: np.ndarray
+    tol: np.ndarray
+
+
+def screen_pairs(p_hi: np.ndarray, obstacle_hi: np.ndarray, s_idx: np.ndarray, t_idx: np.ndarray, tol: float) -> PairWork:
+    """Screen the step pairs (s_idx[k], t_idx[k]) and their obstacle pairs.
+
+    Parameters
+    ----------
+    p_hi : ndarray, shape (T+1,)
+        Upper bounds of the true p_t.
+    obstacle_hi : ndarray, shape (T+1, L)
+        Upper bounds of the true p_{t,l}.
+    s_idx, t_idx : ndarray of int, shape (npairs,)
+    tol : float
+        Target absolute error of each p_st.
+
+    Returns
+    -------
+    PairWork
+    """
+    npairs = s_idx.size
+    L = obstacle_hi.shape[1]
+    err = np.zeros(npairs)
+    none = np.zeros(0, dtype=np.intp)
+    if npairs == 0 or L == 0:
+        return PairWork(err, none, none, none, np.zeros(0))
+    u_pair = np.minimum(p_hi[s_idx], p_hi[t_idx])
+    skip_pair = u_pair <= PAIR_SHARE * tol
+    err[skip_pair] = u_pair[skip_pair]
+    live = np.flatnonzero(~skip_pair)
+    if live.size == 0:
+        return PairWork(err, none, none, none, np.zeros(0))
+    u = np.minimum(obstacle_hi[s_idx[live]][:, :, None], obstacle_hi[t_idx[live]][:, None, :])  # (n, L, L)
+    if L == 1:
+        skip = u <= PAIR_SHARE * tol
+    else:
+        skip = greedy_skip(u.reshape(live.size, L * L), PAIR_SHARE * tol).reshape(u.shape)
+    err[live] += np.sum(np.where(skip, u, 0.0), axis=(1, 2))
+    kk, ll, mm = np.nonzero(~skip)
+    nlive = np.sum(~skip, axis=(1, 2))
+    return PairWork(err, live[kk], ll, mm, KERNEL_SHARE * tol / np.maximum(nlive[kk], 1))
