@@ -1,4 +1,4 @@
-"""Build time and peak memory of a long-horizon closed-loop distribution (issue 2).
+"""Build time and peak memory of a long-horizon closed-loop distribution (a 2000-step double integrator).
 
     python benchmarks/bench_distribution.py [--steps 2000]
 
@@ -72,7 +72,7 @@ def main():
     print(f"{f'recursion, T={args.steps}, consecutive covariances':48s} {t_ours:10.4f} {mem_ours:9.1f} {t_ours / args.steps:10.2e}")
     print(f"{'baseline: dense N diag(Wbar) N^T, T=200':48s} {t_dense:10.4f} {mem_dense:9.1f} {t_dense / 200:10.2e}")
     print(f"per-step ratio dense / recursion: {(t_dense / 200) / (t_ours / args.steps):.0f}x")
-    print(f"targets (issue 2): T=2000 under 1 s and 200 MB -> {'met' if t_ours < 1 and mem_ours < 200 else 'NOT met'}")
+    print(f"targets: T=2000 under 1 s and 200 MB -> {'met' if t_ours < 1 and mem_ours < 200 else 'NOT met'}")
 
 
 if __name__ == "__main__":

@@ -1,20 +1,30 @@
-"""The benchmark suite: every workload of issue 7, with baselines timed in the same run.
+"""The benchmark suite: every workload, with baselines timed in the same run.
 
-    python benchmarks/run.py            # everything (about a minute)
-    python benchmarks/run.py --quick    # fewer repeats, no 1e6 x 200 Monte Carlo
+    python benchmarks/run.py            # everything (a few minutes)
+    python benchmarks/run.py --quick    # fewer repeats, no 1000-step plans, no 1e6 x 200 Monte Carlo
 
 Prints one table: workload, median seconds over repeated runs, peak memory
 (numpy allocations, by tracemalloc), the baseline and its median, the ratio,
-and the target. Baselines: the project's own Boole bound (the first-order
-floor every bound pays), naive Monte Carlo of 1e5 samples, the per-call
-``scipy.stats.multivariate_normal.cdf`` method of the paper on a reduced
-workload (20 steps, 2 obstacles), and a bare interpreter for process times.
-Two 2D workloads, each with its fine discretizations (the same plan
-resampled to 50 ... 1000 steps): the paper-like one of bench_events.py
-(61 steps, 6 polygons, the plan passing near 3 of them; issue 7's) and
-the bundled demo (64 steps, 7 polygons, the plan threading four gaps;
-issue 4's "all bounds in under 50 ms"; issue 7's ratio and fine-step targets
-are judged on the paper-like workload only, the demo shows its ratios).
+and the target with "met" or "NOT MET". Every time is what the bounds cost
+from a freshly built closed-loop distribution (no cached covariance reused):
+the event probabilities the bounds need, then the bounds.
+
+Baselines: the project's own Boole bound (the first-order floor every bound
+pays), naive Monte Carlo of 1e5 samples (what the bounds are an alternative
+to), the paper's per-call ``scipy.stats.multivariate_normal.cdf`` on a
+reduced workload (20 steps, 2 obstacles), and a bare interpreter for process
+times.
+
+Workloads (the plan resampled to 1000 steps as well, except in 3D):
+
+* ``paper-like``: 61 steps, 6 polygons, the plan passing near 3 of them
+  (``bench_events.py``); the ratio targets Hunter <= 20x and the chain
+  bound <= 3x Boole, and the fine-step targets;
+* ``demo``: the bundled demo, 64 steps, 7 polygons, four narrow gaps;
+* ``hard``: the demo with its noise tripled (Z = V = 3e-3; risk about 0.47);
+* ``cluttered``: a random environment with 12 polygons and a plan at the 50%
+  instantaneous safety level (``benchmarks/data/cluttered.yaml``);
+* ``aerial``: a drone between two boxes (``examples/aerial.yaml``, 45 steps).
 """
 
 from __future__ import annotations
@@ -27,21 +37,19 @@ import tracemalloc
 from pathlib import Path
 
 import numpy as np
+import yaml
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-import bench_events  # noqa: E402  (the naive mvncdf baseline)
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+import bench_events  # noqa: E402  (the paper-like workload and the naive mvncdf baseline)
 
 from trajrisk.bounds import BOUNDS, pairs_needed  # noqa: E402
-from trajrisk.closed_loop import closed_loop_distribution  # noqa: E402
 from trajrisk.estimators import monte_carlo  # noqa: E402
 from trajrisk.events import event_probabilities  # noqa: E402
 from trajrisk.plans import Plan  # noqa: E402
-from trajrisk.scenario import bundled_path, load_scenario  # noqa: E402
-from trajrisk.models import ground_robot  # noqa: E402
+from trajrisk.scenario import bundled_path, load_scenario, parse_scenario  # noqa: E402
 
 PAPER = ("boole", "kwerel", "kounias", "hunter", "hunter_chain", "frechet", "bonferroni", "dawson_sankoff")
-
-
 median = bench_events.median_time  # median(fn, repeat, setup=None): see there
 
 
@@ -60,21 +68,47 @@ def bounds_from_distribution(dist, env, names):
     return {n: BOUNDS[n](ev) for n in names}
 
 
-def fresh_distribution(waypoints, steps=None, step=None):
-    """The closed-loop distribution of the ground robot (Z = V = 1e-3,
-    Q = R = 1) along ``waypoints``, built afresh so that no cached covariance
-    is reused: at ``steps`` steps, or at the largest ``step``, or (neither)
-    at the demo's step 0.02."""
-    if steps is None:
-        plan = Plan.from_waypoints(waypoints, step=0.02 if step is None else step)
-    else:
-        plan = Plan.from_waypoints(waypoints, steps=steps)
-    system = ground_robot(plan, Z=1e-3, V=1e-3)
-    return closed_loop_distribution(system, plan, Q=1.0, R=1.0)
-
-
 def process_time(args, repeat):
     return median(lambda: subprocess.run(args, check=True, capture_output=True), repeat)
+
+
+class Workload:
+    """A scenario whose plan can be resampled, each distribution built afresh."""
+
+    def __init__(self, name, scenario, waypoints):
+        self.name, self.scenario, self.waypoints = name, scenario, np.asarray(waypoints, float)
+        self.env = scenario.environment
+
+    def make(self, steps=None):
+        plan = self.scenario.plan if steps is None else Plan.from_waypoints(self.waypoints, steps=steps)
+        return self.scenario.execution.distribution(plan)
+
+
+def workloads():
+    demo_data = yaml.safe_load(bundled_path("demo").read_text())
+    hard_data = dict(demo_data, noise={"Z": 3.0e-3, "V": 3.0e-3}, name="hard")
+    paper_like = parse_scenario({
+        "workspace": {"low": [0, 0], "high": [1, 1]},
+        "obstacles": [{"vertices": ob.vertices.tolist()} for ob in bench_events.environment().obstacles],
+        "plan": {"waypoints": bench_events.WAYPOINTS.tolist(), "step": 0.02},
+    })
+    out = [Workload("paper-like", paper_like, bench_events.WAYPOINTS)]
+    for name, data in (("demo", demo_data), ("hard", hard_data)):
+        out.append(Workload(name, parse_scenario(data), data["plan"]["waypoints"]))
+    for name, path in (("cluttered", HERE / "data" / "cluttered.yaml"), ("aerial", HERE.parent / "examples" / "aerial.yaml")):
+        sc = load_scenario(path)
+        out.append(Workload(name, sc, sc.data["plan"]["waypoints"]))
+    return out
+
+
+# targets: per workload, {bound or "all": seconds} and ratios to Boole's time
+TARGETS = {
+    "paper-like": {"ratio": {"hunter": 20, "hunter_chain": 3}, "fine": {206: (0.3, 0.010), 1000: (2.0, 0.050)}},
+    "demo": {"all": 0.05},
+    "hard": {"all": 0.05, "ratio": {"hunter": 20, "hunter_chain": 3}, "fine": {1000: (1.0, None)}},
+    "cluttered": {"all": 0.05, "ratio": {"hunter": 20, "hunter_chain": 3}, "fine": {1000: (1.0, None)}},
+    "aerial": {"all": 0.3, "alone": {"hunter_chain": 0.05, "boole": 0.02}},
+}
 
 
 class Table:
@@ -98,11 +132,62 @@ class Table:
         widths = [max(len(str(r[i])) for r in [head, *self.rows]) for i in range(len(head))]
         for r in [head, tuple("-" * w for w in widths), *self.rows]:
             print("  ".join(str(c).ljust(w) for c, w in zip(r, widths)).rstrip())
+        missed = [r[0] for r in self.rows if r[-1] == "NOT MET"]
+        print(f"\n{len(self.rows)} rows; targets missed: {len(missed)}" + (": " + "; ".join(missed) if missed else ""))
+
+
+def bench_workload(tab, wl, rep, quick, n_mc):
+    tg = TARGETS.get(wl.name, {})
+    dist = wl.make()
+    label = f"{wl.name} ({dist.T} steps, {len(wl.env.obstacles)} obstacles, {dist.dim}D)"
+    alone = {name: median(lambda d: bounds_from_distribution(d, wl.env, [name]), rep, wl.make) for name in PAPER}
+    boole = max(alone["boole"], 1e-9)
+    for name in PAPER:
+        target, ok = "", None
+        if name in tg.get("ratio", {}):
+            k = tg["ratio"][name]
+            target, ok = f"<= {k}x Boole", alone[name] <= k * boole
+        elif name in tg.get("alone", {}):
+            lim = tg["alone"][name]
+            target, ok = f"<= {lim * 1e3:g} ms", alone[name] <= lim
+        tab.add(f"{label}: {name} alone", alone[name], None, "boole", boole, target, ok)
+    t_all = median(lambda d: bounds_from_distribution(d, wl.env, PAPER), rep, wl.make)
+    d_mem = wl.make()
+    m_all = peak_mb(lambda: bounds_from_distribution(d_mem, wl.env, PAPER))
+    t_mc = median(lambda: monte_carlo(dist, wl.env, samples=n_mc, rng=0), max(1, rep // 3))
+    lim = tg.get("all")
+    tab.add(f"{label}: all eight bounds", t_all, m_all, f"Monte Carlo {n_mc:.0e}", t_mc,
+            f"<= {lim * 1e3:g} ms" if lim else "", (t_all <= lim) if lim else None)
+    tab.add(f"{label}: closed-loop distribution", median(wl.make, rep), peak_mb(wl.make))
+    if dist.dim != 2:
+        return None
+    sizes = [50, 100, 200, 206, 500, 1000]
+    if quick:
+        sizes = [50, 100, 206]
+    t_fine, t_chain = [], []
+    for T in sizes:
+        mk = lambda T=T: wl.make(T)  # noqa: E731
+        r = max(1, rep // 3) if T >= 500 else max(1, rep // 2)
+        ta = median(lambda d: bounds_from_distribution(d, wl.env, PAPER), r, mk)
+        tc = median(lambda d: bounds_from_distribution(d, wl.env, ["hunter_chain"]), r, mk)
+        tb = median(lambda d: bounds_from_distribution(d, wl.env, ["boole"]), r, mk)
+        d_mem = mk()
+        mem = peak_mb(lambda: bounds_from_distribution(d_mem, wl.env, PAPER))
+        t_fine.append(ta)
+        t_chain.append(tc)
+        lim_all, lim_chain = tg.get("fine", {}).get(T, (None, None))
+        tab.add(f"{wl.name} plan at {T} steps: all eight bounds", ta, mem, "boole", tb,
+                f"<= {lim_all:g} s, < 1 GB" if lim_all else "", (ta <= lim_all and mem < 1024) if lim_all else None)
+        tab.add(f"{wl.name} plan at {T} steps: hunter_chain", tc, None, "boole", tb,
+                f"<= {1000 * lim_chain:g} ms" if lim_chain else "", tc <= lim_chain if lim_chain else None)
+    return (wl.name, sizes, t_fine, np.polyfit(np.log(sizes), np.log(t_fine), 1)[0],
+            np.polyfit(np.log(sizes), np.log(t_chain), 1)[0])
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--quick", action="store_true", help="fewer repeats and no 1e6 x 200 Monte Carlo")
+    ap.add_argument("--quick", action="store_true", help="fewer repeats, no 1000-step plans and no 1e6 x 200 Monte Carlo")
+    ap.add_argument("--only", metavar="NAMES", help="comma-separated workloads (default: all)")
     args = ap.parse_args(argv)
     rep = 3 if args.quick else 7
     tab = Table()
@@ -116,91 +201,45 @@ def main(argv=None) -> int:
     t_eval = process_time([py, "-m", "trajrisk.cli", "evaluate", demo, "--samples", "0"], rep)
     tab.add("trajrisk evaluate demo --samples 0 (process)", t_eval, None, "python -c pass", t_bare, "< 1 s", t_eval < 1.0)
 
-    # -- the two 2D workloads: the paper-like one of bench_events (61 steps,
-    # 6 polygons, the plan passing near 3 of them) and the bundled demo (64
-    # steps, 7 polygons, the plan threading four gaps: harder)
-    scenario = load_scenario(bundled_path("demo"))
-    demo_wp = np.array(scenario.data["plan"]["waypoints"], dtype=float)
-    workloads = [
-        ("paper-like", bench_events.environment(), bench_events.WAYPOINTS, 0.02),
-        ("demo", scenario.environment, demo_wp, 0.025),
-    ]
+    only = None if args.only is None else set(args.only.split(","))
     n_mc = 20_000 if args.quick else 100_000
     growth = []
-    for label, env, wp, step in workloads:
-        make = lambda T=None, wp=wp, step=step: fresh_distribution(wp, steps=T, step=step if T is None else None)  # noqa: E731
-        dist = make()
-        alone = {name: median(lambda d: bounds_from_distribution(d, env, [name]), rep, make) for name in PAPER}
-        boole = max(alone["boole"], 1e-9)
-        # issue 7's ratio and fine-step targets are the paper-like workload's;
-        # the demo's rows show the same ratios for comparison
-        judged = label == "paper-like"
-        for name in PAPER:
-            target, ok = "", None
-            if judged and name == "hunter":
-                target, ok = "<= 20x Boole", alone[name] <= 20 * boole
-            elif judged and name == "hunter_chain":
-                target, ok = "<= 3x Boole", alone[name] <= 3 * boole
-            tab.add(f"{label} ({dist.T} steps, {len(env.obstacles)} polygons): {name} alone", alone[name], None,
-                    "boole", boole, target, ok)
-        t_all = median(lambda d: bounds_from_distribution(d, env, PAPER), rep, make)
-        d_mem = make()
-        m_all = peak_mb(lambda: bounds_from_distribution(d_mem, env, PAPER))
-        t_mc = median(lambda: monte_carlo(dist, env, samples=n_mc, rng=0), max(1, rep // 2))
-        tab.add(f"{label}: all eight bounds", t_all, m_all, f"Monte Carlo {n_mc:.0e}", t_mc, "< 50 ms", t_all < 0.05)
-        tab.add(f"{label}: closed-loop distribution", median(make, rep), peak_mb(make))
+    for wl in workloads():
+        if only is None or wl.name in only:
+            g = bench_workload(tab, wl, rep, args.quick, n_mc)
+            if g is not None:
+                growth.append(g)
 
-        # fine discretizations of the same plan
-        sizes = [50, 100, 200, 206, 500, 1000]
-        t_fine, t_chain = [], []
-        for T in sizes:
-            mk = lambda T=T: make(T)  # noqa: E731
-            r = max(1, rep // 2)
-            ta = median(lambda d: bounds_from_distribution(d, env, PAPER), r, mk)
-            tc = median(lambda d: bounds_from_distribution(d, env, ["hunter_chain"]), rep, mk)
-            tb = median(lambda d: bounds_from_distribution(d, env, ["boole"]), rep, mk)
-            d_mem = mk()
-            mem = peak_mb(lambda: bounds_from_distribution(d_mem, env, PAPER))
-            t_fine.append(ta)
-            t_chain.append(tc)
-            lim_all = {206: 0.3, 1000: 2.0}.get(T) if judged else None
-            lim_chain = {206: 0.01, 1000: 0.05}.get(T) if judged else None
-            tab.add(f"{label} plan at {T} steps: all eight bounds", ta, mem, "boole", tb,
-                    f"< {lim_all:g} s, < 1 GB" if lim_all else "", (ta < lim_all and mem < 1024) if lim_all else None)
-            tab.add(f"{label} plan at {T} steps: hunter_chain", tc, None, "boole", tb,
-                    f"< {1000 * lim_chain:g} ms" if lim_chain else "", tc < lim_chain if lim_chain else None)
-        growth.append((label, sizes, t_fine, np.polyfit(np.log(sizes), np.log(t_fine), 1)[0],
-                       np.polyfit(np.log(sizes), np.log(t_chain), 1)[0]))
-
-    # -- against the paper's per-call mvncdf, reduced workload (20 steps, 2 obstacles)
-    env = workloads[0][1]
-    red_env = bench_events.Environment(env.workspace, env.obstacles[:2])
-    red = fresh_distribution(bench_events.WAYPOINTS, steps=20)
-    t0 = time.perf_counter()
-    naive_p, naive_pair = bench_events.naive(red, red_env)
-    t_naive = time.perf_counter() - t0
-    t_ours = median(lambda: event_probabilities(red, red_env, pairs="all"), rep)
-    ours = event_probabilities(red, red_env, pairs="all")
-    err = float(np.abs(naive_pair - ours.p_pair).max())
-    tab.add(f"reduced (20 steps, 2 obstacles): all p, p_st (mvncdf differs by {err:.1e})", t_ours, None,
-            "mvncdf per call", t_naive, ">= 1000x faster", t_naive / t_ours >= 1000, speedup=True)
-
-    # -- Monte Carlo
-    d60 = fresh_distribution(bench_events.WAYPOINTS, steps=60)
-    t60 = median(lambda: monte_carlo(d60, env, samples=100_000, rng=1), max(1, rep // 2))
-    naive_loop = median(lambda: d60.sample(100_000, rng=1), 1)
-    tab.add("Monte Carlo 1e5 x 60 steps", t60, peak_mb(lambda: monte_carlo(d60, env, samples=100_000, rng=1)),
-            "dist.sample 1e5 (no check)", naive_loop, "< 0.5 s", t60 < 0.5)
-    if not args.quick:
-        d200 = fresh_distribution(bench_events.WAYPOINTS, steps=200)
+    if only is None:
+        # -- against the paper's per-call mvncdf, reduced workload (20 steps, 2 obstacles)
+        env = bench_events.environment()
+        red_env = bench_events.Environment(env.workspace, env.obstacles[:2])
+        red = bench_events.distribution(steps=20)
         t0 = time.perf_counter()
-        mem = peak_mb(lambda: monte_carlo(d200, env, samples=1_000_000, rng=2))
-        t200 = time.perf_counter() - t0
-        tab.add("Monte Carlo 1e6 x 200 steps", t200, mem, "", None, "< 30 s, < 500 MB", t200 < 30 and mem < 500)
+        naive_p, naive_pair = bench_events.naive(red, red_env)
+        t_naive = time.perf_counter() - t0
+        t_ours = median(lambda: event_probabilities(red, red_env, pairs="all"), rep)
+        ours = event_probabilities(red, red_env, pairs="all")
+        err = float(np.abs(naive_pair - ours.p_pair).max())
+        tab.add(f"reduced (20 steps, 2 obstacles): all p, p_st (mvncdf differs by {err:.1e})", t_ours, None,
+                "mvncdf per call", t_naive, ">= 1000x faster", t_naive / t_ours >= 1000, speedup=True)
+
+        # -- Monte Carlo
+        d60 = bench_events.distribution(steps=60)
+        t60 = median(lambda: monte_carlo(d60, env, samples=100_000, rng=1), max(1, rep // 2))
+        naive_loop = median(lambda: d60.sample(100_000, rng=1), 1)
+        tab.add("Monte Carlo 1e5 x 60 steps", t60, peak_mb(lambda: monte_carlo(d60, env, samples=100_000, rng=1)),
+                "dist.sample 1e5 (no check)", naive_loop, "< 0.5 s", t60 < 0.5)
+        if not args.quick:
+            d200 = bench_events.distribution(steps=200)
+            t0 = time.perf_counter()
+            mem = peak_mb(lambda: monte_carlo(d200, env, samples=1_000_000, rng=2))
+            t200 = time.perf_counter() - t0
+            tab.add("Monte Carlo 1e6 x 200 steps", t200, mem, "", None, "< 30 s, < 500 MB", t200 < 30 and mem < 500)
 
     tab.print()
-    for label, sizes, t_fine, grow, grow_c in growth:
-        print(f"\n{label}: all eight bounds grow like T^{grow:.2f}, the chain bound like T^{grow_c:.2f} "
+    for name, sizes, t_fine, grow, grow_c in growth:
+        print(f"\n{name}: all eight bounds grow like T^{grow:.2f}, the chain bound like T^{grow_c:.2f} "
               f"(fit over T = {', '.join(map(str, sizes))})")
         print("  times of all eight:", ", ".join(f"T={T}: {t * 1e3:.1f} ms" for T, t in zip(sizes, t_fine)))
     return 0

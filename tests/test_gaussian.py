@@ -89,7 +89,7 @@ EPSABS = 2e-13
 
 def ref_pair(ms, Ss, Vs, mt, St, Vt, X):
     """dblquad of phi_2(z) P(x_t in Vt | z) over the whitened polygon of x_s
-    (the conditioned integrand, DESIGN.md sec. 3), inner by polygon_mass
+    (the conditioned integrand), inner by polygon_mass
     (itself checked against scipy.integrate above)."""
     L = np.linalg.cholesky(Ss)
     W = np.linalg.solve(L, (Vs - ms).T).T
