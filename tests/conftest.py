@@ -2,6 +2,16 @@
 
 import numpy as np
 import pytest
+from hypothesis import settings
+
+# Property tests: 60 examples each in the fast suite, 1000 in the slow one.
+settings.register_profile("fast", max_examples=60, deadline=None)
+settings.register_profile("stress", max_examples=1000, deadline=None)
+
+
+def pytest_configure(config):
+    marks = config.getoption("markexpr", "") or ""
+    settings.load_profile("stress" if "slow" in marks and "not slow" not in marks else "fast")
 
 from trajrisk.plans import Plan
 from trajrisk.models import ground_robot
@@ -60,3 +70,13 @@ def ground_plan() -> Plan:
 @pytest.fixture
 def ground_system(ground_plan) -> LinearGaussianSystem:
     return ground_robot(ground_plan, Z=1e-3, V=1e-3)
+
+
+@pytest.fixture(scope="session")
+def demo_safe_plans():
+    """The quick safety-levels plans of the demo environment (25, 50, 75 and
+    99 %), planned once per session in fresh processes (reproducible):
+    shared by the safety tests and the quick experiments."""
+    from trajrisk.experiments import safety_levels
+
+    return safety_levels.safe_plans(safety_levels.Config.quick(0))

@@ -1,15 +1,13 @@
-"""The paper's experiments, in their --quick versions, through the CLI."""
+"""The paper's experiments, in their --quick versions (one end to end through
+the CLI, the others from the session's plans)."""
 
 import csv
-import signal
-import subprocess
-import sys
-import time
+import json
 
 import pytest
 
-from trajrisk.cli import main
-from trajrisk.experiments import EXPERIMENTS, experiment
+from trajrisk.cli import CheckpointStore, main
+from trajrisk.experiments import EXPERIMENTS, discretization, experiment, safety_levels
 
 
 def _csv(path):
@@ -22,9 +20,11 @@ def out(tmp_path_factory):
     return tmp_path_factory.mktemp("experiments")
 
 
-def test_safety_levels_quick(out, capsys):
-    assert main(["reproduce", "safety-levels", "--quick", "--out", str(out)]) == 0
-    for name in ("safety-levels-plans.png", "safety-levels-bounds.png", "safety-levels.csv", "safety-levels.json"):
+def test_safety_levels_quick(out, demo_safe_plans):
+    data = safety_levels.run(safety_levels.Config.quick(0), plans=demo_safe_plans)
+    for path in safety_levels.render(data, out):
+        assert path.stat().st_size > 0
+    for name in ("safety-levels-plans.png", "safety-levels-bounds.png", "safety-levels.csv"):
         assert (out / name).stat().st_size > 0
     rows = _csv(out / "safety-levels.csv")
     mc = {float(r["alpha"]): float(r["value"]) for r in rows if r["bound"] == "monte_carlo"}
@@ -38,8 +38,8 @@ def test_safety_levels_quick(out, capsys):
             assert float(r["value"]) <= mc[float(r["alpha"])] + 4 * se + 1e-12
 
 
-def test_discretization_quick(out):
-    assert main(["reproduce", "discretization", "--quick", "--out", str(out)]) == 0
+def test_discretization_quick(out, demo_safe_plans):
+    discretization.render(discretization.run(discretization.Config.quick(0), plans=demo_safe_plans), out)
     rows = _csv(out / "discretization.csv")
     boole = {(float(r["alpha"]), int(r["steps"])): float(r["value"]) for r in rows if r["bound"] == "boole"}
     # Boole grows as the step shrinks (more events, each about as likely)
@@ -49,33 +49,42 @@ def test_discretization_quick(out):
         assert (out / f"discretization-{name}.png").stat().st_size > 0
 
 
-def test_random_environments_quick_and_resume(tmp_path):
+def test_random_environments_quick_and_resume(tmp_path, monkeypatch):
     full = tmp_path / "full"
     assert main(["reproduce", "random-environments", "--quick", "--out", str(full)]) == 0
+    for name in ("random-environments.csv", "random-environments.md", "random-environments.json"):
+        assert (full / name).stat().st_size > 0
     table = _csv(full / "random-environments.csv")
     assert list(table[0]) == ["bound", "kind", "mae_pp", "seconds"]
     names = [r["bound"] for r in table]
     assert names[-1] == "monte_carlo" and len(names) == 9
-    # kill a run part-way (SIGKILL once the first environment is checkpointed), then resume
+    # A run killed after its first environment was checkpointed (interrupted
+    # right after the write: deterministic, no race with a real kill)...
     part = tmp_path / "part"
-    cmd = [sys.executable, "-m", "trajrisk.cli", "reproduce", "random-environments", "--quick", "--out", str(part)]
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    deadline = time.monotonic() + 60
-    while time.monotonic() < deadline:
-        ck = list(part.glob(".random-environments-*.checkpoint.jsonl")) if part.exists() else []
-        if ck and ck[0].read_text().count("\n") >= 1:
-            break
-        time.sleep(0.05)
-    proc.send_signal(signal.SIGKILL)
-    proc.wait()
+    original = CheckpointStore.append
+
+    def append_then_die(self, record):
+        original(self, record)
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(CheckpointStore, "append", append_then_die)
+    assert main(["reproduce", "random-environments", "--quick", "--out", str(part)]) == 130
+    monkeypatch.setattr(CheckpointStore, "append", original)
     assert not (part / "random-environments.csv").exists()
-    done = ck[0].read_text().count("\n")
-    assert 1 <= done < 3
-    r = subprocess.run(cmd, capture_output=True, text=True)
-    assert r.returncode == 0, r.stderr
-    assert "resuming" in r.stderr
+    (ck,) = part.glob(".random-environments-*.checkpoint.jsonl")
+    assert ck.read_text().count("\n") == 1
+    # ... and killed in the middle of writing its second record
+    with open(ck, "a") as f:
+        f.write('{"index": 1, "env_seed": 1, "bou')
+    # resumes from the one complete record, and gives the uninterrupted table
+    assert main(["reproduce", "random-environments", "--quick", "--out", str(part)]) == 0
     resumed = _csv(part / "random-environments.csv")
-    assert [(x["bound"], x["kind"], x["mae_pp"]) for x in resumed] == [(x["bound"], x["kind"], x["mae_pp"]) for x in table]
+    key = lambda rows: [(x["bound"], x["kind"], x["mae_pp"]) for x in rows]  # noqa: E731
+    assert key(resumed) == key(table)
+    rec_full = json.loads((full / "random-environments.json").read_text())["records"]
+    rec_part = json.loads((part / "random-environments.json").read_text())["records"]
+    values = lambda recs: [{n: b["value"] for n, b in r["bounds"].items()} for r in recs]  # noqa: E731
+    assert values(rec_part) == values(rec_full)
 
 
 def test_unknown_experiment(capsys):

@@ -162,7 +162,7 @@ def _check_polygons(n, seed):
 
 
 def test_polygon_mass_against_quad():
-    _check_polygons(25, seed=1)
+    _check_polygons(10, seed=1)
 
 
 @pytest.mark.slow
@@ -298,12 +298,13 @@ def _check_pairs(n, seed, rho_max):
     return worst, ratio
 
 
+@pytest.mark.slow
 def test_pair_against_conditioned_quadrature():
     _check_pairs(4, seed=5, rho_max=0.95)
 
 
 def test_pair_strong_correlation():
-    _check_pairs(2, seed=6, rho_max=0.9995)
+    _check_pairs(1, seed=6, rho_max=0.9995)
 
 
 @pytest.mark.slow

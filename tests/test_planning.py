@@ -129,9 +129,9 @@ def test_bad_iterations():
 
 
 # ---------------------------------------------------------- scenario dict
-def test_scenario_dict_round_trip():
+def test_scenario_dict_round_trip(demo_safe_plans):
     env = demo_environment()
-    res = plan_safe(env, START, GOAL, 0.5, seed=0)
+    res = demo_safe_plans[1]  # the 50% plan
     d = scenario_dict(env, res, monte_carlo={"samples": 1000, "seed": 0})
     text = yaml.safe_dump(d)
     back = yaml.safe_load(text)
@@ -157,10 +157,10 @@ def test_scenario_dict_round_trip():
         scenario_dict(env, [[0.0, 0.0], [1.0, 1.0]])
 
 
-def test_scenario_dict_loads_with_scenario_reader(tmp_path):
+def test_scenario_dict_loads_with_scenario_reader(tmp_path, demo_safe_plans):
     from trajrisk import scenario
     env = demo_environment()
-    res = plan_safe(env, START, GOAL, 0.5, seed=0)
+    res = demo_safe_plans[1]
     path = tmp_path / "plan.yaml"
     path.write_text(yaml.safe_dump(scenario_dict(env, res)))
     sc = scenario.load_scenario(path)

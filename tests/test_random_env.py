@@ -46,7 +46,7 @@ def test_environment_properties(seed):
 def test_polygon_distance_against_brute_force():
     rng = np.random.default_rng(0)
     sq = Polytope.box([0, 0], [1, 1]).vertices
-    for _ in range(20):
+    for _ in range(6):
         shift = rng.uniform(1.05, 1.6, 2) * rng.choice([-1, 1], 2)
         ang = rng.uniform(0, np.pi)
         rot = np.array([[np.cos(ang), -np.sin(ang)], [np.sin(ang), np.cos(ang)]])

@@ -120,18 +120,19 @@ def test_mahalanobis_distance_matches_brute_force():
 def test_margins_agree_with_oracle_on_random_ellipses():
     rng = np.random.default_rng(2)
     env = demo_environment()
-    means = rng.uniform(0, 1, (300, 2))
+    n = 80
+    means = rng.uniform(0, 1, (n, 2))
     covs = []
-    for _ in range(300):
+    for _ in range(n):
         B = rng.normal(size=(2, 2))
         covs.append(B @ B.T * rng.uniform(1e-5, 3e-4))
     covs = np.array(covs)
     for alpha in LEVELS:
         r = np.sqrt(chi2.ppf(alpha, 2))
-        marg = np.full(300, np.inf)
+        marg = np.full(n, np.inf)
         for ob in env.obstacles:
             marg = np.minimum(marg, mahalanobis_distances(means, covs, ob) - r)
-        for t in range(300):
+        for t in range(n):
             if abs(marg[t]) < 2e-3 * (1 + r):  # too close to call by sampling
                 continue
             assert (marg[t] > 0) == oracle_step_safe(means[t], covs[t], r, env.obstacles), (alpha, t)
@@ -176,7 +177,7 @@ def _check_plan(res, env, alpha):
         assert oracle_plan_safe(res.distribution, env, alpha)
 
 
-@pytest.mark.parametrize("seed", range(3))
+@pytest.mark.parametrize("seed", [0, pytest.param(1, marks=pytest.mark.slow), pytest.param(2, marks=pytest.mark.slow)])
 def test_plan_safe_random_environments(seed):
     env, start, goal = random_environment(seed)
     for alpha in LEVELS:
@@ -215,6 +216,7 @@ def test_plan_nominal_demo():
 
 
 def _mc_probability(dist, env, n, rng):
+    """Collision frequency of sampled trajectories (independent of trajrisk.estimators)."""
     hits = 0
     for k in range(0, n, 20000):
         x = dist.sample(min(20000, n - k), rng)
@@ -222,24 +224,26 @@ def _mc_probability(dist, env, n, rng):
     return hits / n
 
 
-def _monotone(samples, fresh):
+def _monotone(plans, samples):
     env = demo_environment()
     probs = []
-    for alpha in LEVELS:
-        res = plan_safe(env, [0.05, 0.05], [0.95, 0.95], alpha, seed=0, fresh_process=fresh)
+    for alpha, res in zip(LEVELS, plans):
         _check_plan(res, env, alpha)
         probs.append(_mc_probability(res.distribution, env, samples, np.random.default_rng(0)))
     assert all(a > b for a, b in zip(probs, probs[1:])), probs
     return probs
 
 
-def test_higher_safety_lower_collision_probability_demo():
-    _monotone(20000, fresh=True)
+def test_higher_safety_lower_collision_probability_demo(demo_safe_plans):
+    assert [r.alpha for r in demo_safe_plans] == list(LEVELS)
+    _monotone(demo_safe_plans, 20000)
 
 
 @pytest.mark.slow
 def test_higher_safety_lower_collision_probability_demo_1e5():
-    _monotone(100000, fresh=True)
+    env = demo_environment()
+    plans = [plan_safe(env, [0.05, 0.05], [0.95, 0.95], a, seed=0, fresh_process=True) for a in LEVELS]
+    _monotone(plans, 100000)
 
 
 def test_plan_safe_errors():

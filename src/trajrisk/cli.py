@@ -11,6 +11,7 @@ from pathlib import Path
 __all__ = ["main", "Progress"]
 
 EXIT_USAGE = 2
+EXIT_INTERRUPTED = 130  # 128 + SIGINT, the shell's convention
 
 
 class Progress:
@@ -311,7 +312,8 @@ def main(argv=None) -> int:
     try:
         return args.func(args)
     except KeyboardInterrupt:
-        return _fail("interrupted")
+        print("trajrisk: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
     except (ValueError, OSError) as e:
         return _fail(str(e).splitlines()[0] if str(e) else e.__class__.__name__)
 

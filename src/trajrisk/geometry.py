@@ -20,7 +20,7 @@ from ._validate import as_array
 # scipy.optimize and scipy.spatial are imported where needed (d >= 3, half-space
 # input): together they cost about 0.4 s at start-up, and 2D needs neither.
 
-__all__ = ["Polytope", "Environment", "Facets"]
+__all__ = ["Polytope", "Environment", "Facets", "convex_hull_2d"]
 
 # Relative tolerance for "a point lies on a facet" in the validity checks.
 _TOL = 1e-9
@@ -252,6 +252,13 @@ def _facets_3d(A: np.ndarray, b: np.ndarray, vertices: np.ndarray) -> Facets:
     for arr in (index, polygons, edges):
         arr.flags.writeable = False
     return Facets(index=index, count=np.array([len(i) for i in idx]), bases=np.stack(bases), polygons=polygons, edges=edges)
+
+
+def convex_hull_2d(points) -> np.ndarray:
+    """Vertices of the convex hull of 2D points (k, 2), counter-clockwise,
+    collinear and repeated points dropped."""
+    pts = as_array(points, "points", ndim=2, tail=(2,))
+    return _hull_2d(pts, _TOL * max(np.ptp(pts, axis=0).max(), 1.0))
 
 
 def _hull_2d(pts: np.ndarray, tol: float) -> np.ndarray:

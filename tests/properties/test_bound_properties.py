@@ -15,12 +15,10 @@ from hypothesis.extra.numpy import arrays
 from trajrisk.bounds import BOUNDS, compute_bounds
 from trajrisk.events import EventProbabilities
 
-# TRAJRISK_HYPOTHESIS_EXAMPLES=5000 for a stress run
-SETTINGS = settings(
-    max_examples=int(os.environ.get("TRAJRISK_HYPOTHESIS_EXAMPLES", "300")),
-    deadline=None,
-    suppress_health_check=[HealthCheck.too_slow],
-)
+# The number of examples is the hypothesis profile's (tests/conftest.py: 60 in
+# the fast suite, 1000 with -m slow); TRAJRISK_HYPOTHESIS_EXAMPLES=5000 for a stress run.
+_N = os.environ.get("TRAJRISK_HYPOTHESIS_EXAMPLES")
+SETTINGS = settings(deadline=None, suppress_health_check=[HealthCheck.too_slow], **({"max_examples": int(_N)} if _N else {}))
 
 
 @st.composite
@@ -140,7 +138,7 @@ def test_error_widening_is_monotone(space):
             assert b1[name] <= b0[name] + 1e-15, name
 
 
-@settings(max_examples=200, deadline=None)
+@settings(deadline=None)
 @given(st.floats(0.0, 20.0), st.floats(0.0, 200.0), st.floats(0.0, 1.0), st.floats(0.0, 1.0))
 def test_dawson_sankoff_monotone_for_fixed_k_and_optimal_k(S1, S2, d1, d2):
     """The claim behind the error widening: each member is increasing in S1,
@@ -154,3 +152,4 @@ def test_dawson_sankoff_monotone_for_fixed_k_and_optimal_k(S1, S2, d1, d2):
     if S1 > 0 and 2 * S2 / S1 < 390:
         best = min(1.0, max(0.0, L(S1, S2).max()))
         assert abs(_dawson_sankoff_value(S1, S2) - best) <= 1e-12 * max(1.0, S1)
+

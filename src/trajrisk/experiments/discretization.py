@@ -90,9 +90,13 @@ def refined_distribution(waypoints, T: int, step_ref: float, Z=1e-3, V=1e-3, Q=1
     return closed_loop_distribution(ground_robot(plan, Z=Z, V=V * ratio), plan, Q=Q / ratio, R=R * ratio)
 
 
-def run(config: Config, progress=None) -> dict:
-    """Bounds at every step count and Monte Carlo at the finest, per level."""
-    plans = safety_levels.safe_plans(config.plans)
+def run(config: Config, progress=None, plans: list | None = None) -> dict:
+    """Bounds at every step count and Monte Carlo at the finest, per level.
+
+    ``plans``, when given, are ``safety_levels.safe_plans(config.plans)``
+    computed already.
+    """
+    plans = safety_levels.safe_plans(config.plans) if plans is None else plans
     env, _, _ = paper_environment()
     finest = max(config.steps)
     levels = []

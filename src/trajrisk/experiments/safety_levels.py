@@ -70,8 +70,11 @@ def safe_plans(config: Config, progress=None) -> list:
     return out
 
 
-def run(config: Config, progress=None) -> dict:
+def run(config: Config, progress=None, plans: list | None = None) -> dict:
     """Plan at each level, then bound and simulate each plan.
+
+    ``plans``, when given, are :func:`safe_plans` of ``config`` computed
+    already (they depend on the configuration and the seed only).
 
     Returns
     -------
@@ -80,7 +83,7 @@ def run(config: Config, progress=None) -> dict:
         ``mean`` (T+1, 2), covariances ``covs`` (T+1, 2, 2), ``bounds`` and
         ``monte_carlo`` (see :func:`evaluate_rows`); ``config``.
     """
-    plans = safe_plans(config, progress)
+    plans = safe_plans(config, progress) if plans is None else plans
     env, _, _ = paper_environment()
     records = []
     for i, (alpha, res) in enumerate(zip(config.levels, plans)):

@@ -7,9 +7,8 @@ trajectories planned using RRT* in randomly-generated environments").
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial import ConvexHull
 
-from ..geometry import Environment, Polytope
+from ..geometry import Environment, Polytope, convex_hull_2d
 from .rrt_star import ClearanceChecker, PlanningError
 
 __all__ = ["random_environment", "polygon_distance", "grid_path_exists"]
@@ -106,9 +105,9 @@ def _random_polygon(rng: np.random.Generator, radius: tuple, n_vertices: tuple) 
         ang = np.sort(rng.uniform(0, 2 * np.pi, k))
         rad = size * rng.uniform(0.6, 1.0, k)
         pts = np.stack([rad * np.cos(ang), rad * np.sin(ang)], axis=1)
-        hull = ConvexHull(pts)
-        verts = pts[hull.vertices]
-        if len(verts) >= 3 and hull.volume > 0.3 * size**2:  # not a sliver
+        verts = convex_hull_2d(pts)
+        area = 0.5 * abs(np.sum(verts[:, 0] * np.roll(verts[:, 1], -1) - np.roll(verts[:, 0], -1) * verts[:, 1]))
+        if len(verts) >= 3 and area > 0.3 * size**2:  # not a sliver
             return verts
     return np.array([[size, 0.0], [-size / 2, size * 0.866], [-size / 2, -size * 0.866]])
 

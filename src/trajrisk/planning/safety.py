@@ -18,7 +18,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.stats import chi2
 
 from ..closed_loop import Execution
 from ..distribution import TrajectoryDistribution
@@ -42,7 +41,11 @@ def confidence_radius(alpha: float, d: int = 2) -> float:
     alpha = float(alpha)
     if not 0 < alpha < 1:
         raise ValueError(f"alpha: must lie in (0, 1), got {alpha}")
-    return float(np.sqrt(chi2.ppf(alpha, d)))
+    # chi2_d^{-1}(alpha) = 2 P^{-1}(d/2, alpha), what scipy.stats.chi2.ppf computes; imported
+    # here, not at the top: the planner's fresh processes import this package and need neither
+    from scipy.special import gammaincinv
+
+    return float(np.sqrt(2.0 * gammaincinv(0.5 * d, alpha)))
 
 
 def _origin_to_polygons(w: np.ndarray) -> np.ndarray:
