@@ -136,11 +136,19 @@ def test_worked_examples(example, expected):
         assert abs(got[name] - value) <= 1e-15, (name, got[name], value)
 
 
-def test_worked_example_b_values_are_what_the_comments_say():
-    want = expected_b()
-    assert want["kwerel"] == pytest.approx(1.38 - 0.92 * 2 / 3, abs=1e-14)
-    assert want["dawson_sankoff"] == pytest.approx(0.88 - 0.98 / 3, abs=1e-14)
-    assert want["hunter_chain"] == pytest.approx(0.80, abs=1e-14)
+def test_worked_example_b_by_hand():
+    # example B's bounds from the library against the numbers worked out by
+    # hand in the comments above (S1 = 1.38 at the upper ends, 0.88 at the
+    # lower ends; S2 = 0.92 at the lower ends, 0.98 at the upper ends)
+    got = compute_bounds(events_from(**EX_B))
+    assert got["boole"] == 1.0
+    assert got["kwerel"] == pytest.approx(1.38 - 0.92 * 2 / 3, abs=1e-14)
+    assert got["kounias"] == pytest.approx(0.75, abs=1e-14)
+    assert got["hunter"] == pytest.approx(0.75, abs=1e-14)
+    assert got["hunter_chain"] == pytest.approx(0.80, abs=1e-14)
+    assert got["frechet"] == pytest.approx(0.49, abs=1e-14)
+    assert got["bonferroni"] == pytest.approx(0.34, abs=1e-14)
+    assert got["dawson_sankoff"] == pytest.approx(0.88 - 0.98 / 3, abs=1e-14)
 
 
 def test_registry_names_and_kinds():
