@@ -24,7 +24,7 @@ Workloads (the plan resampled to 1000 steps as well, except in 3D):
 * ``hard``: the demo with its noise tripled (Z = V = 3e-3; risk about 0.47);
 * ``cluttered``: a random environment with 12 polygons and a plan at the 50%
   instantaneous safety level (``benchmarks/data/cluttered.yaml``);
-* ``aerial``: a drone between two boxes (``examples/aerial.yaml``, 45 steps).
+* ``aerial``: a drone between two boxes (the bundled ``aerial`` scenario, 45 steps).
 """
 
 from __future__ import annotations
@@ -95,7 +95,7 @@ def workloads():
     out = [Workload("paper-like", paper_like, bench_events.WAYPOINTS)]
     for name, data in (("demo", demo_data), ("hard", hard_data)):
         out.append(Workload(name, parse_scenario(data), data["plan"]["waypoints"]))
-    for name, path in (("cluttered", HERE / "data" / "cluttered.yaml"), ("aerial", HERE.parent / "examples" / "aerial.yaml")):
+    for name, path in (("cluttered", HERE / "data" / "cluttered.yaml"), ("aerial", bundled_path("aerial"))):
         sc = load_scenario(path)
         out.append(Workload(name, sc, sc.data["plan"]["waypoints"]))
     return out

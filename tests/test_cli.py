@@ -31,7 +31,7 @@ def test_evaluate_json_contract(capsys):
 
     assert main(["evaluate", str(bundled_path("demo")), "--json", "--samples", "2000", "--seed", "1"]) == 0
     d = json.loads(capsys.readouterr().out)
-    assert set(d) == {"steps", "seconds", "event_probabilities", "bounds", "estimates"}
+    assert set(d) == {"steps", "seconds", "event_probabilities", "bounds", "estimates", "warnings"}
     assert set(BOUND_NAMES) <= set(d["bounds"])
     for name, b in d["bounds"].items():
         assert set(b) == {"kind", "value", "seconds", "certified"}
@@ -142,3 +142,129 @@ def test_import_is_light():
     )
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert r.stdout.strip() == "[]"
+
+
+# ------------------------------------------------------------ user-facing details
+def _demo():
+    from trajrisk.scenario import bundled_path
+
+    return str(bundled_path("demo"))
+
+
+def test_samples_as_a_float_literal(capsys):
+    assert main(["evaluate", _demo(), "--samples", "2e3", "--seed", "1", "--json", "--bounds", "boole"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d["estimates"]["monte_carlo"]["samples"] == 2000
+    assert d["estimates"]["monte_carlo"]["std_error"] > 0
+
+
+def test_evaluate_reads_standard_input(monkeypatch, capsys):
+    import io
+
+    from trajrisk.scenario import bundled_path
+
+    monkeypatch.setattr(sys, "stdin", io.StringIO(bundled_path("rare").read_text()))
+    assert main(["evaluate", "-", "--samples", "0", "--bounds", "boole", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["steps"] == 46
+
+
+def test_help_lists_the_bounds_and_says_tol_is_absolute(capsys):
+    from trajrisk.bounds import BOUNDS
+
+    with pytest.raises(SystemExit):
+        main(["evaluate", "--help"])
+    out = capsys.readouterr().out
+    for name in BOUNDS:
+        assert name in out
+    assert "absolute" in out
+
+
+def test_evaluate_writes_a_figure_and_a_csv(tmp_path, capsys):
+    fig, table = tmp_path / "plan.png", tmp_path / "bounds.csv"
+    assert main(["evaluate", _demo(), "--samples", "500", "--out", str(fig), "--csv", str(table)]) == 0
+    assert fig.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    rows = table.read_text().splitlines()
+    assert rows[0] == "name,kind,value,seconds,certified,ci_low,ci_high,samples"
+    assert any(r.startswith("hunter,upper,") for r in rows) and any(r.startswith("monte_carlo,estimate,") for r in rows)
+
+
+def test_outputs_honour_the_umask(tmp_path):
+    import os
+
+    old = os.umask(0o022)
+    try:
+        assert main(["plan", "--seed", "0", "--nominal", "--iterations", "200", "--out", str(tmp_path / "p.yaml")]) == 0
+    finally:
+        os.umask(old)
+    assert (tmp_path / "p.yaml").stat().st_mode & 0o777 == 0o644
+
+
+def test_ctrl_c_exits_130(monkeypatch, capsys):
+    import trajrisk.report
+
+    def interrupted(*a, **k):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(trajrisk.report, "evaluate", interrupted)
+    assert main(["evaluate", _demo()]) == 130
+    assert capsys.readouterr().err.strip() == "trajrisk: interrupted"
+
+
+def test_output_paths_are_checked_not_created(tmp_path, capsys):
+    missing = tmp_path / "no" / "such" / "x.png"
+    assert main(["demo", "--samples", "0", "--out", str(missing)]) == 2
+    err = capsys.readouterr().err
+    assert "--out" in err and "no such directory" in err and ".tmp" not in err
+    assert not (tmp_path / "no").exists()
+    assert main(["demo", "--samples", "0", "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "--out" in err and "is a directory" in err and ".tmp" not in err
+
+
+def test_plan_keeps_the_scenarios_model_and_keys(tmp_path, capsys):
+    from trajrisk.scenario import bundled_path, load_scenario
+
+    out = tmp_path / "c.yaml"
+    assert main(["plan", "--scenario", str(bundled_path("corridor")), "--nominal", "--iterations", "300", "--out", str(out)]) == 0
+    sc = load_scenario(out)
+    assert sc.data["noise"] == {"Z": 1.0e-3, "V": 2.0e-3} and sc.data["controller"] == {"Q": 1.0, "R": 2.0}
+    assert sc.execution.model.parameters["V"] == 2.0e-3 and sc.R == 2.0
+
+
+def test_plan_messages_name_the_real_cause(tmp_path, capsys):
+    from trajrisk.scenario import bundled_path
+
+    out = str(tmp_path / "x.yaml")
+    assert main(["plan", "--scenario", str(bundled_path("double_integrator")), "--out", out]) == 2
+    err = capsys.readouterr().err
+    assert "--scenario" in err and "state is the position" in err and "array(" not in err
+    assert main(["plan", "--step", "5", "--out", out]) == 2
+    err = capsys.readouterr().err
+    assert "--step" in err and "clearance" not in err
+
+
+def test_table_says_one_step(capsys):
+    import yaml
+
+    from trajrisk.report import evaluate
+    from trajrisk.scenario import parse_scenario
+
+    sc = parse_scenario(yaml.safe_load("plan: {waypoints: [[0.1, 0.1], [0.2, 0.2]], steps: 1}"))
+    assert "2 positions (1 step)" in evaluate(sc, samples=0).table()
+
+
+def test_list_bundled_scenarios(capsys):
+    assert main(["demo", "--list"]) == 0
+    out = capsys.readouterr().out
+    for name in ("demo", "rare", "corridor", "double_integrator", "aerial"):
+        assert name in out
+
+
+def test_progress_bar_uses_a_maintained_library():
+    from trajrisk.cli import Progress
+
+    import tqdm  # noqa: F401  (a dependency for the progress bars)
+
+    bar = Progress("x")
+    bar(1, 10)
+    bar.close()

@@ -21,10 +21,10 @@ LAYERS = [
     ("event probabilities", ["geometry", "gaussian", "events"]),
     ("bounds and estimators", ["bounds", "estimators"]),
     ("reports", ["report"]),
-    ("top", ["planning", "experiments", "scenario", "plotting", "cli", "__init__", "__main__"]),
+    ("top", ["planning", "experiments", "scenario", "_scenario_fields", "plotting", "cli", "__init__", "__main__"]),
 ]
 LAYER = {name: i for i, (_, names) in enumerate(LAYERS) for name in names}
-IO_MODULES = {"plotting", "scenario", "cli"}
+IO_MODULES = {"plotting", "scenario", "cli"}  # (and _scenario_fields, which reads no file)
 
 
 def modules():

@@ -1,7 +1,6 @@
 """The report: every bound on the bundled demo and the example scenarios, checked
 against Monte Carlo (fast: 2e4 samples; slow: 1e6 samples, 4 standard errors)."""
 
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -10,8 +9,7 @@ import trajrisk
 from trajrisk.bounds import BOUNDS
 from trajrisk.scenario import bundled_path, load_scenario
 
-EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
-SCENARIOS = [bundled_path("demo"), EXAMPLES / "rare.yaml", EXAMPLES / "corridor.yaml", EXAMPLES / "double_integrator.yaml"]
+SCENARIOS = [bundled_path(n) for n in ("demo", "rare", "corridor", "double_integrator")]
 
 
 def _check_against_mc(report, n_se=4.0):
@@ -76,7 +74,7 @@ def test_importance_sampling_in_the_report_agrees_with_the_bounds():
     """On the rare scenario (about 9e-4) the mixture importance sampler lies
     between the best lower and upper bounds, with a far narrower interval than
     Monte Carlo of the same cost."""
-    r = trajrisk.evaluate(load_scenario(EXAMPLES / "rare.yaml"), samples=0, importance=20_000, rng=3)
+    r = trajrisk.evaluate(load_scenario(bundled_path("rare")), samples=0, importance=20_000, rng=3)
     est = r.estimates["importance_sampling"]
     best_upper = min(b.value for b in r.bounds.values() if b.kind == "upper")
     best_lower = max(b.value for b in r.bounds.values() if b.kind == "lower")

@@ -92,3 +92,57 @@ def test_three_dimensional_scenario(tmp_path):
 def test_missing_file():
     with pytest.raises(ScenarioError, match="no such file"):
         load_scenario("/nonexistent/x.yaml")
+
+
+# ------------------------------------------------------------ user-facing details
+def test_numbers_written_as_yaml_strings_are_numbers():
+    # YAML 1.1 reads 1e-3 (no dot) as a string: every float literal counts in a numeric field
+    s = parse_scenario(yaml.safe_load("""
+plan: {waypoints: [[0.1, 0.1], [0.9, 0.9]], step: 2e-2}
+noise: {Z: 1e-3, V: [[1e-3, 0], [0, 2e-3]]}
+controller: {Q: 1e0, R: 2E0}
+monte_carlo: {samples: 1e5, seed: 3}
+"""))
+    assert s.monte_carlo.samples == 100_000 and isinstance(s.monte_carlo.samples, int)
+    assert s.plan.T == 57 and s.R == 2.0
+    np.testing.assert_allclose(s.system.V[0], [[1e-3, 0], [0, 2e-3]])
+
+
+def test_the_step_limit_can_be_raised():
+    data = {"plan": {"waypoints": [[0.1, 0.1], [0.9, 0.9]], "steps": 150_000}}
+    with pytest.raises(ScenarioError, match="limit of 100000"):
+        parse_scenario(data)
+    data["plan"]["max_steps"] = 200_000
+    assert parse_scenario(data).plan.T == 150_000
+
+
+def test_warnings_for_obstacles_outside_and_a_plan_through_an_obstacle():
+    s = parse_scenario(yaml.safe_load("""
+obstacles:
+  - box: {low: [0.4, 0.45], high: [0.6, 0.55]}
+  - box: {low: [1.5, 1.5], high: [1.7, 1.7]}
+plan: {waypoints: [[0.1, 0.5], [0.9, 0.5]], step: 0.1}
+"""))
+    text = " | ".join(s.warnings)
+    assert "obstacles[1]: lies outside the workspace" in text
+    assert "plan: passes through obstacles[0] (at steps 3-5)" in text
+    assert parse_scenario({"plan": {"waypoints": [[0.1, 0.1], [0.9, 0.9]], "step": 0.1}}).warnings == ()
+
+
+def test_a_plan_segment_clipping_an_obstacle_is_named():
+    # no planned position inside, but the segment between two of them crosses the box's corner
+    s = parse_scenario(yaml.safe_load("""
+obstacles:
+  - box: {low: [0.48, 0.48], high: [0.6, 0.6]}
+plan: {waypoints: [[0.1, 0.1], [0.9, 0.9]], steps: 2}
+"""))
+    assert any("plan: passes through obstacles[0]" in w for w in s.warnings)
+
+
+def test_examples_ship_with_the_package():
+    from trajrisk.scenario import bundled_scenarios
+
+    names = bundled_scenarios()
+    assert {"demo", "rare", "corridor", "double_integrator", "aerial"} <= set(names)
+    for name in names:
+        assert load_scenario(bundled_path(name)).plan.T >= 1

@@ -5,7 +5,6 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-import time
 from pathlib import Path
 
 __all__ = ["main", "Progress"]
@@ -15,47 +14,54 @@ EXIT_INTERRUPTED = 130  # 128 + SIGINT, the shell's convention
 
 
 class Progress:
-    """A progress bar on stderr for long work: drawn only on a terminal and
-    only once the work has taken more than ``delay`` seconds.
+    """A progress bar on stderr for long work (tqdm): drawn only on a terminal
+    and only once the work has taken more than ``delay`` seconds.
 
-    Call it as ``progress(done, total)``; ``close()`` ends the line.
+    Call it as ``progress(done, total)``; a new ``total`` starts a new bar
+    (the next phase of the work); ``close()`` ends it.
     """
 
-    def __init__(self, label: str, stream=None, delay: float = 1.0, width: int = 30):
+    def __init__(self, label: str, stream=None, delay: float = 1.0):
         self.label = label
         self.stream = stream if stream is not None else sys.stderr
         self.delay = delay
-        self.width = width
-        self.start = time.monotonic()
-        self.drawn = False
-        self.enabled = getattr(self.stream, "isatty", lambda: False)()
+        self.bar = None
 
     def __call__(self, done: int, total: int) -> None:
-        if not self.enabled:
-            return
-        elapsed = time.monotonic() - self.start
-        if elapsed < self.delay and done < total:
-            return
-        if not self.drawn and done >= total and elapsed < self.delay:
-            return
-        frac = done / total if total else 1.0
-        filled = int(round(self.width * frac))
-        eta = elapsed * (1 - frac) / frac if frac > 0 else float("nan")
-        bar = "#" * filled + "-" * (self.width - filled)
-        self.stream.write(f"\r{self.label} [{bar}] {done}/{total}  {elapsed:5.1f}s elapsed, {eta:5.1f}s left")
-        self.stream.flush()
-        self.drawn = True
+        from tqdm import tqdm
+
+        if self.bar is not None and self.bar.total != total:
+            self.close()
+        if self.bar is None:
+            self.bar = tqdm(total=total, desc=self.label, file=self.stream, delay=self.delay, leave=True,
+                            disable=None, dynamic_ncols=True)
+        self.bar.update(done - self.bar.n)
 
     def close(self) -> None:
-        if self.drawn:
-            self.stream.write("\n")
-            self.stream.flush()
-            self.drawn = False
+        if self.bar is not None:
+            self.bar.close()
+            self.bar = None
 
 
 def _fail(msg: str) -> int:
     print(f"trajrisk: error: {msg}", file=sys.stderr)
     return EXIT_USAGE
+
+
+def _warn(lines) -> None:
+    for line in lines:
+        print(f"trajrisk: warning: {line}", file=sys.stderr)
+
+
+def _output(path: str, flag: str = "--out") -> Path:
+    """An output file path, checked before any work: its folder must exist
+    (none is created behind the user's back) and it must not be a folder."""
+    p = Path(path)
+    if p.is_dir():
+        raise ValueError(f"{flag}: {p} is a directory (give a file name, e.g. {p / 'out.png'})")
+    if not p.parent.is_dir():
+        raise ValueError(f"{flag}: no such directory {str(p.parent)!r}")
+    return p
 
 
 def _bound_names(text: str | None):
@@ -70,9 +76,10 @@ def _bound_names(text: str | None):
 def _report(scenario, args, label: str):
     from .report import evaluate
 
-    progress = Progress(label)  # the 3D pair probabilities, then Monte Carlo
+    _warn(scenario.warnings)
+    progress = Progress(label)  # the pair probabilities of long plans, then the estimators
     try:
-        return evaluate(
+        report = evaluate(
             scenario,
             bounds=_bound_names(args.bounds),
             samples=args.samples,
@@ -83,43 +90,68 @@ def _report(scenario, args, label: str):
         )
     finally:
         progress.close()
+    _warn(report.warnings)
+    return report
+
+
+def _write_figure(scenario, report, out: Path, title: str) -> None:
+    from .plotting import risk_figure, save_figure
+
+    dist = scenario.distribution()
+    bounds = [(b.name, b.kind, b.value) for b in report.bounds.values()]
+    estimates = [(n, e.value, e.ci95[0], e.ci95[1]) for n, e in report.estimates.items()]
+    save_figure(risk_figure(scenario.environment, dist.mean, dist.marginal_cov, title, bounds, estimates), out)
+
+
+def _write_csv(report, out: Path) -> None:
+    from .plotting import write_csv
+
+    rows = [[b.name, b.kind, repr(b.value), f"{b.seconds:.6f}", b.certified, "", "", ""] for b in report.bounds.values()]
+    rows += [[n, "estimate", repr(e.value), f"{e.seconds:.6f}", "", repr(e.ci95[0]), repr(e.ci95[1]), e.samples]
+             for n, e in report.estimates.items()]
+    write_csv(out, ["name", "kind", "value", "seconds", "certified", "ci_low", "ci_high", "samples"], rows)
+
+
+def _print_report(report, args, extra: dict | None = None) -> None:
+    if args.json:
+        print(json.dumps({**report.to_dict(), **(extra or {})}))
+    else:
+        print(report.table())
+        for k, v in (extra or {}).items():
+            print(f"{k}: {v}")
 
 
 def _cmd_evaluate(args) -> int:
     from .scenario import load_scenario
 
+    out = None if args.out is None else _output(args.out)
+    csv = None if args.csv is None else _output(args.csv, "--csv")
     scenario = load_scenario(args.scenario)
-    report = _report(scenario, args, Path(args.scenario).name)
-    if args.json:
-        print(json.dumps(report.to_dict()))
-    else:
-        print(report.table())
+    report = _report(scenario, args, "stdin" if args.scenario == "-" else Path(args.scenario).name)
+    extra = {}
+    if out is not None:
+        _write_figure(scenario, report, out, f"{scenario.name or 'scenario'}: {report.steps - 1} steps, 2-sigma ellipses")
+        extra["figure"] = str(out)
+    if csv is not None:
+        _write_csv(report, csv)
+        extra["csv"] = str(csv)
+    _print_report(report, args, extra)
     return 0
 
 
 def _cmd_demo(args) -> int:
-    from .plotting import plan_figure, save_figure
-    from .scenario import bundled_path, load_scenario
+    from .scenario import bundled_path, bundled_scenarios, load_scenario
 
+    if args.list:
+        for name in bundled_scenarios():
+            first = bundled_path(name).read_text().splitlines()[0].lstrip("# ")
+            print(f"{name:<20}{first}")
+        return 0
+    out = _output(args.out)
     scenario = load_scenario(bundled_path("demo"))
     report = _report(scenario, args, "demo")
-    out = Path(args.out)
-    dist = scenario.distribution()
-    fig = plan_figure(
-        scenario.environment,
-        dist.mean,
-        dist.marginal_cov,
-        title=f"trajrisk demo: plan of {dist.T} steps with 2-sigma ellipses",
-        legend="planned positions, 2-sigma ellipses",
-    )
-    save_figure(fig, out)
-    if args.json:
-        d = report.to_dict()
-        d["figure"] = str(out)
-        print(json.dumps(d))
-    else:
-        print(report.table())
-        print(f"figure: {out}")
+    _write_figure(scenario, report, out, f"trajrisk demo: plan of {report.steps - 1} steps, 2-sigma ellipses")
+    _print_report(report, args, {"figure": str(out)})
     return 0
 
 
@@ -139,15 +171,22 @@ def _cmd_plan(args) -> int:
     from .planning import PlanningError, plan_nominal, plan_safe, random_environment, scenario_dict
     from .scenario import load_scenario, save_scenario
 
-    execution = None
+    out = _output(args.out)
+    execution, base = None, None
     if args.scenario:
         base = load_scenario(args.scenario)
+        model = base.execution.model
+        if model.type.state_dim is None:
+            return _fail(f"--scenario: planning needs a model whose state is the position; {args.scenario} has a "
+                         f"{base.system.n}-state {model.kind!r} model")
         env, start, goal = base.environment, base.plan.states[0], base.plan.states[-1]
         execution = base.execution
     else:
         env, start, goal = random_environment(args.seed)
     start = np.asarray(args.start if args.start is not None else start, dtype=float)
     goal = np.asarray(args.goal if args.goal is not None else goal, dtype=float)
+    if start.shape == goal.shape and args.step >= float(np.linalg.norm(goal - start)) > 0:
+        return _fail(f"--step: {args.step:g} is not shorter than the start-goal distance {np.linalg.norm(goal - start):.4g}")
     try:
         if args.nominal:
             result = plan_nominal(env, start, goal, step=args.step, seed=args.seed, execution=execution, iterations=args.iterations)
@@ -157,9 +196,12 @@ def _cmd_plan(args) -> int:
     except PlanningError as e:
         return _fail(f"planning failed: {e}")
     data = scenario_dict(env, result, execution=execution, monte_carlo={"samples": 100_000, "seed": args.seed})
-    path = save_scenario(data, args.out)
+    if base is not None:
+        # every key of the scenario that the plan does not replace
+        data = {**base.data, "plan": data["plan"]}
+    path = save_scenario(data, out)
     kind = "nominally safe" if args.nominal else f"safe at level {args.safety:g}"
-    print(f"wrote {path}: a plan of {result.plan.T} steps, {kind}")
+    print(f"wrote {path}: a plan of {result.plan.T} step{'s' if result.plan.T != 1 else ''}, {kind}")
     return 0
 
 
@@ -227,13 +269,14 @@ def _cmd_reproduce(args) -> int:
 
 
 def _nonneg_int(text: str) -> int:
+    """A non-negative integer; an integral float literal such as 1e5 counts."""
     try:
-        v = int(text)
+        v = float(text) if any(c in text for c in ".eE") else int(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected a non-negative integer, got {text!r}") from None
-    if v < 0:
+    if v < 0 or not float(v).is_integer() or v > 2**62:
         raise argparse.ArgumentTypeError(f"expected a non-negative integer, got {text!r}")
-    return v
+    return int(v)
 
 
 def _positive_float(text: str) -> float:
@@ -266,23 +309,31 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument("--version", action="version", version=f"trajrisk {__version__}")
     sub = ap.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
+    from .bounds import BOUNDS
+
     def eval_options(p, default_samples_help):
         p.add_argument("--json", action="store_true", help="print the report as one JSON object")
-        p.add_argument("--bounds", metavar="NAMES", help="comma-separated bounds to compute (default: all), e.g. hunter_chain,boole")
+        p.add_argument("--bounds", metavar="NAMES",
+                       help=f"comma-separated bounds to compute (default: all): {', '.join(BOUNDS)}")
         p.add_argument("--samples", type=_nonneg_int, metavar="N", help=f"Monte Carlo samples, 0 skips it ({default_samples_help})")
         p.add_argument("--seed", type=_nonneg_int, help="Monte Carlo seed (default: the scenario's monte_carlo.seed)")
-        p.add_argument("--tol", type=_positive_float, default=1e-10, help="accuracy of each event probability (default 1e-10)")
+        p.add_argument("--tol", type=_positive_float, default=None, metavar="TOL",
+                       help="absolute accuracy of each event probability (default: min(1e-10, 1e-3 x Boole's bound), "
+                            "relative to the risk for rare collisions)")
         p.add_argument("--importance", type=_nonneg_int, default=0, metavar="N",
                        help="also estimate by importance sampling with N samples, for rare collisions (default 0: off)")
 
     p = sub.add_parser("evaluate", help="bounds and Monte Carlo for a scenario file")
-    p.add_argument("scenario", help="scenario YAML file")
+    p.add_argument("scenario", help="scenario YAML file, '-' for standard input, or a bundled scenario's name (demo --list)")
     eval_options(p, "default: the scenario's monte_carlo.samples")
+    p.add_argument("--out", metavar="PNG", help="also draw the plan with its ellipses and the bounds")
+    p.add_argument("--csv", metavar="FILE", help="also write the bounds and estimates as CSV")
     p.set_defaults(func=_cmd_evaluate)
 
     p = sub.add_parser("demo", help="evaluate the bundled example and draw it")
     eval_options(p, "default 100000")
     p.add_argument("--out", default="trajrisk-demo.png", help="figure path (default trajrisk-demo.png)")
+    p.add_argument("--list", action="store_true", help="list the bundled scenarios (usable by name in evaluate)")
     p.set_defaults(func=_cmd_demo)
 
     p = sub.add_parser("plan", help="plan in a random environment and write a scenario file")

@@ -22,7 +22,7 @@ from .gaussian._polygon import _polygon_mass, polygon_mass_bound
 from .gaussian._polytope3d import _polytope_mass_3d
 from .screening import FLOOR, screen_pairs
 
-__all__ = ["EventProbabilities", "event_probabilities", "obstacle_masses", "Pairs"]
+__all__ = ["EventProbabilities", "event_probabilities", "obstacle_masses", "resolve_tol", "Pairs", "DEFAULT_TOL"]
 
 Pairs = Literal["none", "consecutive", "all"]
 
@@ -62,6 +62,9 @@ class EventProbabilities:
         Whether every error bound of ``p`` is proven (not estimated).
     certified_pairs : bool
         The same for the pair probabilities.
+    tol : float or None
+        The absolute tolerance the values were computed to (None when not
+        computed by :func:`event_probabilities`).
     """
 
     p: np.ndarray
@@ -75,6 +78,7 @@ class EventProbabilities:
     p_obstacle_err: np.ndarray | None = None
     certified_p: bool = True
     certified_pairs: bool = True
+    tol: float | None = None
 
     def __post_init__(self):
         # The bounds read both triangles of p_pair and trust the error bars:
@@ -230,8 +234,36 @@ def _obstacle_masses(mean, cov, environment, floor):
     return p, e, False
 
 
+#: Default absolute tolerance of each event probability, and its share of the
+#: risk for rare collisions: tol = min(DEFAULT_TOL, RELATIVE_TOL * S1).
+DEFAULT_TOL = 1e-10
+RELATIVE_TOL = 1e-3
+#: No value can be computed to better than a few ulps of the largest p_t.
+_TOL_FLOOR_ULPS = 8.0
+
+
+def resolve_tol(tol: float | None, p_hi: np.ndarray) -> float:
+    """The absolute tolerance used for the event probabilities.
+
+    ``None`` means min(DEFAULT_TOL, RELATIVE_TOL * S1) with S1 Boole's sum
+    (relative accuracy for rare collisions); any tolerance is raised to
+    what double precision can deliver, 8 ulps of the largest p_t.
+
+    Parameters
+    ----------
+    tol : float or None
+    p_hi : ndarray, shape (T+1,)
+        Upper ends of the p_t.
+    """
+    S1 = float(np.sum(p_hi))
+    if tol is None:
+        tol = min(DEFAULT_TOL, RELATIVE_TOL * S1) if S1 > 0 else DEFAULT_TOL
+    floor = _TOL_FLOOR_ULPS * np.finfo(float).eps * float(np.max(p_hi, initial=0.0))
+    return max(float(tol), floor, np.finfo(float).tiny)
+
+
 def event_probabilities(
-    distribution, environment, pairs: Pairs = "all", tol: float = 1e-10, progress: Callable[[int, int], None] | None = None
+    distribution, environment, pairs: Pairs = "all", tol: float | None = None, progress: Callable[[int, int], None] | None = None
 ) -> EventProbabilities:
     """p_t and p_st of the collision events E_t = {x_t in some obstacle}.
 
@@ -250,8 +282,12 @@ def event_probabilities(
         ``pair_cov`` for ``pairs='all'``.
     environment : Environment
     pairs : {'all', 'consecutive', 'none'}
-    tol : float
-        Target absolute error of each value.
+    tol : float, optional
+        Target absolute error of each value; by default min(1e-10, 1e-3 x
+        Boole's bound), so that rare risks keep relative accuracy. A
+        tolerance below what double precision can deliver (8 ulps of the
+        largest p_t) is raised to it (:func:`resolve_tol`; the value used
+        is ``EventProbabilities.tol``).
     progress : callable(done, total), optional
         Called as the 3D pair probabilities go, after each chunk of step
         pairs of one obstacle pair (2D takes milliseconds and does not call it).
@@ -264,18 +300,27 @@ def event_probabilities(
     if pairs not in ("all", "consecutive", "none"):
         raise ValueError(f"pairs: expected 'all', 'consecutive' or 'none', got {pairs!r}")
     mean, cov = _check_inputs(distribution, environment)
-    try:
-        tol = float(tol)
-    except (TypeError, ValueError):
-        raise ValueError(f"tol: must be a positive number, got {tol!r}") from None
-    if not (tol > 0 and np.isfinite(tol)):
-        raise ValueError(f"tol: must be a positive number, got {tol}")
+    if tol is not None:
+        try:
+            tol = float(tol)
+        except (TypeError, ValueError):
+            raise ValueError(f"tol: must be a positive number, got {tol!r}") from None
+        if not (tol > 0 and np.isfinite(tol)):
+            raise ValueError(f"tol: must be a positive number, got {tol}")
     T1 = mean.shape[0]
     T = T1 - 1
-    pl, el, cert_p = _obstacle_masses(mean, cov, environment, FLOOR * tol)
+    # masses provably below FLOOR x tol are bounded, not integrated; a
+    # default tol follows the risk, so it is known only after p: again if
+    # it came out below the one assumed for the floor (rare collisions)
+    assumed = DEFAULT_TOL if tol is None else tol
+    pl, el, cert_p = _obstacle_masses(mean, cov, environment, FLOOR * assumed)
+    resolved = resolve_tol(tol, np.minimum(pl.sum(axis=1) + el.sum(axis=1), 1.0))
+    if resolved < assumed:
+        pl, el, cert_p = _obstacle_masses(mean, cov, environment, FLOOR * resolved)
+    tol = resolved
     p = np.clip(pl.sum(axis=1), 0.0, 1.0)
     p_err = el.sum(axis=1)
-    common = dict(p_obstacle=pl, p_obstacle_err=el, certified_p=cert_p)
+    common = dict(p_obstacle=pl, p_obstacle_err=el, certified_p=cert_p, tol=tol)
     if pairs == "none":
         nan = np.full(T, np.nan)
         return EventProbabilities(p, p_err, nan, nan.copy(), seconds=time.perf_counter() - t0, **common)

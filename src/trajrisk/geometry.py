@@ -195,6 +195,13 @@ class Polytope:
         x = np.asarray(points, dtype=float)
         return np.all(x @ self.A.T >= self.b, axis=-1)
 
+    def meets_segments(self, p0, p1) -> np.ndarray:
+        """Whether each segment p0[i] -> p1[i] (shape (k, d)) meets the
+        (closed) polytope, exactly (Cyrus-Beck clipping). Shape (k,)."""
+        p0 = np.atleast_2d(np.asarray(p0, dtype=float))
+        p1 = np.atleast_2d(np.asarray(p1, dtype=float))
+        return _segments_hit(self, p0, p1)
+
     def __repr__(self) -> str:
         label = f" {self.name!r}" if self.name else ""
         return f"Polytope{label}(dim={self.dim}, facets={len(self.b)}, vertices={len(self.vertices)})"
@@ -387,7 +394,7 @@ class Environment:
         p1 = np.atleast_2d(np.asarray(p1, dtype=float))
         free = np.ones(p0.shape[0], dtype=bool)
         for ob in self.obstacles:
-            free &= ~_segments_hit(ob, p0, p1)
+            free &= ~ob.meets_segments(p0, p1)
         return free
 
 

@@ -6,7 +6,7 @@ import numpy as np
 
 from .scenario import write_atomic
 
-__all__ = ["draw_environment", "draw_plan", "plan_figure", "ellipse_points", "save_figure"]
+__all__ = ["draw_environment", "draw_plan", "plan_figure", "risk_figure", "ellipse_points", "save_figure"]
 
 OBSTACLE_STYLE = dict(facecolor="#d62728", edgecolor="#7f0000", alpha=0.75, linewidth=1.0)
 
@@ -36,8 +36,12 @@ def draw_environment(ax, environment, workspace: bool = True) -> None:
     """Obstacles as filled polygons (2D), the workspace as the axes limits."""
     from matplotlib.patches import Polygon
 
+    from .geometry import convex_hull_2d
+
     for ob in environment.obstacles:
-        ax.add_patch(Polygon(ob.vertices[:, :2], closed=True, **OBSTACLE_STYLE))
+        # in 3D, the obstacle's shadow on the (x, y) plane
+        outline = ob.vertices if ob.dim == 2 else convex_hull_2d(ob.vertices[:, :2])
+        ax.add_patch(Polygon(outline, closed=True, **OBSTACLE_STYLE))
     if workspace:
         lo, hi = environment.workspace.vertices.min(0), environment.workspace.vertices.max(0)
         ax.set_xlim(lo[0], hi[0])
@@ -66,27 +70,62 @@ def draw_plan(ax, mean, covs=None, radius: float = 2.0, color="#1f77b4", label=N
     ax.plot(*mean[-1, :2], "*", color="black", markersize=9)
 
 
-def plan_figure(environment, mean, covs, title: str, radius: float = 2.0, legend: str | None = None):
-    """One panel: obstacles, plan and ellipses; returns the figure."""
-    plt = _plt()
-    fig, ax = plt.subplots(figsize=(5.5, 5.5))
+def _plan_panel(ax, environment, mean, covs, title, radius, legend):
     draw_environment(ax, environment)
     draw_plan(ax, mean, covs, radius=radius, label=legend)
-    ax.set_title(title)
+    ax.set_title(title, fontsize=10)
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     if legend:
         from matplotlib.lines import Line2D
         from matplotlib.patches import Patch
 
+        # below the axes, where it covers neither the plan nor an obstacle
         ax.legend(
-            handles=[
-                Line2D([], [], color="#1f77b4", marker=".", label=legend),
-                Patch(**OBSTACLE_STYLE, label="obstacles"),
-            ],
-            loc="lower right",
-            fontsize=8,
+            handles=[Line2D([], [], color="#1f77b4", marker=".", label=legend), Patch(**OBSTACLE_STYLE, label="obstacles")],
+            loc="upper center", bbox_to_anchor=(0.5, -0.12), ncol=2, fontsize=8, frameon=False,
         )
+
+
+def plan_figure(environment, mean, covs, title: str, radius: float = 2.0, legend: str | None = None):
+    """One panel: obstacles, plan and ellipses (the (x, y) projection in 3D); returns the figure."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(5.5, 6.0))
+    _plan_panel(ax, environment, mean, covs, title, radius, legend)
+    fig.tight_layout()
+    return fig
+
+
+def risk_figure(environment, mean, covs, title: str, bounds, estimates, radius: float = 2.0):
+    """The plan with its ellipses beside its bounds and estimates.
+
+    Parameters
+    ----------
+    environment : Environment
+    mean : ndarray, shape (T+1, d)
+    covs : ndarray, shape (T+1, d, d)
+    title : str
+    bounds : list of (name, kind, value)
+    estimates : list of (name, value, low, high)
+        Point estimates and their 95% intervals.
+    """
+    plt = _plt()
+    fig, (ax, bx) = plt.subplots(1, 2, figsize=(11.0, 5.6), gridspec_kw={"width_ratios": [1.0, 1.1]})
+    _plan_panel(ax, environment, mean, covs, title, radius, f"planned positions, {radius:g}-sigma ellipses")
+    rows = [(n, k, v, None, None) for n, k, v in bounds] + [(n, "estimate", v, lo, hi) for n, v, lo, hi in estimates]
+    colors = {"upper": "#d62728", "lower": "#2ca02c", "estimate": "black"}
+    y = np.arange(len(rows))[::-1]
+    for yi, (name, kind, v, lo, hi) in zip(y, rows):
+        if lo is not None:
+            bx.plot([lo, hi], [yi, yi], color="black", linewidth=2.5, alpha=0.4)
+        bx.plot([v], [yi], "o" if kind == "estimate" else ("v" if kind == "lower" else "^"), color=colors[kind])
+    for est in (r for r in rows if r[1] == "estimate"):
+        bx.axvline(est[2], color="black", linewidth=0.6, linestyle=":")
+    bx.set_yticks(y)
+    bx.set_yticklabels([f"{r[0]} ({r[1]})" for r in rows], fontsize=8)
+    bx.set_xlabel("probability of collision")
+    bx.set_title("bounds and estimates", fontsize=10)
+    bx.grid(axis="x", alpha=0.3)
     fig.tight_layout()
     return fig
 

@@ -8,6 +8,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass, field
 from typing import Any, Callable, Iterable
@@ -61,6 +62,10 @@ class RiskReport:
         The most complete event probabilities computed.
     bounds : dict of str to BoundResult
     estimates : dict of str to Estimate
+    warnings : tuple of str
+        What the user should know about the numbers (one line each): a
+        bound whose numerical error exceeds a tenth of its value, a
+        tolerance raised to what double precision can deliver.
     """
 
     steps: int
@@ -68,6 +73,7 @@ class RiskReport:
     events: EventProbabilities
     bounds: dict = field(default_factory=dict)
     estimates: dict = field(default_factory=dict)
+    warnings: tuple = ()
 
     def to_dict(self) -> dict[str, Any]:
         """The JSON object of ``trajrisk evaluate --json`` (plain Python types)."""
@@ -84,6 +90,7 @@ class RiskReport:
                 for b in self.bounds.values()
             },
             "estimates": {name: e.to_dict() for name, e in self.estimates.items()},
+            "warnings": list(self.warnings),
         }
 
     def table(self) -> str:
@@ -97,9 +104,10 @@ class RiskReport:
         for name, e in self.estimates.items():
             ci = f"[{_fmt(e.ci95[0])}, {_fmt(e.ci95[1])}]"
             rows.append(f"{name:<24}{'estimate':<8}{_fmt(e.value):>14}{e.seconds:>11.4f}  95% CI {ci}, {e.samples} samples")
+        T = self.steps - 1
         rows.append(
-            f"{self.steps} positions ({self.steps - 1} steps); event probabilities within {self.events.max_abs_error:.1e}; "
-            f"bounds in {self.seconds:.3f} s"
+            f"{self.steps} positions ({T} step{'s' if T != 1 else ''}); event probabilities within "
+            f"{self.events.max_abs_error:.1e}; bounds in {self.seconds:.3f} s"
         )
         estimated = [b.name for b in self.bounds.values() if not b.certified]
         if not estimated:
@@ -120,7 +128,7 @@ def evaluate_distribution(
     bounds: Iterable[str] | None = None,
     samples: int = 0,
     rng=None,
-    tol: float = 1e-10,
+    tol: float | None = None,
     progress: Callable[[int, int], None] | None = None,
     setup_seconds: float = 0.0,
     importance: int = 0,
@@ -138,10 +146,12 @@ def evaluate_distribution(
         Monte Carlo samples; 0 skips Monte Carlo.
     rng : None, int or numpy.random.Generator
         Seed of the Monte Carlo estimate.
-    tol : float
-        Requested absolute accuracy of each event probability.
+    tol : float, optional
+        Requested absolute accuracy of each event probability; by default
+        min(1e-10, 1e-3 x Boole's bound) (:func:`trajrisk.events.resolve_tol`).
     progress : callable(done, total), optional
-        Called by the 3D pair probabilities and by Monte Carlo as they go.
+        Called by the pair probabilities of long plans and by the
+        estimators as they go.
     setup_seconds : float
         Time already spent building the distribution, added to ``seconds``.
     importance : int
@@ -190,7 +200,33 @@ def evaluate_distribution(
     for name, n in (("monte_carlo", samples), ("importance_sampling", importance)):
         if n:
             estimates[name] = ESTIMATORS[name](distribution, environment, n, rng=streams[name], progress=progress, events=events)
-    return RiskReport(steps=distribution.steps, seconds=seconds, events=events, bounds=results, estimates=estimates)
+    warnings = _warnings(tol, by_level, results)
+    return RiskReport(steps=distribution.steps, seconds=seconds, events=events, bounds=results, estimates=estimates,
+                      warnings=warnings)
+
+
+def _warnings(tol, by_level, results) -> tuple:
+    """The numerical caveats of a report (see :attr:`RiskReport.warnings`)."""
+    out = []
+    used = max(ev.tol for ev, _ in by_level.values())
+    if tol is not None and used > tol:
+        out.append(f"tol: {tol:g} is below what double precision can deliver here; the event probabilities "
+                   f"were computed to {used:.3g} (8 ulps of the largest p_t)")
+    for name, b in results.items():
+        ev = by_level[pairs_needed([name])][0]
+        width = abs(b.value - float(BOUNDS[name].func(_nominal(ev))))
+        if width > 0.1 * b.value and width > 0:
+            out.append(f"{name}: its numerical error ({width:.2g}) exceeds a tenth of its value ({b.value:.3g}); "
+                       f"ask for a smaller tol")
+    return tuple(out)
+
+
+def _nominal(ev: EventProbabilities) -> EventProbabilities:
+    """The same values with every error bound zero (what a bound would be
+    without its widening)."""
+    zero = lambda a: None if a is None else np.where(np.isnan(a), np.nan, 0.0)  # noqa: E731  (NaN: not computed)
+    return dataclasses.replace(ev, p_err=zero(ev.p_err), p_consecutive_err=zero(ev.p_consecutive_err),
+                               p_pair_err=zero(ev.p_pair_err))
 
 
 def evaluate(
@@ -198,7 +234,7 @@ def evaluate(
     bounds: Iterable[str] | None = None,
     samples: int | None = None,
     rng=None,
-    tol: float = 1e-10,
+    tol: float | None = None,
     progress: Callable[[int, int], None] | None = None,
     importance: int = 0,
 ) -> RiskReport:
@@ -215,8 +251,9 @@ def evaluate(
         0 skips Monte Carlo.
     rng : None, int or numpy.random.Generator
         Monte Carlo seed; the scenario's ``monte_carlo.seed`` by default.
-    tol : float
-        Requested accuracy of each event probability.
+    tol : float, optional
+        Requested absolute accuracy of each event probability (default:
+        min(1e-10, 1e-3 x Boole's bound)).
     progress : callable(done, total), optional
         Called by the 3D pair probabilities and by Monte Carlo as they go.
     importance : int

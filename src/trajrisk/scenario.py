@@ -20,6 +20,7 @@ whose message starts with the key path (``obstacles[2].vertices: not convex``).
 
 from __future__ import annotations
 
+import math
 import os
 import tempfile
 from dataclasses import dataclass, field
@@ -37,6 +38,18 @@ from .lqg import LQGTracker, lqg_tracker
 from .models import MODELS, ModelSpec
 from .plans import Plan
 from .systems import LinearGaussianSystem
+from ._scenario_fields import (  # noqa: F401  (ScenarioError is this module's public error)
+    ScenarioError,
+    _err,
+    _integer,
+    _mapping,
+    _matrix_or_scalar,
+    _number,
+    _numbers,
+    _strip,
+    _typename,
+    _wrap,
+)
 
 __all__ = [
     "Scenario",
@@ -45,7 +58,9 @@ __all__ = [
     "parse_scenario",
     "save_scenario",
     "bundled_scenario",
+    "bundled_scenarios",
     "bundled_path",
+    "read_scenario",
     "write_atomic",
     "DEFAULTS",
 ]
@@ -59,10 +74,6 @@ DEFAULTS: dict[str, Any] = {
     "monte_carlo": {"samples": 100_000, "seed": 0},
 }
 _TOP_KEYS = {"workspace", "obstacles", "plan", "model", "noise", "controller", "monte_carlo", "system", "name"}
-
-
-class ScenarioError(ValueError):
-    """A scenario that cannot be used; the message starts with the key path."""
 
 
 @dataclass(frozen=True)
@@ -87,6 +98,10 @@ class Scenario:
     name : str
     data : dict
         The mapping the scenario was read from (for writing it back).
+    warnings : tuple of str
+        What is legal but probably not meant: an obstacle outside the
+        workspace, a planned path through an obstacle (one line each,
+        starting with the key).
     """
 
     environment: Environment
@@ -95,6 +110,7 @@ class Scenario:
     monte_carlo: MonteCarloSettings = field(default_factory=MonteCarloSettings)
     name: str = ""
     data: dict = field(default_factory=dict, repr=False)
+    warnings: tuple = ()
 
     @property
     def Q(self):  # noqa: N802 (the paper's name)
@@ -124,66 +140,6 @@ class Scenario:
 
 
 # ---------------------------------------------------------------- reading
-def _err(path: str, msg: str) -> ScenarioError:
-    return ScenarioError(f"{path}: {msg}" if path else msg)
-
-
-def _mapping(x, path: str, allowed: set[str], required: set[str] = frozenset()) -> dict:
-    if not isinstance(x, dict):
-        raise _err(path, f"expected a mapping, got {_typename(x)}")
-    for k in x:
-        if not isinstance(k, str) or k not in allowed:
-            raise _err(f"{path}.{k}" if path else str(k), f"unknown key (expected one of {', '.join(sorted(allowed))})")
-    for k in sorted(required):
-        if k not in x:
-            raise _err(f"{path}.{k}" if path else k, "missing")
-    return x
-
-
-def _typename(x) -> str:
-    return {dict: "a mapping", list: "a list", str: "a string", type(None): "nothing"}.get(type(x), type(x).__name__)
-
-
-def _numbers(x, path: str, ndim: int | None = None, shape: tuple | None = None) -> np.ndarray:
-    """Nested lists of numbers (not bools or strings) as a finite float array."""
-
-    def ok(v):
-        if isinstance(v, list):
-            return all(ok(u) for u in v)
-        return isinstance(v, (int, float)) and not isinstance(v, bool)
-
-    if not ok(x):
-        raise _err(path, f"expected numbers, got {_typename(x) if not isinstance(x, list) else 'a list with non-numbers'}")
-    try:
-        arr = np.array(x, dtype=float)
-    except ValueError:
-        raise _err(path, "rows have different lengths") from None
-    if ndim is not None and arr.ndim != ndim:
-        what = {0: "a number", 1: "a list of numbers", 2: "a list of rows"}.get(ndim, f"{ndim}-d array")
-        raise _err(path, f"expected {what}, got shape {arr.shape}")
-    if shape is not None and arr.shape != shape:
-        raise _err(path, f"expected shape {shape}, got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise _err(path, "contains NaN or inf")
-    return arr
-
-
-def _matrix_or_scalar(x, path: str, dim: int):
-    if isinstance(x, (int, float)) and not isinstance(x, bool):
-        return float(_numbers(x, path, ndim=0))
-    return _numbers(x, path, ndim=2, shape=(dim, dim))
-
-
-def _wrap(path: str, f, *args, **kwargs):
-    """Call a model constructor, prefixing its ValueError with the key path."""
-    try:
-        return f(*args, **kwargs)
-    except ScenarioError:
-        raise
-    except ValueError as e:
-        raise _err(path, str(e)) from None
-
-
 def _polytope(item, path: str, dim: int) -> Polytope:
     if not isinstance(item, dict):
         raise _err(path, f"expected a mapping with one of vertices, box, halfspaces; got {_typename(item)}")
@@ -214,20 +170,6 @@ def _polytope(item, path: str, dim: int) -> Polytope:
     return _strip(sub, Polytope.from_halfspaces, A, bb, name)
 
 
-def _strip(path: str, f, *args):
-    """Geometry errors start with their own field name ('vertices: ...'): keep
-    only the message after it, under the scenario's key path."""
-    *pos, name = args
-    try:
-        return f(*pos, name=name)
-    except ValueError as e:
-        msg = str(e)
-        head, sep, tail = msg.partition(": ")
-        if sep and head in {"vertices", "halfspaces", "box", "low", "high", "A", "b"}:
-            msg = tail
-        raise _err(path, msg) from None
-
-
 def parse_scenario(data: Any, source: str = "") -> Scenario:
     """Validate a scenario mapping (as read from YAML) and build its parts.
 
@@ -247,6 +189,8 @@ def parse_scenario(data: Any, source: str = "") -> Scenario:
         raise _err("workspace", f"low has {lo.size} coordinates but high has {hi.size}")
     if lo.size < 2:
         raise _err("workspace.low", f"needs at least 2 coordinates, got {lo.size}")
+    if lo.size > 3:
+        raise _err("workspace", f"has {lo.size} coordinates; trajrisk supports 2D and 3D workspaces")
     workspace = _strip("workspace", Polytope.box, lo, hi, "workspace")
     dim = lo.size
     # obstacles
@@ -282,7 +226,11 @@ def parse_scenario(data: Any, source: str = "") -> Scenario:
     pos = plan.states @ position.T
     if environment.in_collision(pos[:1])[0]:
         i = next(i for i, ob in enumerate(environment.obstacles) if ob.contains(pos[0]))
-        raise _err("plan", f"starts inside obstacles[{i}] at {np.round(pos[0], 6).tolist()}")
+        ob = environment.obstacles[i]
+        interior = bool(np.all(ob.A @ pos[0] - ob.b > 1e-12 * max(1.0, float(np.abs(ob.b).max()))))
+        where = f"inside obstacles[{i}]" if interior else f"on the boundary of obstacles[{i}]"
+        closed = "" if interior else " (obstacles are closed: touching is a collision)"
+        raise _err("plan", f"starts {where} at {np.round(pos[0], 6).tolist()}{closed}")
     outside = np.flatnonzero(~environment.in_workspace(pos))
     if outside.size:
         t = int(outside[0])
@@ -291,20 +239,21 @@ def parse_scenario(data: Any, source: str = "") -> Scenario:
     model = _wrap(section, ModelSpec, kind, parameters)
     system = _wrap(section, model.system, plan)
     m = system.B.shape[2]
+    if "controls" in data["plan"] and plan.controls.shape[1] != m:
+        raise _err("plan.controls", f"rows have {plan.controls.shape[1]} columns but the model has {m} inputs")
     ctl = _mapping(data.get("controller", DEFAULTS["controller"]), "controller", {"Q", "R"})
     Q = _matrix_or_scalar(ctl.get("Q", DEFAULTS["controller"]["Q"]), "controller.Q", n)
     R = _matrix_or_scalar(ctl.get("R", DEFAULTS["controller"]["R"]), "controller.R", m)
     mc = _mapping(data.get("monte_carlo", DEFAULTS["monte_carlo"]), "monte_carlo", {"samples", "seed"})
-    samples = mc.get("samples", DEFAULTS["monte_carlo"]["samples"])
-    if isinstance(samples, bool) or not isinstance(samples, int) or samples < 0:
-        raise _err("monte_carlo.samples", f"expected a non-negative integer, got {samples!r}")
+    samples = _integer(mc.get("samples", DEFAULTS["monte_carlo"]["samples"]), "monte_carlo.samples", 0, "a non-negative integer")
     seed = mc.get("seed", DEFAULTS["monte_carlo"]["seed"])
-    if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int) or seed < 0):
-        raise _err("monte_carlo.seed", f"expected a non-negative integer, got {seed!r}")
+    if seed is not None:
+        seed = _integer(seed, "monte_carlo.seed", 0, "a non-negative integer")
     scenario = Scenario(
         environment=environment,
         plan=plan,
         execution=Execution(model, Q, R),
+        warnings=_warnings(environment, pos),
         monte_carlo=MonteCarloSettings(samples=samples, seed=seed),
         name=str(data.get("name", source)),
         data=data,
@@ -314,8 +263,50 @@ def parse_scenario(data: Any, source: str = "") -> Scenario:
     return scenario
 
 
+MAX_STEPS = 100_000  # default plan.max_steps: the largest plan read without asking
+
+
+def _ranges(idx) -> str:
+    """'3-5, 9' for the sorted integers [3, 4, 5, 9]."""
+    out, start = [], None
+    for a, b in zip(idx, list(idx[1:]) + [None]):
+        start = a if start is None else start
+        if b != a + 1:
+            out.append(str(start) if start == a else f"{start}-{a}")
+            start = None
+    return ", ".join(out)
+
+
+def _warnings(environment: Environment, pos: np.ndarray) -> tuple:
+    """Obstacles that cannot meet the workspace, and obstacles the planned
+    path itself runs through (its positions or the segments between them)."""
+    out = []
+    ws = environment.workspace
+    for i, ob in enumerate(environment.obstacles):
+        # disjoint convex sets: one facet of either separates them
+        apart = any(np.all(ob.vertices @ a < b) for a, b in zip(ws.A, ws.b)) or any(
+            np.all(ws.vertices @ a < b) for a, b in zip(ob.A, ob.b)
+        )
+        if apart:
+            out.append(f"obstacles[{i}]: lies outside the workspace (the robot can reach it only by leaving the workspace)")
+    for i, ob in enumerate(environment.obstacles):
+        inside = ob.contains(pos)
+        # segments that meet the obstacle between two planned positions outside it
+        cut = np.flatnonzero(ob.meets_segments(pos[:-1], pos[1:]) & ~inside[:-1] & ~inside[1:])
+        where = []
+        if inside.any():
+            where.append(f"at steps {_ranges(np.flatnonzero(inside).tolist())}")
+        if cut.size:
+            where.append("between steps " + ", ".join(f"{t} and {t + 1}" for t in cut[:5]) + (", ..." if cut.size > 5 else ""))
+        if where:
+            out.append(f"plan: passes through obstacles[{i}] ({'; '.join(where)}): the plan itself, not the noise, carries this risk")
+    return tuple(out)
+
+
 def _plan(p, n: int, dim: int, general: bool) -> Plan:
-    _mapping(p, "plan", {"waypoints", "step", "steps", "states", "controls"})
+    _mapping(p, "plan", {"waypoints", "step", "steps", "states", "controls", "max_steps"})
+    limit = _integer(p.get("max_steps", MAX_STEPS), "plan.max_steps", 1, "a positive integer")
+    raise_it = "(raise it with plan.max_steps)"
     if ("waypoints" in p) == ("states" in p):
         raise _err("plan", "give exactly one of waypoints or states")
     if "states" in p:
@@ -323,6 +314,8 @@ def _plan(p, n: int, dim: int, general: bool) -> Plan:
             if k in p:
                 raise _err(f"plan.{k}", "only with waypoints")
         states = _numbers(p["states"], "plan.states", ndim=2)
+        if states.shape[0] - 1 > limit:
+            raise _err("plan.states", f"{states.shape[0] - 1} steps is more than the limit of {limit} {raise_it}")
         if states.shape[1] != n:
             raise _err("plan.states", f"rows have {states.shape[1]} coordinates but the state has {n}")
         if states.shape[0] < 2:
@@ -343,13 +336,19 @@ def _plan(p, n: int, dim: int, general: bool) -> Plan:
     if "step" in p and "steps" in p:
         raise _err("plan", "give only one of step or steps")
     if "steps" in p:
-        steps = p["steps"]
-        if isinstance(steps, bool) or not isinstance(steps, int) or steps < 1:
-            raise _err("plan.steps", f"expected a positive integer, got {steps!r}")
+        steps = _integer(p["steps"], "plan.steps", 1, "a positive integer")
+        if steps > limit:
+            raise _err("plan.steps", f"{steps} steps is more than the limit of {limit} {raise_it}")
         return _strip_plan(lambda: Plan.from_waypoints(pts, steps=steps), "plan.steps")
-    step = p.get("step", 0.02)
-    if isinstance(step, bool) or not isinstance(step, (int, float)):
-        raise _err("plan.step", f"expected a positive number, got {step!r}")
+    step = _number(p.get("step", 0.02))
+    if step is None:
+        raise _err("plan.step", f"expected a positive number, got {p.get('step')!r}")
+    if step > 0 and np.isfinite(step):
+        # estimate the work before allocating it: ceil(length / step) steps
+        length = float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum())
+        count = math.ceil(length / step - 1e-9) if length > 0 else 1
+        if count > limit:
+            raise _err("plan.step", f"{step:g} gives {count} steps, more than the limit of {limit} {raise_it}")
     return _strip_plan(lambda: Plan.from_waypoints(pts, step=float(step)), "plan.step")
 
 
@@ -383,46 +382,95 @@ def _general_system(s) -> dict:
     return dict(A=A, B=B, C=C, W=W, V=V, position=position)
 
 
+def _check_unique_keys(node, path: str = "") -> None:
+    """Refuse a mapping that gives a key twice (YAML keeps the last, silently)."""
+    if isinstance(node, yaml.MappingNode):
+        seen: dict = {}
+        for key, value in node.value:
+            k = key.value if isinstance(key, yaml.ScalarNode) else str(key)
+            sub = f"{path}.{k}" if path else str(k)
+            line = key.start_mark.line + 1
+            if k in seen:
+                raise ScenarioError(f"{sub}: given twice (at lines {seen[k]} and {line}); YAML would keep only the last")
+            seen[k] = line
+            _check_unique_keys(value, sub)
+    elif isinstance(node, yaml.SequenceNode):
+        for i, item in enumerate(node.value):
+            _check_unique_keys(item, f"{path}[{i}]")
+
+
+def read_scenario(text: str, source: str = "") -> Scenario:
+    """Validate a scenario given as YAML text.
+
+    Raises
+    ------
+    ScenarioError
+        For malformed YAML (with its line and column), a key given twice, and
+        any invalid key, naming it.
+    """
+    label = f"{source}: " if source else ""
+    try:
+        _check_unique_keys(yaml.compose(text, Loader=yaml.SafeLoader))
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as e:
+        mark = getattr(e, "problem_mark", None)
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
+        problem = getattr(e, "problem", None) or "invalid YAML"
+        raise ScenarioError(f"{label}malformed YAML{where}: {problem}") from None
+    return parse_scenario(data, source=Path(source).stem if source else "")
+
+
 def load_scenario(path) -> Scenario:
     """Read and validate a scenario file.
 
     Parameters
     ----------
     path : str or Path
-        A YAML file (the format of ``docs/design.md``, "Scenario files").
+        A YAML file (the format of ``docs/design.md``, "Scenario files"),
+        ``"-"`` for standard input, or the name of a bundled scenario
+        (:func:`bundled_scenarios`) when no such file exists.
 
     Raises
     ------
     ScenarioError
         For an unreadable or malformed file and for any invalid key, naming it.
     """
+    if str(path) == "-":
+        import sys
+
+        return read_scenario(sys.stdin.read(), source="stdin")
     p = Path(path)
+    if not p.exists() and str(path) in bundled_scenarios():
+        p = bundled_path(str(path))
     try:
         text = p.read_text()
     except FileNotFoundError:
         raise ScenarioError(f"{p}: no such file") from None
+    except IsADirectoryError:
+        raise ScenarioError(f"{p}: is a directory, not a scenario file") from None
     except (OSError, UnicodeDecodeError) as e:
         raise ScenarioError(f"{p}: cannot read ({e.__class__.__name__})") from None
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as e:
-        mark = getattr(e, "problem_mark", None)
-        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
-        problem = getattr(e, "problem", None) or "invalid YAML"
-        raise ScenarioError(f"{p}: malformed YAML{where}: {problem}") from None
-    return parse_scenario(data, source=p.stem)
+    return read_scenario(text, source=str(p))
+
+
+_DATA = Path(__file__).resolve().parent / "data"
+
+
+def bundled_scenarios() -> list[str]:
+    """Names of the scenarios shipped with the package (the demo and the examples)."""
+    return sorted(p.stem for p in _DATA.glob("*.yaml"))
 
 
 def bundled_scenario(name: str = "demo") -> Scenario:
-    """One of the scenarios shipped with the package (``demo``)."""
+    """One of the scenarios shipped with the package (:func:`bundled_scenarios`)."""
     return load_scenario(bundled_path(name))
 
 
 def bundled_path(name: str = "demo") -> Path:
     """Path of a bundled scenario file."""
-    path = Path(__file__).resolve().parent / "data" / f"{name}.yaml"
+    path = _DATA / f"{name}.yaml"
     if not path.exists():
-        raise ScenarioError(f"{name}: no bundled scenario of that name")
+        raise ScenarioError(f"{name}: no bundled scenario of that name (known: {', '.join(bundled_scenarios())})")
     return path
 
 
