@@ -203,3 +203,17 @@ def test_values_unchanged_by_the_core_rework():
         for bound, old in rec["bounds"].items():
             width = abs(got[bound] - nominal[bound])
             assert abs(got[bound] - old["value"]) <= old["width"] + width + 1e-15, (name, bound, got[bound], old)
+
+def test_long_plans_report_progress_in_2d():
+    import yaml
+
+    from trajrisk.scenario import bundled_path, parse_scenario
+
+    data = yaml.safe_load(bundled_path("demo").read_text())
+    data["plan"]["steps"] = 90
+    data["plan"].pop("step")
+    data["noise"] = {"Z": 3e-3, "V": 3e-3}
+    sc = parse_scenario(data)
+    calls = []
+    event_probabilities(sc.distribution(), sc.environment, pairs="all", tol=1e-6, progress=lambda d, n: calls.append((d, n)))
+    assert len(calls) >= 2 and calls[-1][0] == calls[-1][1] and [d for d, _ in calls] == list(range(1, len(calls) + 1))

@@ -22,11 +22,23 @@ def out(tmp_path_factory):
 
 def test_safety_levels_quick(out, demo_safe_plans):
     data = safety_levels.run(safety_levels.Config.quick(0), plans=demo_safe_plans)
+    # the reference of rare levels is importance sampling (4000 Monte Carlo
+    # samples see a handful of collisions at 99%): every bound on its side
+    for rec in data["levels"]:
+        ref = rec[rec["reference"]]
+        assert (rec["reference"] == "importance_sampling") == (min(b["value"] for b in rec["bounds"].values() if b["kind"] == "upper") < 1e-2)
+        for b in rec["bounds"].values():
+            if b["kind"] == "upper":
+                assert b["value"] >= ref["value"] - 4 * ref["std_error"], (rec["alpha"], b, ref)
+            else:
+                assert b["value"] <= ref["value"] + 4 * ref["std_error"], (rec["alpha"], b, ref)
+    assert data["levels"][-1]["reference"] == "importance_sampling"  # the 99% plan
     for path in safety_levels.render(data, out):
         assert path.stat().st_size > 0
     for name in ("safety-levels-plans.png", "safety-levels-bounds.png", "safety-levels.csv"):
         assert (out / name).stat().st_size > 0
     rows = _csv(out / "safety-levels.csv")
+    assert any(r["bound"] == "importance_sampling" for r in rows)
     mc = {float(r["alpha"]): float(r["value"]) for r in rows if r["bound"] == "monte_carlo"}
     assert sorted(mc) == [0.25, 0.5, 0.75, 0.99]
     for r in rows:

@@ -482,3 +482,74 @@ def test_pair_large_cell_sharp_feature_quadrature():
     p, e = G.polygon_pair_mass(*(a[None] for a in case))
     r = ref_pair(*case)
     assert abs(p[0] - r) <= e[0] + 1e-13
+
+
+# ---------------------------------------------------------- degenerate laws
+def test_rank_one_marginals_give_a_bivariate_rectangle():
+    # x_s = (0.5, y1), x_t = (0.5, y2): no noise along x at either step; the
+    # pair mass is P(y1 in [a1, b1], y2 in [a2, b2]) for a correlated pair
+    from scipy.stats import multivariate_normal
+
+    sq = np.array([[0.3, 0.3], [0.7, 0.3], [0.7, 0.6], [0.3, 0.6]])
+    m = np.array([[0.5, 0.4]])
+    s1, s2, rho = 0.1, 0.15, 0.8
+    cov_s = np.array([[[0.0, 0.0], [0.0, s1**2]]])
+    cov_t = np.array([[[0.0, 0.0], [0.0, s2**2]]])
+    cross = np.array([[[0.0, 0.0], [0.0, rho * s1 * s2]]])
+    p, e = G.polygon_pair_mass(m, cov_s, sq, m, cov_t, sq, cross)
+    F = multivariate_normal([0, 0], [[1, rho], [rho, 1]]).cdf
+    a = (np.array([0.3, 0.3]) - 0.4) / [s1, s2]
+    b = (np.array([0.6, 0.6]) - 0.4) / [s1, s2]
+    want = F([b[0], b[1]]) - F([a[0], b[1]]) - F([b[0], a[1]]) + F([a[0], a[1]])
+    assert abs(p[0] - want) < 1e-7 and e[0] < 1e-12  # scipy's cdf is the coarser of the two
+
+
+def test_rank_one_marginal_against_monte_carlo():
+    # one step on a line, the other free: a polytope in 3D under N(0, I3)
+    rng = np.random.default_rng(4)
+    sq = np.array([[0.3, 0.3], [0.7, 0.3], [0.7, 0.6], [0.3, 0.6]])
+    L = np.array([[0.0, 0.0, 0.0], [0.12, 0.0, 0.0], [0.05, 0.08, 0.0], [0.06, 0.02, 0.09]])  # (x_s, x_t) = m + L xi
+    C = L @ L.T
+    m = np.array([0.5, 0.35, 0.45, 0.4])
+    p, e = G.polygon_pair_mass(m[None, :2], C[None, :2, :2], sq, m[None, 2:], C[None, 2:, 2:], sq, C[None, :2, 2:])
+    x = m + rng.standard_normal((400_000, 3)) @ L.T
+    inside = lambda y: (y[:, 0] >= 0.3) & (y[:, 0] <= 0.7) & (y[:, 1] >= 0.3) & (y[:, 1] <= 0.6)  # noqa: E731
+    hits = inside(x[:, :2]) & inside(x[:, 2:])
+    se = np.sqrt(hits.mean() * (1 - hits.mean()) / hits.size)
+    assert abs(p[0] - hits.mean()) < 5 * se and e[0] < 1e-9
+
+
+def test_noise_free_coordinate_gives_sharp_bounds():
+    # the demo without process noise along x (a robot on rails in x): Hunter
+    # well below Boole, at Monte Carlo, with a tiny error bar
+    import yaml
+
+    import trajrisk
+    from trajrisk.scenario import bundled_path, parse_scenario
+
+    d = yaml.safe_load(bundled_path("demo").read_text())
+    d["noise"] = {"Z": [[0, 0], [0, 1.0e-3]]}
+    r = trajrisk.evaluate(parse_scenario(d), samples=20_000, rng=0, bounds=["boole", "hunter", "hunter_chain", "dawson_sankoff"])
+    mc = r.estimates["monte_carlo"]
+    assert r.events.max_abs_error < 1e-9
+    assert r.bounds["hunter"].value < r.bounds["boole"].value - 0.05
+    assert r.bounds["hunter"].value >= mc.value - 4 * mc.std_error
+    assert r.bounds["hunter"].value <= mc.value + 4 * mc.std_error + 0.01
+    assert r.bounds["dawson_sankoff"].value <= mc.value + 4 * mc.std_error
+
+
+def test_noise_free_height_in_3d():
+    # the drone of the bundled aerial scenario at a fixed height: every step on
+    # a horizontal plane, the pairs as 2D pair masses of the boxes' sections
+    import yaml
+
+    import trajrisk
+    from trajrisk.scenario import bundled_path, parse_scenario
+
+    d = yaml.safe_load(bundled_path("aerial").read_text())
+    d["noise"] = {"Z": [[5e-3, 0, 0], [0, 5e-3, 0], [0, 0, 0]], "V": 5e-3}
+    r = trajrisk.evaluate(parse_scenario(d), samples=20_000, rng=0, bounds=["boole", "hunter_chain"])
+    mc = r.estimates["monte_carlo"]
+    assert r.events.max_abs_error < 1e-9
+    assert r.bounds["hunter_chain"].value < 0.7 * r.bounds["boole"].value
+    assert mc.value - 4 * mc.std_error <= r.bounds["hunter_chain"].value <= mc.value + 4 * mc.std_error + 0.01

@@ -256,3 +256,34 @@ def test_three_dimensions_independent_steps():
     assert abs(e.value - union) < 4 * e.std_error
     mc = monte_carlo(dist, env, samples=100_000, rng=6)
     assert abs(mc.value - union) < 4 * mc.std_error
+
+
+def test_estimate_never_exceeds_one_and_lies_in_its_interval():
+    # a plan straight through a box with tiny noise: every step inside is a
+    # near-certain event, S1 is large and the weights' mean can pass 1
+    from trajrisk.closed_loop import closed_loop_distribution
+    from trajrisk.events import obstacle_masses
+    from trajrisk.models import ground_robot
+    from trajrisk.plans import Plan
+
+    plan = Plan.from_waypoints([[0.1, 0.5], [0.9, 0.5]], steps=40)
+    dist = closed_loop_distribution(ground_robot(plan, Z=1e-8, V=1e-8), plan)
+    env = Environment(Polytope.box([0, 0], [1, 1]), [Polytope.box([0.3, 0.45], [0.7, 0.55])])
+    p, _ = obstacle_masses(dist, env)
+    e = importance_sampling(dist, env, p, samples=2000, rng=1)
+    assert 0.0 <= e.ci95[0] <= e.value <= e.ci95[1] <= 1.0
+    assert e.value == pytest.approx(1.0, abs=1e-12)
+
+
+def test_interval_not_degenerate_when_no_overlap_was_seen():
+    # two far-apart rare events that never occur together in the samples:
+    # every weight equals S1, yet the union may be (slightly) below S1
+    dist = kron_chain(20)
+    ob, _ = rotated_box([0.5, 0.4], [0.05, 0.05], 0.3)
+    env = Environment(WORKSPACE, [ob])
+    p = np.zeros((21, 1))
+    p[5, 0], p[15, 0] = 1e-6, 2e-6
+    e = importance_sampling(dist, env, p, samples=500, rng=0)
+    assert e.value == pytest.approx(3e-6, rel=1e-12)
+    assert e.ci95[0] < e.value and e.std_error > 0
+    assert e.ci95[1] - e.ci95[0] <= 3e-6 * 0.05  # an honest width, not a vacuous one

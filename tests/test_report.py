@@ -81,3 +81,32 @@ def test_importance_sampling_in_the_report_agrees_with_the_bounds():
     assert best_lower - 4 * est.std_error <= est.value <= best_upper + 4 * est.std_error
     assert est.std_error < 0.05 * est.value
     assert "importance_sampling" in r.to_dict()["estimates"]
+
+
+RARE_PLAN = """
+obstacles:
+  - box: {low: [0.45, 0.59], high: [0.65, 0.75]}
+plan:
+  waypoints: [[0.05, 0.5], [0.95, 0.5]]
+  step: 0.02
+"""
+
+
+def test_default_tolerance_follows_a_rare_risk():
+    # a risk of about 2e-12: the default tol is relative to it, so the lower
+    # bounds sit near the importance-sampling estimate (an absolute 1e-10
+    # would leave them ten times below, silently)
+    import yaml
+
+    from trajrisk.scenario import parse_scenario
+
+    sc = parse_scenario(yaml.safe_load(RARE_PLAN))
+    r = trajrisk.evaluate(sc, samples=0, importance=20_000, rng=1)
+    est = r.estimates["importance_sampling"]
+    assert 1e-12 < est.value < 5e-12 and r.events.tol <= 1e-3 * r.bounds["boole"].value
+    assert r.bounds["dawson_sankoff"].value >= 0.9 * est.value
+    assert r.bounds["hunter"].value >= est.value - 4 * est.std_error
+    assert r.warnings == ()
+    coarse = trajrisk.evaluate(sc, samples=0, tol=1e-10, bounds=["boole", "dawson_sankoff"])
+    assert coarse.bounds["dawson_sankoff"].value < 0.2 * est.value
+    assert any(w.startswith("dawson_sankoff: its numerical error") for w in coarse.warnings)

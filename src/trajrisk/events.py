@@ -289,8 +289,9 @@ def event_probabilities(
         largest p_t) is raised to it (:func:`resolve_tol`; the value used
         is ``EventProbabilities.tol``).
     progress : callable(done, total), optional
-        Called as the 3D pair probabilities go, after each chunk of step
-        pairs of one obstacle pair (2D takes milliseconds and does not call it).
+        Called as the pair probabilities go: in 2D after each batch of
+        obstacle pairs when there is more than one (long plans), in 3D after
+        each chunk of step pairs of one obstacle pair.
 
     Returns
     -------
@@ -374,12 +375,15 @@ def _pair_values(mean, cov, cross_of, environment, pl, el, p, p_err, s_idx, t_id
     c = np.empty(pair.size, dtype=bool)
     if mean.shape[1] == 2:
         verts = _padded_vertices(environment)
-        for a in range(0, pair.size, _PAIR_CHUNK):
+        chunks = range(0, pair.size, _PAIR_CHUNK)
+        for i, a in enumerate(chunks):
             k = slice(a, a + _PAIR_CHUNK)
             v[k], e[k], c[k] = _polygon_pair_mass(
                 mean[s[k]], cov[s[k]], verts[ll[k]], mean[t[k]], cov[t[k]], verts[mm[k]], cross[k], ktol[k],
                 (pl[s[k], ll[k]], el[s[k], ll[k]], pl[t[k], mm[k]], el[t[k], mm[k]]),
             )
+            if progress is not None and len(chunks) > 1:
+                progress(i + 1, len(chunks))
     else:
         obs = environment.obstacles
         L = len(obs)

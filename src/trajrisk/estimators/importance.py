@@ -204,9 +204,12 @@ def importance_sampling(
     Returns
     -------
     Estimate
-        ``value`` = mean weight, ``std_error`` = sample standard deviation of
-        the weights / sqrt(samples), ``ci95`` = value -/+ 1.96 std_error
-        clipped to [0, 1] (CLT), ``hits`` = samples (every sample collides),
+        ``value`` = mean weight clipped to [0, 1], ``std_error`` = sample
+        standard deviation of the weights / sqrt(samples) (with two or more
+        events, combined in quadrature with S1 / samples, the weight of one
+        sample, so that the interval never collapses when no overlap was
+        sampled), ``ci95`` = value -/+ 1.96 std_error clipped to [0, 1]
+        (CLT), ``hits`` = samples (every sample collides),
         ``method = 'importance_sampling'``.
     """
     if isinstance(samples, bool) or not isinstance(samples, (int, np.integer)) or samples <= 1:
@@ -320,6 +323,14 @@ def importance_sampling(
 
     value = float(weights.mean())
     se = float(weights.std(ddof=1) / math.sqrt(samples))
+    if comp_p.size > 1:
+        # With two or more events, samples that all hit exactly one event give
+        # equal weights and a zero sample variance, although the union may be
+        # below S1 by overlaps too rare to be drawn: add the resolution of
+        # the estimator, one sample's weight (a continuity correction).
+        se = math.hypot(se, S1 / samples)
+    # the union is a probability: clip the estimate, and keep it inside its interval
+    value = min(max(value, 0.0), 1.0)
     return Estimate(
         value=value,
         ci95=(max(0.0, value - _Z95 * se), min(1.0, value + _Z95 * se)),

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..estimators import ESTIMATORS
 from ..report import evaluate_distribution
 from ..scenario import bundled_scenario
 
@@ -40,32 +41,50 @@ def paper_environment():
     return s.environment, s.plan.states[0].copy(), s.plan.states[-1].copy()
 
 
-def evaluate_rows(distribution, environment, bounds=None, samples: int = 0, seed=None, tol: float = 1e-10) -> dict:
+#: Below this risk (the smallest upper bound), Monte Carlo of the experiments'
+#: sizes sees too few collisions: the reference is importance sampling.
+RARE = 1e-2
+
+
+def _estimate_row(e) -> dict:
+    return {"value": float(e.value), "low": float(e.ci95[0]), "high": float(e.ci95[1]), "std_error": float(e.std_error),
+            "seconds": float(e.seconds), "samples": int(e.samples)}
+
+
+def evaluate_rows(distribution, environment, bounds=None, samples: int = 0, seed=None, tol: float = 1e-10,
+                  rare_reference: bool = False) -> dict:
     """Every bound (value, kind, seconds) and Monte Carlo, as plain data.
+
+    With ``rare_reference``, a plan whose smallest upper bound is below
+    :data:`RARE` also gets an importance-sampling estimate of as many
+    samples, and that is its ``reference`` (4000 Monte Carlo samples see
+    about 8 collisions at a risk of 0.002: chance, not the risk).
 
     Returns
     -------
     dict
         ``{"bounds": {name: {"kind", "value", "seconds"}}, "monte_carlo":
         {"value", "low", "high", "std_error", "seconds", "samples"} or None,
-        "max_abs_error": float}``
+        "importance_sampling": the same or None, "reference": the name of the
+        estimate to compare the bounds with or None, "max_abs_error": float}``
     """
     rep = evaluate_distribution(distribution, environment, bounds=bounds, samples=samples, rng=seed, tol=tol)
     out = {
         "bounds": {b.name: {"kind": b.kind, "value": b.value, "seconds": b.seconds} for b in rep.bounds.values()},
         "monte_carlo": None,
+        "importance_sampling": None,
+        "reference": None,
         "max_abs_error": float(rep.events.max_abs_error),
     }
     if samples:
-        e = rep.estimates["monte_carlo"]
-        out["monte_carlo"] = {
-            "value": float(e.value),
-            "low": float(e.ci95[0]),
-            "high": float(e.ci95[1]),
-            "std_error": float(e.std_error),
-            "seconds": float(e.seconds),
-            "samples": int(e.samples),
-        }
+        out["monte_carlo"] = _estimate_row(rep.estimates["monte_carlo"])
+        out["reference"] = "monte_carlo"
+        upper = [b.value for b in rep.bounds.values() if b.kind == "upper"]
+        if rare_reference and upper and min(upper) < RARE:
+            est = ESTIMATORS["importance_sampling"](distribution, environment, samples, rng=np.random.default_rng(seed).spawn(1)[0],
+                                                    events=rep.events)
+            out["importance_sampling"] = _estimate_row(est)
+            out["reference"] = "importance_sampling"
     return out
 
 

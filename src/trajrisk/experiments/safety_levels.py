@@ -15,7 +15,7 @@ import numpy as np
 
 from .. import plotting
 from ..planning import confidence_radius, plan_safe
-from .common import as_list, evaluate_rows, label, paper_environment
+from .common import RARE, as_list, evaluate_rows, label, paper_environment
 
 __all__ = ["Config", "configure", "run", "render", "safe_plans"]
 
@@ -81,14 +81,16 @@ def run(config: Config, progress=None, plans: list | None = None) -> dict:
     dict
         ``levels``: one record per level with its waypoints, planned positions
         ``mean`` (T+1, 2), covariances ``covs`` (T+1, 2, 2), ``bounds`` and
-        ``monte_carlo`` (see :func:`evaluate_rows`); ``config``.
+        ``monte_carlo``, ``importance_sampling`` and ``reference`` (see
+        :func:`evaluate_rows`: the reference is importance sampling where
+        the risk is below 1e-2); ``config``.
     """
     plans = safe_plans(config, progress) if plans is None else plans
     env, _, _ = paper_environment()
     records = []
     for i, (alpha, res) in enumerate(zip(config.levels, plans)):
         dist = res.distribution
-        rows = evaluate_rows(dist, env, samples=config.samples, seed=config.seed + 1000 + i, tol=config.tol)
+        rows = evaluate_rows(dist, env, samples=config.samples, seed=config.seed + 1000 + i, tol=config.tol, rare_reference=True)
         records.append(
             {
                 "alpha": float(alpha),
@@ -129,13 +131,15 @@ def render(data: dict, out_dir) -> list[Path]:
     for name, b in recs[0]["bounds"].items():
         series.append({"label": f"{label(name)} ({b['kind']})", "y": [r["bounds"][name]["value"] for r in recs], "kind": b["kind"]})
     if recs[0]["monte_carlo"] is not None:
-        mc = [r["monte_carlo"] for r in recs]
+        ref = [r[r.get("reference") or "monte_carlo"] for r in recs]
+        rare = any(r.get("reference") == "importance_sampling" for r in recs)
         series.append(
             {
-                "label": f"Monte Carlo ({mc[0]['samples']:,} samples, 95% CI)",
-                "y": [m["value"] for m in mc],
-                "low": [m["low"] for m in mc],
-                "high": [m["high"] for m in mc],
+                "label": f"Monte Carlo ({ref[0]['samples']:,} samples, 95% CI)"
+                + (f"; importance sampling where the risk is below {RARE:g}" if rare else ""),
+                "y": [m["value"] for m in ref],
+                "low": [m["low"] for m in ref],
+                "high": [m["high"] for m in ref],
                 "kind": "estimate",
             }
         )
@@ -155,9 +159,10 @@ def render(data: dict, out_dir) -> list[Path]:
     for r in recs:
         for name, b in r["bounds"].items():
             rows.append([r["alpha"], r["steps"], name, b["kind"], repr(b["value"]), f"{b['seconds']:.6f}"])
-        if r["monte_carlo"] is not None:
-            m = r["monte_carlo"]
-            rows.append([r["alpha"], r["steps"], "monte_carlo", "estimate", repr(m["value"]), f"{m['seconds']:.6f}", m["low"], m["high"]])
+        for est in ("monte_carlo", "importance_sampling"):
+            if r.get(est) is not None:
+                m = r[est]
+                rows.append([r["alpha"], r["steps"], est, "estimate", repr(m["value"]), f"{m['seconds']:.6f}", m["low"], m["high"]])
     p_csv = out_dir / "safety-levels.csv"
     plotting.write_csv(p_csv, ["alpha", "steps", "bound", "kind", "value", "seconds", "ci_low", "ci_high"], rows)
     return [p_plans, p_bounds, p_csv]

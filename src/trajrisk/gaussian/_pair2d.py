@@ -50,10 +50,11 @@ def polygon_pair_mass(mean_s, cov_s, verts_s, mean_t, cov_t, verts_t, cross, tol
     Degenerate cases exactly: a zero covariance at either step factorizes
     (indicator times the other mass); a zero conditional covariance makes
     x_t an affine function of z, and p the exact mass of the polygon
-    {z in P_s', m_t + B z in P_t} (clipping). Rank-one covariances (marginal
-    or conditional) are not integrated: they get the free interval
-    [max(0, p_s + p_t - 1), min(p_s, p_t)] as value (midpoint) and error
-    (half-width), which is valid but loose.
+    {z in P_s', m_t + B z in P_t} (clipping). Any other singular joint law
+    (a rank-one marginal: a robot on rails, or a coordinate without noise;
+    or a rank-one conditional covariance) has rank at most 3, and the event
+    is a polytope of the space that carries the mass: an interval, a polygon
+    or a 3D polytope, each exact (:mod:`._degenerate`).
 
     Parameters
     ----------
@@ -175,11 +176,55 @@ def _polygon_pair_mass(mean_s, cov_s, verts_s, mean_t, cov_t, verts_t, cross, to
                 Q, _ = clip_halfplane(Q, nz, cz)
             p[idx[g0]], err[idx[g0]] = std_polygon_mass(Q)
             done[idx[g0]] = True
-    rest = ~done
-    if rest.any():
-        ps, pse, pt, pte = (m[rest] for m in marginals)
-        lo_b = np.maximum(0.0, ps + pt - 1.0)
-        hi_b = np.minimum(ps, pt)
-        p[rest] = 0.5 * (lo_b + hi_b)
-        err[rest] = 0.5 * (hi_b - lo_b) + pse + pte
+    rest = np.flatnonzero(~done)
+    if rest.size:
+        # a singular joint law (a rank-one marginal, or x_t a function of x_s
+        # plus noise along one line): the event is a polytope of the space that
+        # carries the mass
+        joint = np.block([[cov_s[rest], cross[rest]], [np.swapaxes(cross[rest], 1, 2), cov_t[rest]]])
+        p[rest], err[rest] = joint_polytope_mass(
+            np.concatenate([mean_s[rest], mean_t[rest]], axis=1), joint, [(verts_s[rest], slice(0, 2)), (verts_t[rest], slice(2, 4))]
+        )
     return np.clip(p, 0.0, 1.0), err, certified
+
+
+def polygon_constraints(verts, cols: slice, k: int):
+    """Rows (N, V, k) and offsets (N, V) of {x : a.x[cols] >= c} for ccw
+    polygons verts (N, V, 2) acting on the coordinates ``cols`` of x in R^k
+    (zero-length edges give an empty row, always satisfied)."""
+    nrm, off = unit_halfplanes(verts)
+    A = np.zeros(verts.shape[:2] + (k,))
+    A[..., cols] = np.where(np.isfinite(off)[..., None], nrm, 0.0)
+    return A, np.where(np.isfinite(off), off, -1.0)
+
+
+def joint_polytope_mass(mean, cov, parts):
+    """P(x in the product of polygons) for x ~ N(mean, cov) with a singular cov
+    of rank at most 3 (:func:`._degenerate.degenerate_mass`); rank 4 and more
+    gets the free interval of its two marginals instead.
+
+    Parameters
+    ----------
+    mean : ndarray, shape (N, k)
+    cov : ndarray, shape (N, k, k)
+    parts : list of (vertices (N, V, 2), slice)
+        Each polygon and the coordinates of x it constrains.
+    """
+    from .._linalg import psd_eig
+    from ._degenerate import degenerate_mass
+
+    k = mean.shape[1]
+    rows = [polygon_constraints(v, c, k) for v, c in parts]
+    A = np.concatenate([r[0] for r in rows], axis=1)
+    b = np.concatenate([r[1] for r in rows], axis=1)
+    lam, U = psd_eig(cov)
+    rank = np.count_nonzero(lam > 0, axis=1)
+    p = np.zeros(mean.shape[0])
+    err = np.zeros(mean.shape[0])
+    for r in np.unique(rank):
+        i = np.flatnonzero(rank == r)
+        if r > 3:
+            raise ValueError(f"cov: joint rank {r} is not degenerate (at most 3 here)")
+        L = U[i][:, :, k - r:] * np.sqrt(lam[i][:, None, k - r:])
+        p[i], err[i] = degenerate_mass(mean[i], L, A[i], b[i])
+    return p, err

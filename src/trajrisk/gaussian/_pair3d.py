@@ -115,7 +115,76 @@ def _polytope_pair_mass_3d(mean_s, cov_s, polytope_s, mean_t, cov_t, polytope_t,
                 mean_s[i], cov_s[i], polytope_s, mean_t[i], cov_t[i], polytope_t, cross[i], tol[i], (ps[i], es[i], pt[i], et[i]),
             )
             p[i], err[i] = np.clip(v, 0.0, 1.0), e
+    if not ok.all():
+        bad = np.flatnonzero(~ok)
+        v, e, exact = _singular_pairs(mean_s[bad], cov_s[bad], polytope_s, mean_t[bad], cov_t[bad], polytope_t, cross[bad], tol[bad])
+        p[bad[exact]], err[bad[exact]] = v[exact], e[exact]
+        certified[bad[~exact]] = True  # the free interval: rigorous
     return p, err, certified
+
+
+def _section(polytope, mean, U):
+    """The polygon {y in R^2 : mean + U y in polytope} (N, V, 2), ccw, for
+    planes through ``mean`` (N, 3) spanned by the orthonormal columns of U (N, 3, 2)."""
+    from ._degenerate import _R
+    from ._frames import clip_halfplane
+
+    A, b = polytope.A, polytope.b
+    N = mean.shape[0]
+    P = np.broadcast_to(np.array([[-_R, -_R], [_R, -_R], [_R, _R], [-_R, _R]]), (N, 4, 2)).copy()
+    G = np.einsum("mk,nkr->nmr", A, U)  # (N, M, 2)
+    h = b[None, :] - mean @ A.T
+    nrm = np.linalg.norm(G, axis=2)
+    for j in range(A.shape[0]):
+        live = nrm[:, j] > 1e-12
+        unit = np.where(live[:, None], G[:, j] / np.where(live, nrm[:, j], 1.0)[:, None], 0.0)
+        c = np.where(live, h[:, j] / np.where(live, nrm[:, j], 1.0), np.where(h[:, j] <= 0, -np.inf, np.inf))
+        P, _ = clip_halfplane(P, unit, np.clip(c, -2 * _R, 2 * _R))
+    return P
+
+
+def _singular_pairs(mean_s, cov_s, polytope_s, mean_t, cov_t, polytope_t, cross, tol):
+    """Pairs whose marginal covariances are singular (a coordinate without
+    noise): the event is a polytope of the space that carries the mass when
+    the joint rank is at most 3 (:mod:`._degenerate`); with two rank-2
+    marginals (each step on its own plane) it is the 2D pair mass of the two
+    sections. Returns (p, err, exact); rows not exact get no value (the
+    caller keeps the free interval)."""
+    from .._linalg import psd_eig
+    from ._degenerate import degenerate_mass
+    from ._pair2d import _polygon_pair_mass
+
+    N = mean_s.shape[0]
+    p, err = np.zeros(N), np.zeros(N)
+    exact = np.zeros(N, dtype=bool)
+    joint = np.block([[cov_s, cross], [np.swapaxes(cross, 1, 2), cov_t]])
+    lam, U = psd_eig(joint)
+    rank = np.count_nonzero(lam > 0, axis=1)
+    mean = np.concatenate([mean_s, mean_t], axis=1)
+    A = np.zeros((N, len(polytope_s.b) + len(polytope_t.b), 6))
+    A[:, : len(polytope_s.b), :3] = polytope_s.A
+    A[:, len(polytope_s.b):, 3:] = polytope_t.A
+    b = np.broadcast_to(np.concatenate([polytope_s.b, polytope_t.b]), A.shape[:2])
+    for r in range(4):
+        i = np.flatnonzero(rank == r)
+        if i.size:
+            L = U[i][:, :, 6 - r:] * np.sqrt(lam[i][:, None, 6 - r:])
+            p[i], err[i] = degenerate_mass(mean[i], L, A[i], b[i])
+            exact[i] = True
+    ls, Us = psd_eig(cov_s)
+    lt, Ut = psd_eig(cov_t)
+    two = (rank == 4) & (np.count_nonzero(ls > 0, axis=1) == 2) & (np.count_nonzero(lt > 0, axis=1) == 2)
+    i = np.flatnonzero(two)
+    if i.size:
+        Bs, Bt = Us[i][:, :, 1:], Ut[i][:, :, 1:]  # the planes' orthonormal bases (eigh is ascending)
+        Ps, Pt = _section(polytope_s, mean_s[i], Bs), _section(polytope_t, mean_t[i], Bt)
+        cs = np.swapaxes(Bs, 1, 2) @ cov_s[i] @ Bs
+        ct = np.swapaxes(Bt, 1, 2) @ cov_t[i] @ Bt
+        cst = np.swapaxes(Bs, 1, 2) @ cross[i] @ Bt
+        z = np.zeros((i.size, 2))
+        p[i], err[i], _ = _polygon_pair_mass(z, 0.5 * (cs + np.swapaxes(cs, 1, 2)), Ps, z, 0.5 * (ct + np.swapaxes(ct, 1, 2)), Pt, cst, tol[i])
+        exact[i] = True
+    return p, err, exact
 
 
 def pair_mass_plackett_3d(mean_s, cov_s, fac_s, mean_t, cov_t, fac_t, cross, tol, marginals):

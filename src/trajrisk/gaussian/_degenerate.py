@@ -1,0 +1,123 @@
+"""Gaussian masses of convex polytopes under degenerate (rank-deficient) laws.
+
+A Gaussian vector x = m + L xi, L (k, r), xi ~ N(0, I_r), lies in the convex
+polytope {x : A x >= b} exactly when xi lies in {xi : (A L) xi >= b - A m},
+a convex polytope of the r-dimensional space that carries the mass. So a
+degenerate law (a robot on rails, a known coordinate, a pair of steps whose
+joint covariance is singular) needs no approximation: the mass is that of a
+standard normal on an interval (r = 1), a polygon (r = 2, Owen's T) or a 3D
+polytope (r = 3), each exact up to rounding.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.special import ndtr
+
+from ._frames import EPS, clip_halfplane
+from ._polygon import std_polygon_mass
+
+__all__ = ["degenerate_mass"]
+
+# The standard normal mass beyond radius 38 is below 1e-300: polytopes are
+# clipped to this box (their unbounded directions), at no cost in accuracy.
+_R = 38.0
+
+
+def _interval(G, h):
+    """P(g_j z >= h_j for all j), z ~ N(0, 1); G, h (N, M)."""
+    tiny = np.abs(G) <= 1e-300
+    with np.errstate(divide="ignore", invalid="ignore"):
+        bnd = h / G
+    lo = np.max(np.where(~tiny & (G > 0), bnd, -np.inf), axis=1)
+    hi = np.min(np.where(~tiny & (G < 0), bnd, np.inf), axis=1)
+    ok = np.all(~tiny | (h <= 0), axis=1) & (hi > lo)
+    p = np.where(lo >= 0, ndtr(-lo) - ndtr(-hi), ndtr(hi) - ndtr(lo))
+    return np.where(ok, np.maximum(p, 0.0), 0.0), np.full(G.shape[0], 1e-15)
+
+
+def _polygon(G, h):
+    """P(G xi >= h), xi ~ N(0, I_2): the box [-R, R]^2 clipped by each half-plane."""
+    N, M, _ = G.shape
+    P = np.broadcast_to(np.array([[-_R, -_R], [_R, -_R], [_R, _R], [-_R, _R]]), (N, 4, 2)).copy()
+    norms = np.linalg.norm(G, axis=2)
+    for j in range(M):
+        n = norms[:, j]
+        live = n > 1e-300
+        unit = np.where(live[:, None], G[:, j] / np.where(live, n, 1.0)[:, None], np.array([0.0, 0.0]))
+        # a vanishing row is a condition on the mean alone: keep all (h <= 0) or nothing
+        c = np.where(live, h[:, j] / np.where(live, n, 1.0), np.where(h[:, j] <= 0, -np.inf, np.inf))
+        c = np.clip(c, -2 * _R, 2 * _R)
+        P, _ = clip_halfplane(P, unit, c)
+    p, err = std_polygon_mass(P)
+    return p, err + 4 * EPS
+
+
+def _polytope3(G, h):
+    """P(G xi >= h), xi ~ N(0, I_3): the vertices of the clipped polytope (scipy's
+    half-space intersection), then the 3D mass kernel."""
+    from scipy.optimize import linprog
+    from scipy.spatial import HalfspaceIntersection, QhullError
+
+    from ..geometry import Polytope
+    from ._polytope3d import _polytope_mass_3d
+
+    N = G.shape[0]
+    p = np.zeros(N)
+    err = np.zeros(N)
+    box_A = np.vstack([np.eye(3), -np.eye(3)])
+    box_b = np.full(6, -_R)
+    for i in range(N):
+        A = np.vstack([G[i], box_A])
+        b = np.concatenate([h[i], box_b])
+        norms = np.linalg.norm(A, axis=1)
+        keep = norms > 1e-300
+        if np.any(~keep & (b > 0)):
+            continue  # a condition on the mean alone fails: no mass
+        A, b = A[keep] / norms[keep, None], b[keep] / norms[keep]
+        # an interior point (Chebyshev centre), then the vertices
+        res = linprog(np.r_[np.zeros(3), -1.0], A_ub=np.hstack([-A, np.ones((len(b), 1))]), b_ub=-b,
+                      bounds=[(None, None)] * 3 + [(0, None)], method="highs")
+        if res.status != 0 or res.x[3] <= 1e-12:
+            continue  # empty or flat: no mass
+        try:
+            verts = HalfspaceIntersection(np.hstack([-A, b[:, None]]), res.x[:3]).intersections
+            poly = Polytope.from_vertices(verts)
+        except (QhullError, ValueError):
+            continue
+        pi, ei = _polytope_mass_3d(np.zeros((1, 3)), np.eye(3)[None], poly)
+        p[i], err[i] = pi[0], ei[0]
+    return p, err
+
+
+def degenerate_mass(mean, factor, A, b):
+    """P(A x >= b) for x = mean + factor xi, xi ~ N(0, I_r), r <= 3.
+
+    Parameters
+    ----------
+    mean : ndarray, shape (N, k)
+    factor : ndarray, shape (N, k, r)
+        L with L L^T the covariance of x (its rank r: 0 to 3).
+    A : ndarray, shape (N, M, k)
+        Rows of the constraints, which together describe a convex polytope
+        (e.g. the obstacles at two steps, stacked block-diagonally).
+    b : ndarray, shape (N, M)
+
+    Returns
+    -------
+    p : ndarray, shape (N,)
+    err : ndarray, shape (N,)
+        Bound on the absolute error (rounding).
+    """
+    r = factor.shape[2]
+    h = b - np.einsum("nmk,nk->nm", A, mean)
+    G = np.einsum("nmk,nkr->nmr", A, factor)
+    if r == 0:
+        return np.all(h <= 0, axis=1).astype(float), np.zeros(mean.shape[0])
+    if r == 1:
+        return _interval(G[..., 0], h)
+    if r == 2:
+        return _polygon(G, h)
+    if r == 3:
+        return _polytope3(G, h)
+    raise ValueError(f"factor: rank {r} is not degenerate here (at most 3)")
