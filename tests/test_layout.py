@@ -15,10 +15,10 @@ ROOT = SRC.parents[1]
 
 # Layers, lowest first: a module may import only from its own layer or below.
 LAYERS = [
-    ("utilities", ["_validate", "_linalg", "screening"]),
+    ("utilities", ["_validate", "_linalg"]),
     ("model", ["plans", "systems", "lqg", "models"]),
     ("closed-loop distribution", ["distribution", "closed_loop"]),
-    ("event probabilities", ["geometry", "gaussian", "events"]),
+    ("event probabilities", ["geometry", "_ck", "gaussian", "screening", "events"]),
     ("bounds and estimators", ["bounds", "estimators"]),
     ("reports", ["report"]),
     ("top", ["planning", "experiments", "scenario", "_scenario_fields", "plotting", "cli", "__init__", "__main__"]),

@@ -13,6 +13,7 @@ from scipy import integrate
 from scipy.spatial import ConvexHull
 from scipy.stats import norm
 
+from trajrisk import _ck as CK
 from trajrisk import gaussian as G
 from trajrisk.gaussian import _plackett as PK
 from trajrisk.gaussian._frames import chol2, whiten2
@@ -50,14 +51,14 @@ def test_padded_rule_tables_are_the_rules():
 
 
 def pair_kernel(zs, wt, K, tol):
-    """The production pair kernel on whitened polygons, its marginals
+    """The production (compiled) pair kernel on whitened polygons, its marginals
     computed here: p_s from zs, p_t from wt in the marginal frame of
     y = K z + u (covariance I + K K^T)."""
     n = zs.shape[0]
     St = K @ np.swapaxes(K, 1, 2) + np.eye(2)
     ps, pse = G.std_polygon_mass(zs)
     pt, pte = G.std_polygon_mass(whiten2(wt, np.zeros((n, 2)), *chol2(St)))
-    p, e, _ = PK.std_pair_mass_plackett(zs, wt, K, np.asarray(tol, float), (ps, pse, pt, pte))
+    p, e, _ = CK.std_pair_mass(zs, wt, K, np.asarray(tol, float), (ps, pse, pt, pte))
     return p, e
 
 

@@ -15,6 +15,9 @@ from typing import Callable, Literal
 
 import numpy as np
 
+from ._ck import std_pair_mass
+from ._ck._events2d import whiten_pairs
+from ._linalg import RANK_TOL
 from ._validate import as_array
 from .gaussian._pair2d import _polygon_pair_mass
 from .gaussian._pair3d import _polytope_pair_mass_3d
@@ -351,7 +354,7 @@ def event_probabilities(
     return EventProbabilities(p, p_err, P[k, k + 1].copy(), E[k, k + 1].copy(), P, E, seconds=seconds(), **common)
 
 
-_PAIR_CHUNK = 2048  # obstacle pairs per 2D kernel call (its work arrays grow with the batch)
+_PAIR_CHUNK = 4096  # obstacle pairs per 2D kernel call (the unit of progress)
 _STEP_CHUNK_3D = 8  # step pairs per 3D kernel call (the unit of progress)
 
 
@@ -375,15 +378,23 @@ def _pair_values(mean, cov, cross_of, environment, pl, el, p, p_err, s_idx, t_id
     c = np.empty(pair.size, dtype=bool)
     if mean.shape[1] == 2:
         verts = _padded_vertices(environment)
-        chunks = range(0, pair.size, _PAIR_CHUNK)
+        marg = (pl[s, ll], el[s, ll], pl[t, mm], el[t, mm])
+        # the generic pairs (nonsingular marginal and conditional covariances)
+        # whitened in one compiled pass (one factor per step, one whitened
+        # polygon per step and obstacle), then the compiled kernel in chunks;
+        # the others by the driver, which handles every degenerate case
+        zs, wt, K, generic = whiten_pairs(mean, cov, verts, s, t, ll, mm, cross, RANK_TOL)
+        g = np.flatnonzero(generic)
+        chunks = range(0, g.size, _PAIR_CHUNK)
         for i, a in enumerate(chunks):
-            k = slice(a, a + _PAIR_CHUNK)
-            v[k], e[k], c[k] = _polygon_pair_mass(
-                mean[s[k]], cov[s[k]], verts[ll[k]], mean[t[k]], cov[t[k]], verts[mm[k]], cross[k], ktol[k],
-                (pl[s[k], ll[k]], el[s[k], ll[k]], pl[t[k], mm[k]], el[t[k], mm[k]]),
-            )
+            k = g[a : a + _PAIR_CHUNK]
+            v[k], e[k], c[k] = std_pair_mass(zs[k], wt[k], K[k], ktol[k], tuple(x[k] for x in marg))
             if progress is not None and len(chunks) > 1:
                 progress(i + 1, len(chunks))
+        k = np.flatnonzero(~generic)
+        if k.size:
+            v[k], e[k], c[k] = _polygon_pair_mass(mean[s[k]], cov[s[k]], verts[ll[k]], mean[t[k]], cov[t[k]], verts[mm[k]],
+                                                  cross[k], ktol[k], tuple(x[k] for x in marg))
     else:
         obs = environment.obstacles
         L = len(obs)

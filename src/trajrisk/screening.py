@@ -28,6 +28,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ._ck._events2d import screen_obstacle_pairs
+
 __all__ = ["FLOOR", "PAIR_SHARE", "KERNEL_SHARE", "greedy_skip", "screen_pairs", "PairWork"]
 
 FLOOR = 1e-20
@@ -108,12 +110,9 @@ def screen_pairs(p_hi: np.ndarray, obstacle_hi: np.ndarray, s_idx: np.ndarray, t
     live = np.flatnonzero(~skip_pair)
     if live.size == 0:
         return PairWork(err, none, none, none, np.zeros(0))
-    u = np.minimum(obstacle_hi[s_idx[live]][:, :, None], obstacle_hi[t_idx[live]][:, None, :])  # (n, L, L)
-    if L == 1:
-        skip = u <= PAIR_SHARE * tol
-    else:
-        skip = greedy_skip(u.reshape(live.size, L * L), PAIR_SHARE * tol).reshape(u.shape)
-    err[live] += np.sum(np.where(skip, u, 0.0), axis=(1, 2))
-    kk, ll, mm = np.nonzero(~skip)
-    nlive = np.sum(~skip, axis=(1, 2))
+    # the greedy rule on the (L, L) bounds min(p_{s,l}, p_{t,m}) of each live
+    # step pair, compiled (a (pairs, L * L) argsort in numpy was the driver's
+    # largest cost on long plans); the same as greedy_skip, entry by entry
+    kk, ll, mm, skipped, nlive = screen_obstacle_pairs(obstacle_hi, s_idx[live], t_idx[live], PAIR_SHARE * tol)
+    err[live] += skipped
     return PairWork(err, live[kk], ll, mm, KERNEL_SHARE * tol / np.maximum(nlive[kk], 1))

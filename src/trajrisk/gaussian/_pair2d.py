@@ -1,7 +1,8 @@
 """The joint Gaussian mass of two polygons at two correlated steps: the driver.
 
 Whitening and the degenerate cases are handled here; the general case goes
-to the Plackett kernel (:mod:`._plackett`).
+to the compiled kernel (:mod:`trajrisk._ck`: Mehler's series for weak
+correlation, Plackett's identity otherwise).
 """
 
 from __future__ import annotations
@@ -11,7 +12,7 @@ import numpy as np
 from .._linalg import RANK_TOL
 from .._validate import as_array, check_batch
 from ._frames import chol2, clip_halfplane, cov_rank2, eig2_values, inside_closed, unit_halfplanes, whiten2
-from ._plackett import std_pair_mass_plackett
+from .._ck import std_pair_mass
 from ._polygon import _polygon_mass, std_polygon_mass
 
 __all__ = ["polygon_pair_mass"]
@@ -159,7 +160,7 @@ def _polygon_pair_mass(mean_s, cov_s, verts_s, mean_t, cov_t, verts_t, cross, to
             k2 = (Bg[:, 1, :] - c21[:, None] * k1) / c22[:, None]
             K = np.stack([k1, k2], axis=1)
             sel = idx[g2]
-            v2, e2, c2 = std_pair_mass_plackett(zs[g2], wt, K, tol[sel], tuple(m[sel] for m in marginals))
+            v2, e2, c2 = std_pair_mass(zs[g2], wt, K, tol[sel], tuple(m[sel] for m in marginals))
             p[sel], err[sel], certified[sel] = v2, e2, c2
             done[idx[g2]] = True
         g0 = crank == 0

@@ -1,0 +1,78 @@
+"""Compiled kernels (Cython), leaves of the event-probabilities layer.
+
+:func:`std_pair_mass` -- the 2D pair mass P(z in A, K z + u in B) on
+whitened polygons (the kernel behind :func:`trajrisk.gaussian.polygon_pair_mass`):
+Mehler's series with a proven error bound for weakly correlated pairs,
+Plackett's identity with Genz's bivariate normal CDF for the others (see
+``_pair2d.pyx``). ``_events2d.pyx`` holds the compiled screening and
+whitening of the pair driver (:mod:`trajrisk.events`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ._pair2d import _batch
+
+__all__ = ["std_pair_mass", "plackett_pair_mass", "mehler_pair_mass"]
+
+
+def std_pair_mass(zs, wt, K, tol, marginals):
+    """P(z in zs, K z + u in wt) for z, u ~ N(0, I_2) independent.
+
+    Per pair Mehler's series where the largest canonical correlation
+    r1 = |K|_2 / sqrt(1 + |K|_2^2) is at most 0.45 and the series meets the
+    tolerance within 40 orders, Plackett's identity otherwise
+    (``_pair2d.pyx``).
+
+    Parameters
+    ----------
+    zs : ndarray, shape (N, VA, 2)
+        Whitened ccw polygon of x_s (padded by repeating a vertex).
+    wt : ndarray, shape (N, VB, 2)
+        Whitened ccw polygon of x_t in the conditional frame (y = K z + u).
+    K : ndarray, shape (N, 2, 2)
+    tol : ndarray, shape (N,)
+        Absolute tolerance per value.
+    marginals : tuple of 4 ndarray, shape (N,)
+        (p_s, err_s, p_t, err_t): the two marginal masses and their error bounds.
+
+    Returns
+    -------
+    p : ndarray, shape (N,)
+    err : ndarray, shape (N,)
+        Bound on the absolute error: rigorous where ``certified``, else
+        rigorous parts plus a Gauss-Kronrod estimate.
+    certified : ndarray of bool, shape (N,)
+    """
+    val, err, flag = _batch(0, zs, wt, K, tol, marginals)
+    return val, err, flag.astype(bool)
+
+
+def plackett_pair_mass(zs, wt, K, tol, marginals):
+    """:func:`std_pair_mass` by Plackett's identity for every pair (the
+    compiled :func:`trajrisk.gaussian._plackett.std_pair_mass_plackett`).
+
+    Returns
+    -------
+    p, err : ndarray, shape (N,)
+    certified : ndarray of bool, shape (N,)
+        True where no edge pair needed the quadrature.
+    """
+    val, err, flag = _batch(1, zs, wt, K, tol, marginals)
+    return val, err, flag.astype(bool)
+
+
+def mehler_pair_mass(zs, wt, K, tol, marginals, nmax=64):
+    """:func:`std_pair_mass` by Mehler's series for every pair, up to order
+    ``nmax`` (<= 64).
+
+    Returns
+    -------
+    p, err : ndarray, shape (N,)
+        Rigorous error bound where ``converged``; undefined elsewhere.
+    converged : ndarray of bool, shape (N,)
+        The series met half the tolerance within ``nmax`` orders.
+    """
+    val, err, flag = _batch(2, zs, wt, K, tol, marginals, nmax)
+    return val, err, flag.astype(bool)
