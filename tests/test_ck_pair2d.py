@@ -6,7 +6,6 @@ and separable boxes (scipy.integrate.quad), and degenerate inputs."""
 
 from __future__ import annotations
 
-import math
 
 import mpmath
 import numpy as np

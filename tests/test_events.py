@@ -217,3 +217,29 @@ def test_long_plans_report_progress_in_2d():
     calls = []
     event_probabilities(sc.distribution(), sc.environment, pairs="all", tol=1e-6, progress=lambda d, n: calls.append((d, n)))
     assert len(calls) >= 2 and calls[-1][0] == calls[-1][1] and [d for d, _ in calls] == list(range(1, len(calls) + 1))
+
+
+def test_long_plans_keep_summaries_that_give_the_same_bounds(monkeypatch):
+    # the all-pairs bounds of a plan past the dense limit come from the pairs
+    # visited in blocks of rows (memory like T): the same values as from the matrices
+    import yaml
+
+    from trajrisk import events as E
+    from trajrisk.bounds import compute_bounds
+    from trajrisk.scenario import bundled_path, parse_scenario
+
+    data = yaml.safe_load(bundled_path("demo").read_text())
+    data["plan"] = {"waypoints": data["plan"]["waypoints"], "steps": 300}
+    dist = parse_scenario(data).distribution()
+    env = parse_scenario(data).environment
+    dense = E.event_probabilities(dist, env, pairs="all", tol=1e-8)
+    monkeypatch.setattr(E, "DENSE_STEPS", 100)
+    monkeypatch.setattr(E, "_ROW_BLOCK", 37)  # blocks that do not divide the rows
+    streamed = E.event_probabilities(dist, env, pairs="all", tol=1e-8)
+    assert streamed.p_pair is None and streamed.pair_summary is not None and streamed.pairs == "all"
+    np.testing.assert_array_equal(streamed.p_consecutive, dense.p_consecutive)
+    a, b = compute_bounds(dense), compute_bounds(streamed)
+    assert a.keys() == b.keys()
+    for name in a:
+        assert abs(a[name] - b[name]) <= 1e-12 * max(a[name], 1e-300), (name, a[name], b[name])
+    assert abs(streamed.max_abs_error - dense.max_abs_error) <= 1e-15

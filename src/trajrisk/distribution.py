@@ -187,6 +187,34 @@ class TrajectoryDistribution:
             out[s, s + k] = np.swapaxes(lagged, 1, 2)
         return out
 
+    def cov_rows(self, s0: int, s1: int) -> np.ndarray:
+        """cov(s, t) for the rows s0 <= s < s1 and every later step t > s.
+
+        The blocks of :attr:`pair_cov` above its diagonal, computed lag by
+        lag from the block's own state covariances (T batched products of
+        s1 - s0 matrices), so that all pairs of a long plan can be visited
+        in blocks without the (T+1)^2 d^2 array.
+
+        Returns
+        -------
+        ndarray, shape (s1 - s0, T+1, d, d)
+            ``[i, t]`` = E[(x_{s0+i} - m)(x_t - m)^T] for t > s0 + i; zero
+            for t <= s0 + i.
+        """
+        T1, d = self.steps, self.dim
+        if not (0 <= s0 <= s1 <= T1):
+            raise ValueError(f"s0, s1: expected 0 <= s0 <= s1 <= {T1}, got {s0}, {s1}")
+        P = self.position_map
+        n = s1 - s0
+        out = np.zeros((n, T1, d, d))
+        R = self.state_cov[s0:s1] @ P.T  # (n, N, d): lag 0
+        rows = np.arange(n)
+        for k in range(1, T1 - s0):
+            m = min(n, T1 - s0 - k)  # rows with s + k <= T
+            R = self.transition[s0 + k - 1 : s0 + k - 1 + m] @ R[:m]
+            out[rows[:m], s0 + rows[:m] + k] = np.swapaxes(P @ R, 1, 2)
+        return out
+
     def cov(self, s: int, t: int) -> np.ndarray:
         """E[(x_s - m_s)(x_t - m_t)^T], shape (d, d)."""
         T1 = self.steps

@@ -23,6 +23,7 @@ from .gaussian._pair2d import _polygon_pair_mass
 from .gaussian._pair3d import _polytope_pair_mass_3d
 from .gaussian._polygon import _polygon_mass, polygon_mass_bound
 from .gaussian._polytope3d import _polytope_mass_3d
+from .pair_summary import PairAccumulator, PairSummary
 from .screening import FLOOR, screen_pairs
 
 __all__ = ["EventProbabilities", "event_probabilities", "obstacle_masses", "resolve_tol", "Pairs", "DEFAULT_TOL"]
@@ -68,6 +69,10 @@ class EventProbabilities:
     tol : float or None
         The absolute tolerance the values were computed to (None when not
         computed by :func:`event_probabilities`).
+    pair_summary : PairSummary or None
+        For long plans, what the all-pairs bounds read from every p_st
+        (sums, per-step sums, a spanning tree's weight) in place of the
+        (T+1, T+1) matrices, which are then None.
     """
 
     p: np.ndarray
@@ -82,6 +87,7 @@ class EventProbabilities:
     certified_p: bool = True
     certified_pairs: bool = True
     tol: float | None = None
+    pair_summary: PairSummary | None = None
 
     def __post_init__(self):
         # The bounds read both triangles of p_pair and trust the error bars:
@@ -122,7 +128,7 @@ class EventProbabilities:
     @property
     def pairs(self) -> Pairs:
         """Which pairs are available: 'all', 'consecutive' or 'none'."""
-        if self.p_pair is not None:
+        if self.p_pair is not None or self.pair_summary is not None:
             return "all"
         if self.p.shape[0] == 1 or np.all(np.isfinite(self.p_consecutive)):
             return "consecutive"
@@ -141,6 +147,8 @@ class EventProbabilities:
             errs.append(self.p_consecutive_err.max(initial=0.0))
         if self.p_pair_err is not None:
             errs.append(self.p_pair_err.max(initial=0.0))
+        if self.pair_summary is not None:
+            errs.append(self.pair_summary.max_error)
         return float(max(errs))
 
 
@@ -329,6 +337,11 @@ def event_probabilities(
         nan = np.full(T, np.nan)
         return EventProbabilities(p, p_err, nan, nan.copy(), seconds=time.perf_counter() - t0, **common)
 
+    seconds = lambda: time.perf_counter() - t0  # noqa: E731
+    if pairs == "all" and T1 > DENSE_STEPS:
+        val, err, cert_pairs, summary = _streamed_pairs(distribution, mean, cov, environment, pl, el, p, p_err, tol, progress)
+        return EventProbabilities(p, p_err, val, err, seconds=seconds(), pair_summary=summary, certified_pairs=cert_pairs,
+                                  **common)
     if pairs == "consecutive":
         s_idx = np.arange(T)
         t_idx = s_idx + 1
@@ -338,7 +351,6 @@ def event_probabilities(
         cross = lambda s, t: np.asarray(distribution.pair_cov, dtype=float)[s, t]  # noqa: E731
     val, err, cert_pairs = _pair_values(mean, cov, cross, environment, pl, el, p, p_err, s_idx, t_idx, tol, progress)
     common["certified_pairs"] = cert_pairs
-    seconds = lambda: time.perf_counter() - t0  # noqa: E731
     if pairs == "consecutive":
         return EventProbabilities(p, p_err, val, err, seconds=seconds(), **common)
     P = np.zeros((T1, T1))
@@ -355,6 +367,34 @@ def event_probabilities(
 
 
 _PAIR_CHUNK = 4096  # obstacle pairs per 2D kernel call (the unit of progress)
+#: Plans with more positions than this get their all-pairs bounds from a
+#: PairSummary, the pairs visited in blocks of _ROW_BLOCK rows (memory like T)
+#: instead of the dense (T+1, T+1) matrices.
+DENSE_STEPS = 2000
+_ROW_BLOCK = 128
+
+
+def _streamed_pairs(distribution, mean, cov, environment, pl, el, p, p_err, tol, progress):
+    """Every pair of steps in blocks of rows, kept as a PairSummary, and the
+    consecutive pairs. Returns (p_consecutive, err, certified, summary)."""
+    T1 = mean.shape[0]
+    acc = PairAccumulator(np.minimum(p + p_err, 1.0))
+    cons, cons_err = np.zeros(T1 - 1), np.zeros(T1 - 1)
+    certified = True
+    blocks = range(0, T1 - 1, _ROW_BLOCK)
+    for i, s0 in enumerate(blocks):
+        s1 = min(s0 + _ROW_BLOCK, T1 - 1)
+        rows = distribution.cov_rows(s0, s1)
+        r, t_idx = np.nonzero(np.arange(T1)[None, :] > np.arange(s0, s1)[:, None])
+        s_idx = r + s0
+        val, err, cert = _pair_values(mean, cov, lambda s, t: rows[s - s0, t], environment, pl, el, p, p_err, s_idx, t_idx, tol)
+        acc.add(s_idx, t_idx, val, err, (s0, s1))
+        chain = t_idx == s_idx + 1
+        cons[s_idx[chain]], cons_err[s_idx[chain]] = val[chain], err[chain]
+        certified &= cert
+        if progress is not None:
+            progress(i + 1, len(blocks))
+    return cons, cons_err, certified, acc.summary()
 _STEP_CHUNK_3D = 8  # step pairs per 3D kernel call (the unit of progress)
 
 

@@ -10,7 +10,6 @@ whitening of the pair driver (:mod:`trajrisk.events`).
 
 from __future__ import annotations
 
-import numpy as np
 
 from ._pair2d import _batch
 

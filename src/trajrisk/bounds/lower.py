@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ._registry import register
-from .safe import clip01, p_lower, pair_upper, require_all, s2
+from .safe import clip01, p_lower, require_all, rows_upper, s2_upper
 
 if TYPE_CHECKING:
     from trajrisk.events import EventProbabilities
@@ -44,7 +44,7 @@ def bonferroni(events: EventProbabilities) -> float:
         Uses ``p`` (T+1,), ``p_pair`` : ndarray, shape (T+1, T+1), and errors.
     """
     require_all(events, "bonferroni")
-    return clip01(p_lower(events).sum() - s2(pair_upper(events)))
+    return clip01(p_lower(events).sum() - s2_upper(events))
 
 
 def _dawson_sankoff_value(S1: float, S2: float) -> float:
@@ -79,14 +79,14 @@ def dawson_sankoff(events: EventProbabilities) -> float:
         Uses ``p`` (T+1,), ``p_pair`` : ndarray, shape (T+1, T+1), and errors.
     """
     require_all(events, "dawson_sankoff")
-    return _dawson_sankoff_value(float(p_lower(events).sum()), s2(pair_upper(events)))
+    return _dawson_sankoff_value(float(p_lower(events).sum()), s2_upper(events))
 
 
 def _conditional_counts(events: EventProbabilities):
     """Safe ``p_lo`` (T+1,) and ``alpha_i = p_lo_i + sum_{j != i} pst_hi_ij``
     (T+1,) = P(E_i) E[number of events | E_i] at the safe ends."""
     p = p_lower(events)
-    return p, p + pair_upper(events).sum(axis=1)
+    return p, p + rows_upper(events)
 
 
 @register("de_caen", "lower", "all", "D. de Caen, 'A lower bound on the probability of a union', Discrete Math. 169 (1997) 217-220")

@@ -27,10 +27,27 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from ..pair_summary import max_spanning_tree_weight
+
 if TYPE_CHECKING:
     from trajrisk.events import EventProbabilities
 
-__all__ = ["p_upper", "p_lower", "pair_lower", "pair_upper", "consecutive_lower", "consecutive_upper", "require_all", "clip01", "s2"]
+__all__ = [
+    "p_upper",
+    "p_lower",
+    "pair_lower",
+    "pair_upper",
+    "consecutive_lower",
+    "consecutive_upper",
+    "s2_lower",
+    "s2_upper",
+    "rows_lower",
+    "rows_upper",
+    "tree_lower",
+    "require_all",
+    "clip01",
+    "s2",
+]
 
 
 def clip01(x: float) -> float:
@@ -49,9 +66,17 @@ def p_lower(ev: "EventProbabilities") -> np.ndarray:
 
 
 def require_all(ev: "EventProbabilities", name: str) -> None:
-    """Raise ValueError naming bound ``name`` unless every p_st is given."""
-    if ev.p_pair is None:
+    """Raise ValueError naming bound ``name`` unless every p_st is given
+    (as matrices, or as the summary of a long plan)."""
+    if ev.p_pair is None and ev.pair_summary is None:
         raise ValueError(f"{name}: needs all pair probabilities p_st (event_probabilities(..., pairs='all'))")
+
+
+def _dense(ev: "EventProbabilities", name: str) -> None:
+    require_all(ev, name)
+    if ev.p_pair is None:
+        raise ValueError(f"{name}: a plan of {ev.steps} positions keeps only the summaries of its pairs "
+                         "(EventProbabilities.pair_summary); use s2_lower, rows_lower, tree_lower and their upper twins")
 
 
 def _require_consecutive(ev: "EventProbabilities", name: str) -> None:
@@ -94,7 +119,7 @@ def consecutive_upper(ev: "EventProbabilities", name: str = "bound") -> np.ndarr
 
 def pair_lower(ev: "EventProbabilities") -> np.ndarray:
     """Lower ends of the p_st intervals, shape (T+1, T+1), symmetric, zero diagonal."""
-    require_all(ev, "pair_lower")
+    _dense(ev, "pair_lower")
     lo = np.clip(ev.p_pair - ev.p_pair_err, 0.0, 1.0)
     i = np.arange(ev.steps - 1)
     c, _ = _given_consecutive(ev)
@@ -108,7 +133,7 @@ def pair_lower(ev: "EventProbabilities") -> np.ndarray:
 def pair_upper(ev: "EventProbabilities") -> np.ndarray:
     """Upper ends of the p_st intervals, shape (T+1, T+1), symmetric, zero
     diagonal; never above min(p_upper_s, p_upper_t)."""
-    require_all(ev, "pair_upper")
+    _dense(ev, "pair_upper")
     ph = p_upper(ev)
     hi = np.minimum(np.clip(ev.p_pair + ev.p_pair_err, 0.0, 1.0), np.minimum(ph[:, None], ph[None, :]))
     i = np.arange(ev.steps - 1)
@@ -123,3 +148,40 @@ def pair_upper(ev: "EventProbabilities") -> np.ndarray:
 def s2(pairs: np.ndarray) -> float:
     """S2 = sum over s < t of a symmetric matrix with zero diagonal."""
     return float(np.triu(pairs, 1).sum())
+
+
+# The sums the all-pairs bounds read, from the matrices or from the summary of
+# a long plan (trajrisk.pair_summary): the same values either way.
+def s2_lower(ev: "EventProbabilities") -> float:
+    """S2 = sum over s < t of the lower ends of p_st."""
+    require_all(ev, "s2_lower")
+    return ev.pair_summary.s2_lower if ev.p_pair is None else s2(pair_lower(ev))
+
+
+def s2_upper(ev: "EventProbabilities") -> float:
+    """S2 = sum over s < t of the upper ends of p_st."""
+    require_all(ev, "s2_upper")
+    return ev.pair_summary.s2_upper if ev.p_pair is None else s2(pair_upper(ev))
+
+
+def rows_lower(ev: "EventProbabilities") -> np.ndarray:
+    """Per step s, the sum over t != s of the lower ends of p_st, shape (T+1,)."""
+    require_all(ev, "rows_lower")
+    return ev.pair_summary.row_lower if ev.p_pair is None else pair_lower(ev).sum(axis=1)
+
+
+def rows_upper(ev: "EventProbabilities") -> np.ndarray:
+    """Per step s, the sum over t != s of the upper ends of p_st, shape (T+1,)."""
+    require_all(ev, "rows_upper")
+    return ev.pair_summary.row_upper if ev.p_pair is None else pair_upper(ev).sum(axis=1)
+
+
+def tree_lower(ev: "EventProbabilities") -> float:
+    """The weight, at the lower ends of p_st, of a maximum spanning tree of
+    the steps (of the summary's candidate pairs for a long plan)."""
+    require_all(ev, "tree_lower")
+    if ev.p_pair is None:
+        return ev.pair_summary.tree_lower
+    W = pair_lower(ev)
+    s, t = np.nonzero(np.triu(W, 1) > 0)
+    return max_spanning_tree_weight(W.shape[0], s, t, W[s, t])

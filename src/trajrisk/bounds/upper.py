@@ -8,12 +8,9 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
-import numpy as np
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import minimum_spanning_tree
 
 from ._registry import register
-from .safe import clip01, consecutive_lower, p_upper, pair_lower, require_all, s2
+from .safe import clip01, consecutive_lower, p_upper, require_all, rows_lower, s2_lower, tree_lower
 
 if TYPE_CHECKING:
     from trajrisk.events import EventProbabilities
@@ -50,7 +47,7 @@ def kwerel(events: EventProbabilities) -> float:
     """
     require_all(events, "kwerel")
     n = events.p.shape[0]
-    return clip01(p_upper(events).sum() - 2.0 / n * s2(pair_lower(events)))
+    return clip01(p_upper(events).sum() - 2.0 / n * s2_lower(events))
 
 
 @register("kounias", "upper", "all", "Kounias (1968); paper eq. (Kounias)")
@@ -63,25 +60,7 @@ def kounias(events: EventProbabilities) -> float:
         Uses ``p`` (T+1,), ``p_pair`` : ndarray, shape (T+1, T+1), and errors.
     """
     require_all(events, "kounias")
-    lo = pair_lower(events)
-    return clip01(p_upper(events).sum() - lo.sum(axis=1).max(initial=0.0))
-
-
-def _max_spanning_forest_weight(W: np.ndarray) -> float:
-    """Weight of a maximum-weight spanning forest of the graph with weights
-    ``W`` (symmetric, >= 0, shape (n, n)); zero entries are absent edges,
-    which changes nothing since they would add 0."""
-    if W.shape[0] < 2 or not np.any(W > 0):
-        return 0.0
-    # Pass the edges as a sparse matrix: a *dense* input is masked with
-    # np.ma.masked_values (atol 1e-8), which would silently drop every edge
-    # lighter than 1e-8, exactly the rare-event regime. Negated positive
-    # weights are stored explicitly and stay edges.
-    s, t = np.nonzero(np.triu(W, 1) > 0)
-    n = W.shape[0]
-    graph = coo_matrix((-W[s, t], (s, t)), shape=(n, n)).tocsr()
-    tree = minimum_spanning_tree(graph)
-    return float(-tree.sum())
+    return clip01(p_upper(events).sum() - rows_lower(events).max(initial=0.0))
 
 
 @register("hunter", "upper", "all", "Hunter (1976), Worsley (1982); paper eq. (Hunter, tight)")
@@ -100,7 +79,7 @@ def hunter(events: EventProbabilities) -> float:
         Uses ``p`` (T+1,), ``p_pair`` : ndarray, shape (T+1, T+1), and errors.
     """
     require_all(events, "hunter")
-    return clip01(p_upper(events).sum() - _max_spanning_forest_weight(pair_lower(events)))
+    return clip01(p_upper(events).sum() - tree_lower(events))
 
 
 @register("hunter_chain", "upper", "consecutive", "Hunter (1976) with the chain tree; paper eq. (Hunter, chain)")
