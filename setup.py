@@ -1,24 +1,18 @@
-"""Build of the compiled kernels (src/trajrisk/_ck): ``pip install -e .``."""
+"""Build of the compiled kernels (src/trajrisk/_ck: 2D pairs and the pair driver;
+src/trajrisk/_ck3: 3D masses and pairs): ``pip install .`` compiles them."""
 
 from Cython.Build import cythonize
 from setuptools import Extension, setup
 
-extensions = [
-    Extension(f"trajrisk._ck.{name}", [f"src/trajrisk/_ck/{name}.pyx"], extra_compile_args=["-O3"])
-    for name in ("_pair2d", "_events2d")
-]
+_DIRECTIVES = {"language_level": 3, "boundscheck": False, "wraparound": False, "cdivision": True, "initializedcheck": False}
+_MODULES = ["_ck._pair2d", "_ck._events2d", "_ck3._special", "_ck3._mass3", "_ck3._mehler3", "_ck3._plackett3"]
 
 setup(
     ext_modules=cythonize(
-        extensions,
-        compiler_directives={
-            "language_level": 3,
-            "boundscheck": False,
-            "wraparound": False,
-            "cdivision": True,
-            "initializedcheck": False,
-        },
+        [Extension(f"trajrisk.{m}", [f"src/trajrisk/{m.replace('.', '/')}.pyx"], extra_compile_args=["-O3"]) for m in _MODULES],
+        compiler_directives=_DIRECTIVES,
+        include_path=["src"],
     ),
-    package_data={"trajrisk._ck": ["*.pxd", "*.pyx"]},  # the .pxd for modules that cimport the kernel
-    exclude_package_data={"trajrisk._ck": ["*.c"]},  # generated
+    package_data={"trajrisk._ck": ["*.pxd", "*.pyx"], "trajrisk._ck3": ["*.pxd", "*.pyx"]},
+    exclude_package_data={"trajrisk._ck": ["*.c"], "trajrisk._ck3": ["*.c"]},  # generated
 )

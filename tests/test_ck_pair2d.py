@@ -1,7 +1,7 @@
 """Tests of the compiled 2D pair kernel (trajrisk._ck): its bivariate normal
 CDF against scipy's Owen's T and mpmath, the Mehler moments against mpmath
 quadrature, the Mehler and Plackett paths against each other, the numpy
-kernel (trajrisk.gaussian._plackett), the cell oracle (tests/oracles/cell_pairs.py)
+kernel (oracles.plackett_numpy), the cell oracle (tests/oracles/cell_pairs.py)
 and separable boxes (scipy.integrate.quad), and degenerate inputs."""
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ from scipy.spatial import ConvexHull
 from trajrisk import _ck as CK
 from trajrisk._ck import _pair2d as C2
 from trajrisk._linalg import RANK_TOL
-from trajrisk.gaussian import _plackett as PK
+import oracles.plackett_numpy as PK
 from trajrisk.gaussian._frames import chol2 as _chol2
 from trajrisk.gaussian._frames import whiten2 as _whiten2
 from trajrisk.screening import greedy_skip

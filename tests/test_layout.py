@@ -18,7 +18,7 @@ LAYERS = [
     ("utilities", ["_validate", "_linalg"]),
     ("model", ["plans", "systems", "lqg", "models"]),
     ("closed-loop distribution", ["distribution", "closed_loop"]),
-    ("event probabilities", ["geometry", "_ck", "gaussian", "screening", "pair_summary", "events"]),
+    ("event probabilities", ["geometry", "_ck", "_ck3", "gaussian", "screening", "pair_summary", "events"]),
     ("bounds and estimators", ["bounds", "estimators"]),
     ("reports", ["report"]),
     ("top", ["planning", "experiments", "scenario", "_scenario_fields", "plotting", "cli", "__init__", "__main__"]),

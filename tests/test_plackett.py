@@ -1,4 +1,4 @@
-"""Tests of the Plackett pair kernel (trajrisk.gaussian._plackett) against independent
+"""Tests of the pair kernels (the compiled trajrisk._ck and the numpy reference oracles.plackett_numpy) against independent
 references: polynomial exactness of its rules, a separable closed form
 (boxes with a diagonal K: a product of two bivariate rectangles, each by
 adaptive scipy.integrate.quad), and the 2D conditioned cell quadrature of
@@ -15,7 +15,7 @@ from scipy.stats import norm
 
 from trajrisk import _ck as CK
 from trajrisk import gaussian as G
-from trajrisk.gaussian import _plackett as PK
+import oracles.plackett_numpy as PK
 from trajrisk.gaussian._frames import chol2, whiten2
 
 from oracles.cell_pairs import std_pair_mass_cells

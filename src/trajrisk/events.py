@@ -20,7 +20,7 @@ from ._ck._events2d import whiten_pairs
 from ._linalg import RANK_TOL
 from ._validate import as_array
 from .gaussian._pair2d import _polygon_pair_mass
-from .gaussian._pair3d import _polytope_pair_mass_3d
+from .gaussian._pair3d import pair_masses_3d
 from .gaussian._polygon import _polygon_mass, polygon_mass_bound
 from .gaussian._polytope3d import _polytope_mass_3d
 from .pair_summary import PairAccumulator, PairSummary
@@ -241,7 +241,8 @@ def _obstacle_masses(mean, cov, environment, floor):
     p = np.empty((T1, L))
     e = np.empty((T1, L))
     for j, ob in enumerate(environment.obstacles):
-        p[:, j], e[:, j] = _polytope_mass_3d(mean, cov, ob)
+        # pieces of the fan below floor / 64 (at most 48 of them count for a box) are bounded, not integrated
+        p[:, j], e[:, j] = _polytope_mass_3d(mean, cov, ob, skip=floor / 64)
     return p, e, False
 
 
@@ -395,7 +396,6 @@ def _streamed_pairs(distribution, mean, cov, environment, pl, el, p, p_err, tol,
         if progress is not None:
             progress(i + 1, len(blocks))
     return cons, cons_err, certified, acc.summary()
-_STEP_CHUNK_3D = 8  # step pairs per 3D kernel call (the unit of progress)
 
 
 def _pair_values(mean, cov, cross_of, environment, pl, el, p, p_err, s_idx, t_idx, tol, progress=None):
@@ -436,21 +436,7 @@ def _pair_values(mean, cov, cross_of, environment, pl, el, p, p_err, s_idx, t_id
             v[k], e[k], c[k] = _polygon_pair_mass(mean[s[k]], cov[s[k]], verts[ll[k]], mean[t[k]], cov[t[k]], verts[mm[k]],
                                                   cross[k], ktol[k], tuple(x[k] for x in marg))
     else:
-        obs = environment.obstacles
-        L = len(obs)
-        jobs = []
-        for a in range(L):
-            for b in range(L):
-                sel = np.flatnonzero((ll == a) & (mm == b))
-                jobs += [(a, b, sel[k : k + _STEP_CHUNK_3D]) for k in range(0, sel.size, _STEP_CHUNK_3D)]
-        for done, (a, b, sel) in enumerate(jobs):
-            ss, tt = s[sel], t[sel]
-            v[sel], e[sel], c[sel] = _polytope_pair_mass_3d(
-                mean[ss], cov[ss], obs[a], mean[tt], cov[tt], obs[b], cross[sel], ktol[sel],
-                (pl[ss, a], el[ss, a], pl[tt, b], el[tt, b]),
-            )
-            if progress is not None:
-                progress(done + 1, len(jobs))
+        v, e, c = pair_masses_3d(mean, cov, environment.obstacles, s, t, ll, mm, cross, ktol, pl, el, progress)
     np.add.at(val, pair, v)
     np.add.at(err, pair, e)
     # the joint mass is at most min(p_s, p_t): clip without losing validity

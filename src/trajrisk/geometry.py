@@ -224,7 +224,13 @@ class Facets:
     polygons : ndarray, shape (F, Vmax, 2)
         The facets in their bases' coordinates, counter-clockwise.
     edges : ndarray of int, shape (E, 2)
-        Vertex index pairs of the polytope's edges.
+        Vertex index pairs of the polytope's edges (i < j).
+    fstart, fvert : ndarray of int32, shapes (F + 1,) and (fstart[-1],)
+        The same facets in compressed form: the vertices of facet f are
+        ``fvert[fstart[f]:fstart[f + 1]]``, counter-clockwise seen from outside.
+    fedge : ndarray of int32, shape (fstart[-1],)
+        The index in ``edges`` of the edge from ``fvert[k]`` to the next
+        vertex of its facet.
     """
 
     index: np.ndarray
@@ -232,6 +238,9 @@ class Facets:
     bases: np.ndarray
     polygons: np.ndarray
     edges: np.ndarray
+    fstart: np.ndarray
+    fvert: np.ndarray
+    fedge: np.ndarray
 
 
 def _facets_3d(A: np.ndarray, b: np.ndarray, vertices: np.ndarray) -> Facets:
@@ -254,11 +263,15 @@ def _facets_3d(A: np.ndarray, b: np.ndarray, vertices: np.ndarray) -> Facets:
     vmax = max(len(i) for i in idx)
     index = np.stack([np.concatenate([i, np.repeat(i[-1:], vmax - len(i))]) for i in idx])
     polygons = np.stack([np.concatenate([w, np.repeat(w[-1:], vmax - len(w), axis=0)]) for w in polys])
-    pairs = np.concatenate([np.stack([i, np.roll(i, -1)], axis=1) for i in idx])
-    edges = np.unique(np.sort(pairs, axis=1), axis=0)
-    for arr in (index, polygons, edges):
+    pairs = np.sort(np.concatenate([np.stack([i, np.roll(i, -1)], axis=1) for i in idx]), axis=1)
+    edges, fedge = np.unique(pairs, axis=0, return_inverse=True)
+    fstart = np.concatenate([[0], np.cumsum([len(i) for i in idx])]).astype(np.int32)
+    fvert = np.concatenate(idx).astype(np.int32)
+    out = Facets(index=index, count=np.array([len(i) for i in idx]), bases=np.stack(bases), polygons=polygons, edges=edges,
+                 fstart=fstart, fvert=fvert, fedge=fedge.ravel().astype(np.int32))
+    for arr in (out.index, out.polygons, out.edges, out.fstart, out.fvert, out.fedge):
         arr.flags.writeable = False
-    return Facets(index=index, count=np.array([len(i) for i in idx]), bases=np.stack(bases), polygons=polygons, edges=edges)
+    return out
 
 
 def convex_hull_2d(points) -> np.ndarray:

@@ -1,6 +1,6 @@
 """The 2D conditioned quadrature for pairs: trajrisk's first pair kernel,
 kept as an independent oracle for the Plackett kernel
-(:mod:`trajrisk.gaussian._plackett`).
+(:mod:`oracles.plackett_numpy`).
 
 P(z in P_s', K z + u in P_t') for z, u ~ N(0, I_2) independent, as
 int_{P_s'} phi_2(z) f(z) dz with the inner probability f(z) = P(u in P_t' - K z)
@@ -10,7 +10,7 @@ cells over the whitened polygon of x_s, refined where f is steep (large
 |K|), each cell certified by an a-priori bound or by a pair of rules.
 
 Entry point: :func:`std_pair_mass_cells` (the arguments of
-:func:`trajrisk.gaussian._plackett.std_pair_mass_plackett`, without marginals).
+:func:`oracles.plackett_numpy.std_pair_mass_plackett`, without marginals).
 """
 
 from __future__ import annotations

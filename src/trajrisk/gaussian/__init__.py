@@ -21,8 +21,10 @@ lattice rule. The methods and their error budgets are described in
 
 Private modules, one idea each: ``_frames`` (2x2 algebra and polygon
 operations), ``_owens`` (Owen's T with relative accuracy), ``_polygon``
-(the polygon mass), ``_plackett`` (the 2D pair kernel, a leaf),
-``_pair2d`` (its driver), ``_polytope3d`` and ``_pair3d`` (3D).
+(the polygon mass), ``_pair2d`` (the 2D pair driver; the kernel is the
+compiled :mod:`trajrisk._ck`), ``_degenerate`` (masses under singular
+laws), ``_polytope3d`` and ``_pair3d`` (3D, on the compiled
+:mod:`trajrisk._ck3`).
 """
 
 from __future__ import annotations

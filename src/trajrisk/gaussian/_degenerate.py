@@ -59,8 +59,8 @@ def _polytope3(G, h):
     from scipy.optimize import linprog
     from scipy.spatial import HalfspaceIntersection, QhullError
 
+    from .._ck3 import polytope_mass
     from ..geometry import Polytope
-    from ._polytope3d import _polytope_mass_3d
 
     N = G.shape[0]
     p = np.zeros(N)
@@ -85,7 +85,7 @@ def _polytope3(G, h):
             poly = Polytope.from_vertices(verts)
         except (QhullError, ValueError):
             continue
-        pi, ei = _polytope_mass_3d(np.zeros((1, 3)), np.eye(3)[None], poly)
+        pi, ei = polytope_mass(np.zeros((1, 3)), np.eye(3)[None], poly)
         p[i], err[i] = pi[0], ei[0]
     return p, err
 

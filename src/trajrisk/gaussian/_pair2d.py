@@ -28,7 +28,7 @@ def polygon_pair_mass(mean_s, cov_s, verts_s, mean_t, cov_t, verts_t, cross, tol
     K z + u, K = L_c^-1 B, u ~ N(0, I)) and the kernel computes
     P(z in P_s', K z + u in P_t').
 
-    Kernel (:mod:`trajrisk._plackett`): Plackett's identity turns the 4D
+    Kernel (:mod:`trajrisk._ck`): Plackett's identity turns the 4D
     integral into p_s p_t plus a 1D integral over the correlation, whose
     integrand is a sum over edge pairs of a bivariate density times a
     bivariate rectangle probability (both closed form). Gauss-Kronrod on a

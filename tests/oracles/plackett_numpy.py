@@ -1,6 +1,7 @@
 """Joint Gaussian mass of two polygons as a 1D integral over the correlation.
 
-The kernel behind :func:`trajrisk.gaussian.polygon_pair_mass`. With x_s, x_t jointly Gaussian, scale
+The numpy kernel that the compiled one (trajrisk._ck) replaced, kept as a
+reference for the tests (same algorithm: they agree to 1e-14). With x_s, x_t jointly Gaussian, scale
 their cross-covariance C by lam in [0, 1]: at lam = 0 the two points are
 independent and P(0) = p_s p_t; Plackett's identity (Plackett 1954,
 "A reduction formula for normal multivariate integrals", Biometrika 41;
@@ -50,8 +51,8 @@ import numpy as np
 
 from scipy.special import ndtr, owens_t
 
-from ..screening import greedy_skip
-from ._frames import EPS, TWO_PI, edge_frames
+from trajrisk.gaussian._frames import EPS, TWO_PI, edge_frames
+from trajrisk.screening import greedy_skip
 
 
 # Gauss-Kronrod 7/15 on [-1, 1] (QUADPACK qk15; exactness checked in the tests)
