@@ -125,7 +125,7 @@ def _against_cells(kmag, n, seed):
 
 @pytest.mark.parametrize("kmag", [0.01, 0.5, 2.0, 8.0])  # 16 to 60: in the slow test
 def test_against_cell_quadrature(kmag):
-    _against_cells(kmag, 12, seed=int(100 * kmag))
+    _against_cells(kmag, 5, seed=int(100 * kmag))
 
 
 @pytest.mark.slow

@@ -109,11 +109,15 @@ monte_carlo: {samples: 1e5, seed: 3}
 
 
 def test_the_step_limit_can_be_raised():
-    data = {"plan": {"waypoints": [[0.1, 0.1], [0.9, 0.9]], "steps": 150_000}}
-    with pytest.raises(ScenarioError, match="limit of 100000"):
+    # the default limit (100000) is in tests/data/bad/plan_steps_huge.yaml; here a small one
+    data = {"plan": {"waypoints": [[0.1, 0.1], [0.9, 0.9]], "steps": 150, "max_steps": 100}}
+    with pytest.raises(ScenarioError, match="limit of 100 "):
         parse_scenario(data)
-    data["plan"]["max_steps"] = 200_000
-    assert parse_scenario(data).plan.T == 150_000
+    data["plan"]["max_steps"] = 200
+    assert parse_scenario(data).plan.T == 150
+    data["plan"] = {"waypoints": [[0.1, 0.1], [0.9, 0.9]], "step": 0.001, "max_steps": 1000}
+    with pytest.raises(ScenarioError, match="gives 1132 steps, more than the limit of 1000"):
+        parse_scenario(data)
 
 
 def test_warnings_for_obstacles_outside_and_a_plan_through_an_obstacle():
