@@ -22,7 +22,41 @@ from .models import ModelSpec
 from .plans import Plan
 from .systems import LinearGaussianSystem
 
-__all__ = ["closed_loop", "closed_loop_distribution", "augmented_system", "Execution"]
+__all__ = ["closed_loop", "closed_loop_distribution", "augmented_system", "Execution", "IntraStepLoop"]
+
+
+@dataclass(frozen=True, eq=False)
+class IntraStepLoop:
+    """The closed loop between the instants: what a continuous-time analysis needs.
+
+    During step t the control u_t = K_t xbar_t + J_t v_t is held and the
+    state follows the model's intra-step law; at the end,
+    xhat_{t+1|t} = Hx_t xbar_t + Hv_t v_t.
+
+    Attributes
+    ----------
+    law : ZeroOrderHold
+        The model's intra-step law (:mod:`trajrisk.intra_step`).
+    K : ndarray, shape (T, m, 2n)
+        [F G C, F (I - G C)].
+    J : ndarray, shape (T, m, k)
+        F G.
+    V : ndarray, shape (T, k, k)
+        Measurement noise covariances.
+    Hx : ndarray, shape (T, n, 2n)
+        [(A + B F) G C, (A + B F)(I - G C)], the lower rows of Abar_t.
+    Hv : ndarray, shape (T, n, k)
+        (A + B F) G.
+    plan_states : ndarray, shape (T+1, n)
+    """
+
+    law: Any
+    K: np.ndarray
+    J: np.ndarray
+    V: np.ndarray
+    Hx: np.ndarray
+    Hv: np.ndarray
+    plan_states: np.ndarray
 
 
 def augmented_system(system: LinearGaussianSystem, tracker: LQGTracker):
@@ -87,7 +121,21 @@ def closed_loop(system: LinearGaussianSystem, tracker: LQGTracker, plan: Plan) -
     n = system.n
     position_map = np.concatenate([system.position, np.zeros_like(system.position)], axis=1)
     mean = plan.states @ system.position.T
-    return TrajectoryDistribution.from_chain(mean, Abar, Wbar, position_map, np.zeros((2 * n, 2 * n)))
+    intra = None
+    if system.intra_step is not None:
+        F, G, C = tracker.F, tracker.G, system.C
+        GC = G @ C
+        ABF = system.A + system.B @ F
+        intra = IntraStepLoop(
+            law=system.intra_step,
+            K=np.concatenate([F @ GC, F @ (np.eye(n) - GC)], axis=2),
+            J=F @ G,
+            V=np.asarray(system.V),
+            Hx=Abar[:, n:, :],
+            Hv=ABF @ G,
+            plan_states=np.asarray(plan.states),
+        )
+    return TrajectoryDistribution.from_chain(mean, Abar, Wbar, position_map, np.zeros((2 * n, 2 * n)), intra_step=intra)
 
 
 def closed_loop_distribution(system: LinearGaussianSystem, plan: Plan, Q=1.0, R=1.0) -> TrajectoryDistribution:

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import cached_property
+from typing import Any
 
 import numpy as np
 
@@ -44,6 +45,10 @@ class TrajectoryDistribution:
         Sigma_t = Cov(xbar_t).
     position_map : ndarray, shape (d, N)
         Position deviation = position_map @ xbar_t.
+    intra_step : IntraStepLoop or None
+        The closed loop between the instants
+        (:class:`trajrisk.closed_loop.IntraStepLoop`), when the model defines
+        it: what continuous-time risk needs.
     """
 
     mean: np.ndarray
@@ -51,10 +56,11 @@ class TrajectoryDistribution:
     noise_cov: np.ndarray
     state_cov: np.ndarray
     position_map: np.ndarray
+    intra_step: Any = None
 
     # ----------------------------------------------------------- constructors
     @classmethod
-    def from_chain(cls, mean, transition, noise_cov, position_map, initial_cov=None) -> "TrajectoryDistribution":
+    def from_chain(cls, mean, transition, noise_cov, position_map, initial_cov=None, intra_step=None) -> "TrajectoryDistribution":
         """Propagate Sigma_{t+1} = Abar_t Sigma_t Abar_t^T + Wbar_t from Sigma_0.
 
         Parameters
@@ -65,6 +71,8 @@ class TrajectoryDistribution:
         position_map : array_like, shape (d, N)
         initial_cov : array_like, shape (N, N), optional
             Sigma_0; zero by default (the robot starts on the plan).
+        intra_step : IntraStepLoop, optional
+            The closed loop between the instants (kept as given).
         """
         mean = as_array(mean, "mean", ndim=2)
         A = as_array(transition, "transition", ndim=3)
@@ -91,7 +99,7 @@ class TrajectoryDistribution:
         for t in range(T):
             St = A[t] @ S[t] @ A[t].T + W[t]
             S[t + 1] = 0.5 * (St + St.T)
-        return cls(mean=mean, transition=A, noise_cov=W, state_cov=S, position_map=P)
+        return cls(mean=mean, transition=A, noise_cov=W, state_cov=S, position_map=P, intra_step=intra_step)
 
     @classmethod
     def from_dense(cls, mean, cov) -> "TrajectoryDistribution":

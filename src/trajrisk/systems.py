@@ -10,6 +10,7 @@ plan are in :mod:`trajrisk.models`.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -34,6 +35,9 @@ class LinearGaussianSystem:
         innovation covariance C P C^T + V must be invertible where used).
     position : ndarray, shape (d, n)
         Map from state to configuration space.
+    intra_step : ZeroOrderHold or None
+        What happens between the instants (:mod:`trajrisk.intra_step`),
+        when the model defines it; needed for continuous-time risk.
     """
 
     A: np.ndarray
@@ -42,6 +46,7 @@ class LinearGaussianSystem:
     W: np.ndarray
     V: np.ndarray
     position: np.ndarray
+    intra_step: Any = None
 
     def __post_init__(self):
         A = as_array(self.A, "A")
@@ -68,6 +73,9 @@ class LinearGaussianSystem:
             raise ValueError(f"position: expected shape (d, {n}), got {P.shape}")
         if P.shape[0] < 1:
             raise ValueError("position: needs at least one row")
+        law = self.intra_step
+        if law is not None and (getattr(law, "T", None) != T or law.position.shape != P.shape):
+            raise ValueError(f"intra_step: expected a ZeroOrderHold of {T} steps with position shape {P.shape}")
         for name, arr in (("A", A), ("B", B), ("C", C), ("W", W), ("V", V), ("position", P)):
             arr = np.ascontiguousarray(arr)
             arr.flags.writeable = False

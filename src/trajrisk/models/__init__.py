@@ -19,7 +19,8 @@ from typing import Any, Callable, Mapping
 from ..plans import Plan
 from ..systems import LinearGaussianSystem
 
-__all__ = ["ModelType", "ModelSpec", "MODELS", "REQUIRED", "register_model", "ground_robot", "linear_system"]
+__all__ = ["ModelType", "ModelSpec", "MODELS", "REQUIRED", "register_model", "ground_robot", "linear_system",
+           "double_integrator"]
 
 
 class _Required:
@@ -45,9 +46,9 @@ class ModelType:
         Parameter names and their defaults (:data:`REQUIRED` for none).
     build : callable(plan, **parameters) -> LinearGaussianSystem
     state_dim : callable(d) -> int, optional
-        The state dimension n for a workspace of dimension d when the state
-        is the position (plans may then be given as waypoints); None when the
-        state dimension comes from the parameters (plans given as states).
+        The state dimension n for a workspace of dimension d (plans may be
+        given as waypoints when n = d); None when the state dimension comes
+        from the parameters (plans given as states).
     description : str
     """
 
@@ -111,3 +112,4 @@ class ModelSpec:
 
 from .ground_robot import ground_robot  # noqa: E402  (the models register themselves on import)
 from .linear import linear_system  # noqa: E402
+from .double_integrator import double_integrator  # noqa: E402

@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from .._validate import as_array, check_psd
+from ..intra_step import ZeroOrderHold
 from ..plans import Plan
 from ..systems import LinearGaussianSystem
 from . import ModelType, register_model
@@ -41,7 +42,9 @@ def ground_robot(plan: Plan, Z=1e-3, V=1e-3) -> LinearGaussianSystem:
     Returns
     -------
     LinearGaussianSystem
-        A = B = C = I, W_t = |x_{t+1}^plan - x_t^plan| Z, V_t = V.
+        A = B = C = I, W_t = |x_{t+1}^plan - x_t^plan| Z, V_t = V; its
+        intra-step law is Brownian: x(t + tau) = x_t + tau u_t + B_t(tau)
+        with Cov B_t(tau) = tau W_t (time in steps).
     """
     if not isinstance(plan, Plan):
         raise ValueError(f"plan: expected a Plan (e.g. Plan.from_waypoints(points, step=0.02)), got {type(plan).__name__}")
@@ -52,13 +55,17 @@ def ground_robot(plan: Plan, Z=1e-3, V=1e-3) -> LinearGaussianSystem:
     lengths = np.linalg.norm(np.diff(plan.states, axis=0), axis=1)
     eye = np.eye(d)
     T = plan.T
+    W = lengths[:, None, None] * Zm
+    intra = ZeroOrderHold(A=np.zeros((T, d, d)), B=np.broadcast_to(eye, (T, d, d)), Q=W, duration=np.ones(T),
+                          position=eye, path="brownian")
     return LinearGaussianSystem(
         A=np.broadcast_to(eye, (T, d, d)),
         B=np.broadcast_to(eye, (T, d, d)),
         C=np.broadcast_to(eye, (T, d, d)),
-        W=lengths[:, None, None] * Zm,
+        W=W,
         V=np.broadcast_to(Vm, (T, d, d)),
         position=eye,
+        intra_step=intra,
     )
 
 
