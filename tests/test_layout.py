@@ -16,9 +16,9 @@ ROOT = SRC.parents[1]
 # Layers, lowest first: a module may import only from its own layer or below.
 LAYERS = [
     ("utilities", ["_validate", "_linalg", "screening"]),
-    ("model", ["plans", "systems", "lqg", "models"]),
+    ("model", ["plans", "systems", "lqg", "models", "intra_step"]),
     ("closed-loop distribution", ["distribution", "closed_loop"]),
-    ("event probabilities", ["geometry", "gaussian", "events"]),
+    ("event probabilities", ["geometry", "gaussian", "events", "continuous"]),
     ("bounds and estimators", ["bounds", "estimators"]),
     ("reports", ["report"]),
     ("top", ["planning", "experiments", "scenario", "plotting", "cli", "__init__", "__main__"]),

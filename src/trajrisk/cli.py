@@ -80,6 +80,7 @@ def _report(scenario, args, label: str):
             tol=args.tol,
             progress=progress,
             importance=args.importance,
+            time=args.time,
         )
     finally:
         progress.close()
@@ -274,6 +275,9 @@ def _parser() -> argparse.ArgumentParser:
         p.add_argument("--tol", type=_positive_float, default=1e-10, help="accuracy of each event probability (default 1e-10)")
         p.add_argument("--importance", type=_nonneg_int, default=0, metavar="N",
                        help="also estimate by importance sampling with N samples, for rare collisions (default 0: off)")
+        p.add_argument("--time", choices=("discrete", "continuous"), default=None,
+                       help="collision at the sampling instants (the paper's) or at any time (default: the scenario's time, "
+                            "else discrete)")
 
     p = sub.add_parser("evaluate", help="bounds and Monte Carlo for a scenario file")
     p.add_argument("scenario", help="scenario YAML file")

@@ -8,7 +8,7 @@
 
 from __future__ import annotations
 
-import time
+import time as _time
 from dataclasses import dataclass, field
 from typing import Any, Callable, Iterable
 
@@ -61,6 +61,10 @@ class RiskReport:
         The most complete event probabilities computed.
     bounds : dict of str to BoundResult
     estimates : dict of str to Estimate
+    time : {'discrete', 'continuous'}
+        Collision at the sampling instants (events E_t) or at any time
+        (bounds of :mod:`trajrisk.continuous`; ``events`` are then the step
+        events S_t, or the refined grid's for smooth paths).
     """
 
     steps: int
@@ -68,11 +72,13 @@ class RiskReport:
     events: EventProbabilities
     bounds: dict = field(default_factory=dict)
     estimates: dict = field(default_factory=dict)
+    time: str = "discrete"
 
     def to_dict(self) -> dict[str, Any]:
         """The JSON object of ``trajrisk evaluate --json`` (plain Python types)."""
         return {
             "steps": self.steps,
+            "time": self.time,
             "seconds": round(self.seconds, 6),
             "event_probabilities": {
                 "p": [float(x) for x in self.events.p],
@@ -101,12 +107,14 @@ class RiskReport:
             f"{self.steps} positions ({self.steps - 1} steps); event probabilities within {self.events.max_abs_error:.1e}; "
             f"bounds in {self.seconds:.3f} s"
         )
+        rows.append("time: continuous (collision at any time in [0, T])" if self.time == "continuous"
+                    else "time: discrete (collision at the sampling instants)")
         estimated = [b.name for b in self.bounds.values() if not b.certified]
         if not estimated:
             rows.append("certified: every error bound is proven")
         else:
             rows.append(f"certified: {'no' if len(estimated) == len(self.bounds) else 'partly'}; the error bounds of "
-                        f"{', '.join(estimated)} include a-posteriori quadrature estimates")
+                        f"{', '.join(estimated)} include a-posteriori or statistical error estimates")
         return "\n".join(rows)
 
 
@@ -124,6 +132,8 @@ def evaluate_distribution(
     progress: Callable[[int, int], None] | None = None,
     setup_seconds: float = 0.0,
     importance: int = 0,
+    time: str = "discrete",
+    points_per_step: int = 4,
 ) -> RiskReport:
     """Bounds (and optionally Monte Carlo) for a trajectory distribution.
 
@@ -147,9 +157,27 @@ def evaluate_distribution(
     importance : int
         Samples of the mixture importance sampler for rare collisions (Owen,
         Maximov and Chertkov 2019); 0 skips it. Seeded from ``rng`` too.
+    time : {'discrete', 'continuous'}
+        'continuous': the bounds of :data:`trajrisk.continuous.CONTINUOUS_BOUNDS`
+        (all that apply by default) and the continuous-time Monte Carlo
+        (``estimates['continuous_monte_carlo']``); needs a model with an
+        intra-step law.
+    points_per_step : int
+        Grid of the continuous-time lower bounds.
+
+    Examples
+    --------
+    >>> s = trajrisk.bundled_scenario("demo")                                  # doctest: +SKIP
+    >>> r = evaluate_distribution(s.distribution(), s.environment, time="continuous", samples=20_000)  # doctest: +SKIP
+    >>> r.bounds["step_chain"].value, r.estimates["continuous_monte_carlo"].value  # doctest: +SKIP
     """
+    if time not in ("discrete", "continuous"):
+        raise ValueError(f"time: expected 'discrete' or 'continuous', got {time!r}")
     if isinstance(bounds, str):
         bounds = [bounds]
+    if time == "continuous":
+        return _evaluate_continuous(distribution, environment, bounds, samples, rng, tol, progress, setup_seconds,
+                                    importance, points_per_step)
     names = list(BOUNDS) if bounds is None else list(dict.fromkeys(bounds))
     unknown = [n for n in names if n not in BOUNDS]
     if unknown:
@@ -163,23 +191,23 @@ def evaluate_distribution(
         gen = np.random.default_rng(rng)
     except (TypeError, ValueError):
         raise ValueError(f"rng: expected None, a non-negative integer or a numpy Generator, got {rng!r}") from None
-    t_start = time.perf_counter()
+    t_start = _time.perf_counter()
     by_level: dict[str, tuple[EventProbabilities, float]] = {}
     results: dict[str, BoundResult] = {}
     for name in names:
         bound = BOUNDS[name]
         level = pairs_needed([name])
         if level not in by_level:
-            t0 = time.perf_counter()
+            t0 = _time.perf_counter()
             ev = event_probabilities(distribution, environment, pairs=level, tol=tol, progress=progress)
-            by_level[level] = (ev, time.perf_counter() - t0)
+            by_level[level] = (ev, _time.perf_counter() - t0)
         ev, ev_seconds = by_level[level]
-        t0 = time.perf_counter()
+        t0 = _time.perf_counter()
         value = float(bound.func(ev))
-        results[name] = BoundResult(name, bound.kind, value, ev_seconds + time.perf_counter() - t0, is_certified(name, ev))
+        results[name] = BoundResult(name, bound.kind, value, ev_seconds + _time.perf_counter() - t0, is_certified(name, ev))
     if not by_level:  # no bound asked: still report p
         by_level["none"] = (event_probabilities(distribution, environment, pairs="none", tol=tol), 0.0)
-    seconds = setup_seconds + time.perf_counter() - t_start
+    seconds = setup_seconds + _time.perf_counter() - t_start
     richest = max(by_level, key=lambda lv: {"none": 0, "consecutive": 1, "all": 2}[lv])
     events = by_level[richest][0]
     estimates: dict[str, Estimate] = {}
@@ -193,6 +221,31 @@ def evaluate_distribution(
     return RiskReport(steps=distribution.steps, seconds=seconds, events=events, bounds=results, estimates=estimates)
 
 
+def _evaluate_continuous(distribution, environment, bounds, samples, rng, tol, progress, setup_seconds, importance,
+                         points_per_step) -> RiskReport:
+    """:func:`evaluate_distribution` with ``time='continuous'``."""
+    from .continuous import continuous_bounds
+
+    if isinstance(samples, bool) or not isinstance(samples, (int, np.integer)) or samples < 0:
+        raise ValueError(f"samples: expected a non-negative integer, got {samples!r}")
+    if importance:
+        raise ValueError("importance: the importance sampler checks the instants only; not with time: continuous")
+    try:
+        gen = np.random.default_rng(rng)
+    except (TypeError, ValueError):
+        raise ValueError(f"rng: expected None, a non-negative integer or a numpy Generator, got {rng!r}") from None
+    t0 = _time.perf_counter()
+    found, events = continuous_bounds(distribution, environment, bounds, tol=tol, points_per_step=points_per_step)
+    results = {n: BoundResult(n, k, v, s, c) for n, (k, v, s, c) in found.items()}
+    seconds = setup_seconds + _time.perf_counter() - t0
+    estimates = {}
+    if samples:
+        estimates["continuous_monte_carlo"] = ESTIMATORS["continuous_monte_carlo"](distribution, environment, samples,
+                                                                                  rng=gen, progress=progress)
+    return RiskReport(steps=distribution.steps, seconds=seconds, events=events, bounds=results, estimates=estimates,
+                      time="continuous")
+
+
 def evaluate(
     scenario,
     bounds: Iterable[str] | None = None,
@@ -201,6 +254,7 @@ def evaluate(
     tol: float = 1e-10,
     progress: Callable[[int, int], None] | None = None,
     importance: int = 0,
+    time: str | None = None,
 ) -> RiskReport:
     """Evaluate a :class:`~trajrisk.scenario.Scenario`: every bound, and Monte Carlo.
 
@@ -221,6 +275,8 @@ def evaluate(
         Called by the 3D pair probabilities and by Monte Carlo as they go.
     importance : int
         Importance-sampling samples (0 skips it).
+    time : {'discrete', 'continuous'}, optional
+        The scenario's ``time`` by default.
     """
     if not (hasattr(scenario, "distribution") and hasattr(scenario, "environment") and hasattr(scenario, "monte_carlo")):
         raise ValueError(
@@ -230,7 +286,9 @@ def evaluate(
         samples = scenario.monte_carlo.samples
     if rng is None:
         rng = scenario.monte_carlo.seed
-    t0 = time.perf_counter()
+    if time is None:
+        time = getattr(scenario, "time", "discrete")
+    t0 = _time.perf_counter()
     distribution = scenario.distribution()
     return evaluate_distribution(
         distribution,
@@ -240,6 +298,7 @@ def evaluate(
         rng=rng,
         tol=tol,
         progress=progress,
-        setup_seconds=time.perf_counter() - t0,
+        setup_seconds=_time.perf_counter() - t0,
         importance=importance,
+        time=time,
     )

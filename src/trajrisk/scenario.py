@@ -12,6 +12,7 @@ A scenario is a YAML mapping (the format of ``docs/design.md``, "Scenario files"
     noise: {Z: 1.0e-3, V: 1.0e-3}
     controller: {Q: 1.0, R: 1.0}
     monte_carlo: {samples: 100000, seed: 0}
+    time: discrete                 # or continuous: collision at any time
 
 or, instead of ``model`` and ``noise``, a time-invariant linear model
 ``system: {A, B, C, W, V, position}``. Every error is a :class:`ScenarioError`
@@ -58,7 +59,8 @@ DEFAULTS: dict[str, Any] = {
     "controller": {"Q": 1.0, "R": 1.0},
     "monte_carlo": {"samples": 100_000, "seed": 0},
 }
-_TOP_KEYS = {"workspace", "obstacles", "plan", "model", "noise", "controller", "monte_carlo", "system", "name"}
+_TOP_KEYS = {"workspace", "obstacles", "plan", "model", "noise", "controller", "monte_carlo", "system", "name", "time"}
+TIMES = ("discrete", "continuous")
 
 
 class ScenarioError(ValueError):
@@ -87,6 +89,8 @@ class Scenario:
     name : str
     data : dict
         The mapping the scenario was read from (for writing it back).
+    time : {'discrete', 'continuous'}
+        Collision checked at the sampling instants (the paper's) or at any time.
     """
 
     environment: Environment
@@ -95,6 +99,7 @@ class Scenario:
     monte_carlo: MonteCarloSettings = field(default_factory=MonteCarloSettings)
     name: str = ""
     data: dict = field(default_factory=dict, repr=False)
+    time: str = "discrete"
 
     @property
     def Q(self):  # noqa: N802 (the paper's name)
@@ -275,8 +280,8 @@ def parse_scenario(data: Any, source: str = "") -> Scenario:
         noise = _mapping(data.get("noise", {}), "noise", set(defaults))
         parameters = {k: _matrix_or_scalar(v, f"noise.{k}", dim) for k, v in noise.items()}
         n = MODELS[kind].state_dim(dim)
-    plan = _plan(data["plan"], n, dim, general=kind == "linear")
-    position = parameters["position"] if kind == "linear" else np.eye(dim)
+    plan = _plan(data["plan"], n, dim, general=kind == "linear" or n != dim)
+    position = parameters["position"] if kind == "linear" else np.eye(dim, n)
     if position.shape[0] != dim:
         raise _err("system.position", f"maps to {position.shape[0]} coordinates but the workspace has {dim}")
     pos = plan.states @ position.T
@@ -301,6 +306,9 @@ def parse_scenario(data: Any, source: str = "") -> Scenario:
     seed = mc.get("seed", DEFAULTS["monte_carlo"]["seed"])
     if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int) or seed < 0):
         raise _err("monte_carlo.seed", f"expected a non-negative integer, got {seed!r}")
+    time_ = data.get("time", "discrete")
+    if time_ not in TIMES:
+        raise _err("time", f"expected one of {', '.join(TIMES)}, got {time_!r}")
     scenario = Scenario(
         environment=environment,
         plan=plan,
@@ -308,6 +316,7 @@ def parse_scenario(data: Any, source: str = "") -> Scenario:
         monte_carlo=MonteCarloSettings(samples=samples, seed=seed),
         name=str(data.get("name", source)),
         data=data,
+        time=time_,
     )
     scenario.__dict__["system"] = system  # built above, checked: keep it
     _wrap("controller", lambda: scenario.tracker)

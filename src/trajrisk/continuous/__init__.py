@@ -1,5 +1,28 @@
-"""Continuous-time risk: collision at any time, not only at the sampling instants."""
+"""Continuous-time risk: collision at any time in [0, T], not only at the sampling instants.
+
+* :mod:`.refine`: the closed loop on K points per step (jointly Gaussian);
+* :mod:`.bridge`: Brownian-bridge crossing probabilities and bounds for polygons;
+* :mod:`.steps`: the step events S_t = {touch an obstacle during step t},
+  whose union is the continuous-time collision, with P(S_t) and
+  P(S_{t-1} and S_t), so that the registry's bounds apply to them;
+* :mod:`.rice`: Rice's bound for smooth paths;
+* :mod:`.risk`: the continuous-time bounds by name.
+"""
 
 from .refine import Refined, refine, refined_distribution, require_intra_step
+from .rice import rice_bound
+from .risk import CONTINUOUS_BOUNDS, continuous_bound_names, continuous_bounds
+from .steps import LatticeRule, step_event_probabilities
 
-__all__ = ["Refined", "refine", "refined_distribution", "require_intra_step"]
+__all__ = [
+    "Refined",
+    "refine",
+    "refined_distribution",
+    "require_intra_step",
+    "step_event_probabilities",
+    "LatticeRule",
+    "rice_bound",
+    "CONTINUOUS_BOUNDS",
+    "continuous_bound_names",
+    "continuous_bounds",
+]

@@ -19,10 +19,12 @@ when an end is in an obstacle), and the expectations of the two bounds are compu
 randomly shifted rank-1 lattice rule (Korobov; the tent transform, then the
 inverse normal CDF; Sloan and Joe, *Lattice methods for multiple
 integration*, 1994; Hickernell 2002 for the tent transform) whose shifts give
-an unbiased estimate of each value and of its standard error. An upper value
-is the mean of the upper bound plus ``z`` standard errors, a lower value the
-mean of the lower bound minus ``z`` standard errors; obstacles screened out
-at a step add their rigorous bound to the upper value.
+an unbiased estimate of each value and of its standard error. Upper values
+are the means of the upper bound plus margins, lower values the means of the
+lower bound minus margins, the margins of the T values adding up to ``z``
+standard errors of their sum (:func:`_margins`: the sum-type bounds Boole and
+Hunter's chain read sums); obstacles screened out at a step add their
+rigorous bound to the upper value.
 
 What is proven and what is estimated: the bounds on q and the screening
 bounds are proven; the integration error is a statistical estimate (the
@@ -99,6 +101,14 @@ def _mean_se(x: np.ndarray):
     return float(per.mean()), float(per.std(ddof=1) / np.sqrt(per.size))
 
 
+def _margins(se: np.ndarray, z: float) -> np.ndarray:
+    """Safety margins m_t = z se_t^2 / sqrt(sum se^2): they add up to z
+    standard errors of the sum (the values are independent estimates), which
+    is what the sum-type bounds read; each is at most z se_t."""
+    total = float(np.sqrt(np.sum(se**2)))
+    return z * se**2 / total if total > 0 else np.zeros_like(se)
+
+
 def step_event_probabilities(distribution, environment, pairs: str = "consecutive", tol: float = 1e-10,
                              rule: LatticeRule = LatticeRule(), rng=0) -> EventProbabilities:
     """The :class:`~trajrisk.events.EventProbabilities` of the step events S_0 .. S_{T-1} (module notes).
@@ -143,6 +153,7 @@ def step_event_probabilities(distribution, environment, pairs: str = "consecutiv
     obstacles = list(environment.obstacles)
     Z4 = _lattice(4, rule.shifts, rng)
     up, lo = np.zeros(T), np.zeros(T)
+    se_up, se_lo = np.zeros(T), np.zeros(T)
     active = []
     for t in range(T):
         sd = np.sqrt(max(np.linalg.eigvalsh(X[t : t + 2]).max(), 0.0))
@@ -162,10 +173,12 @@ def step_event_probabilities(distribution, environment, pairs: str = "consecutiv
         Y = np.concatenate([m[t], m[t + 1]]) + Z4[..., : L.shape[1]] @ L.T
         a, b = Y[..., :2].reshape(-1, 2), Y[..., 2:].reshape(-1, 2)
         ql, qu = touch_bounds(a, b, Polygons([obstacles[i] for i in keep], W[t]))
-        mu, su = _mean_se(qu.reshape(rule.shifts, -1))
-        ml, sl = _mean_se(ql.reshape(rule.shifts, -1))
-        up[t] = min(1.0, up[t] + mu + rule.z * su)
-        lo[t] = max(0.0, ml - rule.z * sl)
+        mu, se_up[t] = _mean_se(qu.reshape(rule.shifts, -1))
+        ml, se_lo[t] = _mean_se(ql.reshape(rule.shifts, -1))
+        up[t] += mu
+        lo[t] = ml
+    up = np.minimum(up + _margins(se_up, rule.z), 1.0)
+    lo = np.clip(lo - _margins(se_lo, rule.z), 0.0, 1.0)
     lo = np.minimum(lo, up)
     p, p_err = 0.5 * (lo + up), 0.5 * (up - lo)
     if pairs == "none" or T < 2:
@@ -178,6 +191,7 @@ def step_event_probabilities(distribution, environment, pairs: str = "consecutiv
     C2 = P @ S[:-2] @ np.swapaxes(Ab[:-1], 1, 2) @ np.swapaxes(Ab[1:], 1, 2) @ P.T  # cov(t-1, t+1)
     Z6 = _lattice(6, rule.shifts, rng)
     plo = np.zeros(T - 1)
+    se_p = np.zeros(T - 1)
     for t in range(1, T):
         keep = sorted(set(active[t - 1]) & set(active[t]))
         if not keep:
@@ -189,8 +203,8 @@ def step_event_probabilities(distribution, environment, pairs: str = "consecutiv
         obs = [obstacles[i] for i in keep]
         qa, _ = touch_bounds(x0, x1, Polygons(obs, W[t - 1]))
         qb, _ = touch_bounds(x1, x2, Polygons(obs, W[t]))
-        ml, sl = _mean_se((qa * qb).reshape(rule.shifts, -1))
-        plo[t - 1] = max(0.0, ml - rule.z * sl)
+        plo[t - 1], se_p[t - 1] = _mean_se((qa * qb).reshape(rule.shifts, -1))
+    plo = np.clip(plo - _margins(se_p, rule.z), 0.0, 1.0)
     phi = np.minimum(up[:-1], up[1:])
     plo = np.minimum(plo, phi)
     return EventProbabilities(p, p_err, 0.5 * (plo + phi), 0.5 * (phi - plo), seconds=time.perf_counter() - t0,

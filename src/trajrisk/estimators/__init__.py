@@ -8,6 +8,9 @@ for estimators that use them.
 
 * ``monte_carlo``: naive Monte Carlo of the closed loop (Wilson or
   Clopper-Pearson interval), :func:`monte_carlo`;
+* ``continuous_monte_carlo``: the collision of the continuous path at any
+  time (Brownian-bridge refinement inside each step, or a fine grid for
+  smooth paths), :func:`continuous_monte_carlo`;
 * ``importance_sampling``: the mixture importance sampler over the events of
   Owen, Maximov and Chertkov (2019, "ALOE") for rare collisions,
   :func:`importance_sampling`, which needs the per-obstacle masses.
@@ -18,6 +21,7 @@ from __future__ import annotations
 from typing import Callable, Protocol
 
 from ..events import obstacle_masses
+from .continuous import DepthTable, continuous_monte_carlo
 from .estimate import Estimate, clopper_pearson_interval, wilson_interval
 from .importance import importance_sampling
 from .monte_carlo import monte_carlo
@@ -29,6 +33,8 @@ __all__ = [
     "register_estimator",
     "monte_carlo",
     "importance_sampling",
+    "continuous_monte_carlo",
+    "DepthTable",
     "wilson_interval",
     "clopper_pearson_interval",
 ]
@@ -70,3 +76,8 @@ def _importance_sampling(distribution, environment, samples, rng=None, progress=
     else:
         p_obstacle = events.p_obstacle
     return importance_sampling(distribution, environment, p_obstacle, samples=samples, rng=rng, progress=progress)
+
+
+@register_estimator("continuous_monte_carlo")
+def _continuous_monte_carlo(distribution, environment, samples, rng=None, progress=None, events=None) -> Estimate:
+    return continuous_monte_carlo(distribution, environment, samples=samples, rng=rng, progress=progress).estimate()
