@@ -19,7 +19,7 @@ LAYERS = [
     ("model", ["plans", "systems", "lqg", "models", "intra_step"]),
     ("closed-loop distribution", ["distribution", "closed_loop"]),
     ("event probabilities", ["geometry", "gaussian", "events", "continuous"]),
-    ("bounds and estimators", ["bounds", "estimators"]),
+    ("bounds and estimators", ["bounds", "estimators", "continuous_bounds"]),
     ("reports", ["report"]),
     ("top", ["planning", "experiments", "scenario", "plotting", "cli", "__init__", "__main__"]),
 ]

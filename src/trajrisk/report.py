@@ -158,7 +158,7 @@ def evaluate_distribution(
         Samples of the mixture importance sampler for rare collisions (Owen,
         Maximov and Chertkov 2019); 0 skips it. Seeded from ``rng`` too.
     time : {'discrete', 'continuous'}
-        'continuous': the bounds of :data:`trajrisk.continuous.CONTINUOUS_BOUNDS`
+        'continuous': the bounds of :data:`trajrisk.continuous_bounds.CONTINUOUS_BOUNDS`
         (all that apply by default) and the continuous-time Monte Carlo
         (``estimates['continuous_monte_carlo']``); needs a model with an
         intra-step law.
@@ -224,7 +224,7 @@ def evaluate_distribution(
 def _evaluate_continuous(distribution, environment, bounds, samples, rng, tol, progress, setup_seconds, importance,
                          points_per_step) -> RiskReport:
     """:func:`evaluate_distribution` with ``time='continuous'``."""
-    from .continuous import continuous_bounds
+    from .continuous_bounds import continuous_bounds
 
     if isinstance(samples, bool) or not isinstance(samples, (int, np.integer)) or samples < 0:
         raise ValueError(f"samples: expected a non-negative integer, got {samples!r}")

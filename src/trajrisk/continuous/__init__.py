@@ -5,13 +5,14 @@
 * :mod:`.steps`: the step events S_t = {touch an obstacle during step t},
   whose union is the continuous-time collision, with P(S_t) and
   P(S_{t-1} and S_t), so that the registry's bounds apply to them;
-* :mod:`.rice`: Rice's bound for smooth paths;
-* :mod:`.risk`: the continuous-time bounds by name.
+* :mod:`.rice`: Rice's bound for smooth paths.
+
+The continuous-time bounds by name are :mod:`trajrisk.continuous_bounds`;
+the continuous-time Monte Carlo is :mod:`trajrisk.estimators.continuous`.
 """
 
 from .refine import Refined, refine, refined_distribution, require_intra_step
 from .rice import rice_bound
-from .risk import CONTINUOUS_BOUNDS, continuous_bound_names, continuous_bounds
 from .steps import LatticeRule, step_event_probabilities
 
 __all__ = [
@@ -22,7 +23,4 @@ __all__ = [
     "step_event_probabilities",
     "LatticeRule",
     "rice_bound",
-    "CONTINUOUS_BOUNDS",
-    "continuous_bound_names",
-    "continuous_bounds",
 ]

@@ -3,13 +3,14 @@
 Upper bounds (a path touching an obstacle at some time in [0, T]):
 
 * ``step_boole``, ``step_chain``: the registry's ``boole`` and
-  ``hunter_chain`` on the step events S_t (:mod:`.steps`; Brownian paths);
+  ``hunter_chain`` on the step events S_t (:mod:`trajrisk.continuous.steps`;
+  Brownian paths);
 * ``rice``: P(E_0) + the expected number of entries through the facets
-  (:mod:`.rice`; smooth paths).
+  (:mod:`trajrisk.continuous.rice`; smooth paths).
 
 Lower bounds: any lower bound on a union of instants' events is one on the
 continuous-time risk, since those instants are among the times; on the grid
-of K points per step (:mod:`.refine`, the bridge points are jointly Gaussian
+of K points per step (:mod:`trajrisk.continuous.refine`, the bridge points are jointly Gaussian
 with everything else) it is sharper than on the sampling instants alone:
 
 * ``grid_frechet``, ``grid_dawson_sankoff``, ``grid_kuai_alajaji_takahara``:
@@ -21,11 +22,11 @@ from __future__ import annotations
 
 import time
 
-from ..bounds import BOUNDS, is_certified, pairs_needed
-from ..events import event_probabilities
-from .refine import refined_distribution, require_intra_step
-from .rice import rice_bound
-from .steps import step_event_probabilities
+from .bounds import BOUNDS, is_certified, pairs_needed
+from .continuous.refine import refined_distribution, require_intra_step
+from .continuous.rice import rice_bound
+from .continuous.steps import step_event_probabilities
+from .events import event_probabilities
 
 __all__ = ["CONTINUOUS_BOUNDS", "continuous_bound_names", "continuous_bounds"]
 
