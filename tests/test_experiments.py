@@ -39,7 +39,14 @@ def test_safety_levels_quick(out, demo_safe_plans):
 
 
 def test_discretization_quick(out, demo_safe_plans):
-    discretization.render(discretization.run(discretization.Config.quick(0), plans=demo_safe_plans), out)
+    data = discretization.run(discretization.Config.quick(0), plans=demo_safe_plans)
+    discretization.render(data, out)
+    ref = data["levels"][3]["refined"]
+    mc = ref["continuous_monte_carlo"]
+    # the grid's chain bound grows with the grid; the continuous-time chain bound is above the continuous-time risk
+    assert ref["grid"]["4"]["hunter_chain"] >= ref["grid"]["1"]["hunter_chain"] - 1e-12
+    assert ref["continuous"]["step_chain"] >= mc["value"] - 4 * mc["std_error"]
+    assert (out / "discretization-refined-99.png").stat().st_size > 0
     rows = _csv(out / "discretization.csv")
     boole = {(float(r["alpha"]), int(r["steps"])): float(r["value"]) for r in rows if r["bound"] == "boole"}
     # Boole grows as the step shrinks (more events, each about as likely)

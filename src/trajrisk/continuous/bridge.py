@@ -128,6 +128,8 @@ class Polygons:
             raise ValueError("W: the bridge covariance must be positive definite in continuous time")
         self.M = (U / np.sqrt(lam)) @ U.T  # W^{-1/2}
         self.items = []
+        self.halfspaces = []  # unwhitened (A, b): inside tests as Polytope.contains
+        self.discs = []  # (center, radius) of a disc containing each whitened polygon
         for ob in obstacles:
             V = np.asarray(ob.vertices, float) @ self.M.T
             E = np.roll(V, -1, axis=0) - V
@@ -139,6 +141,9 @@ class Polygons:
             width = (ang - start) % (2 * np.pi)
             back = np.arctan2(-np.roll(e, 1, axis=0)[:, 1], -np.roll(e, 1, axis=0)[:, 0])  # -e_{i-1}
             self.items.append((V, n, h, start, width, back))
+            self.halfspaces.append((np.asarray(ob.A, float), np.asarray(ob.b, float)))
+            c = V.mean(axis=0)
+            self.discs.append((c, float(np.linalg.norm(V - c, axis=1).max())))
 
     def whiten(self, x):
         return np.asarray(x, float) @ self.M.T
@@ -232,20 +237,37 @@ def touch_bounds(a, b, polygons: Polygons, gap: float = 1e-3):
         q_low = max over obstacles, q_up = min(1, sum over obstacles) of the
         per-obstacle bounds (module notes).
     """
-    a = polygons.whiten(a)
-    b = polygons.whiten(b)
+    a0, b0 = np.asarray(a, float), np.asarray(b, float)
+    a = polygons.whiten(a0)
+    b = polygons.whiten(b0)
     k = a.shape[0]
     lo = np.zeros(k)
     up = np.zeros(k)
-    for V, n, h, start, width, back in polygons.items:
-        fa_all, fb_all = a @ n.T - h, b @ n.T - h  # >= 0 inside facet j
-        # both ends 6 standard deviations outside one facet: q <= exp(-72), its facet's bound
-        far = ((fa_all < -6.0) & (fb_all < -6.0)).any(axis=1)
-        up[far] += crossing(-fa_all[far], -fb_all[far], 1.0).min(axis=1) if far.any() else 0.0
+    for (V, n, h, start, width, back), (Ao, bo), (c, rad) in zip(polygons.items, polygons.halfspaces, polygons.discs):
+        # the segment [a, b] 6 deviations away from a disc containing O: the disc's
+        # tangent line normal to the closest approach has both ends >= 6 outside
+        d = b - a
+        dd = np.maximum(np.einsum("kd,kd->k", d, d), 1e-300)
+        s_ = np.clip(np.einsum("kd,kd->k", c - a, d) / dd, 0.0, 1.0)
+        p = a + s_[:, None] * d - c
+        dist = np.linalg.norm(p, axis=1)
+        far = dist > rad + 6.0
+        if far.any():
+            u = p[far] / dist[far, None]
+            da = np.einsum("kd,kd->k", a[far] - c, u) - rad
+            db = np.einsum("kd,kd->k", b[far] - c, u) - rad
+            up[far] += np.exp(-2.0 * da * db)
         near = np.flatnonzero(~far)
         if near.size == 0:
             continue
-        lo_n, up_n = _polygon_bounds(a[near], b[near], fa_all[near], fb_all[near], V, n, h, start, width, back, gap)
+        ends_in = ((a0[near] @ Ao.T - bo).min(axis=1) >= 0) | ((b0[near] @ Ao.T - bo).min(axis=1) >= 0)
+        lo[near[ends_in]] = 1.0
+        up[near[ends_in]] += 1.0
+        near = near[~ends_in]
+        if near.size == 0:
+            continue
+        fa_all, fb_all = a[near] @ n.T - h, b[near] @ n.T - h  # >= 0 inside facet j
+        lo_n, up_n = _polygon_bounds(a[near], b[near], fa_all, fb_all, V, n, h, start, width, back, gap)
         lo[near] = np.maximum(lo[near], lo_n)
         up[near] += up_n
     return np.minimum(lo, 1.0), np.minimum(up, 1.0)

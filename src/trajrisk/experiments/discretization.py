@@ -23,6 +23,17 @@ With these, the closed loop converges to one continuous-time LQG tracker and
 each discretization checks collisions of the same executed path at more
 instants. At the reference step (that of the safety-levels plans) every
 value equals the scenario defaults.
+
+The second study is the one a safety engineer asks about: the controller
+fixed at the paper's step (the safety-levels loop itself), and the collision
+check refined from the instants to K = 2, 4, ... 64 points per step
+(:func:`trajrisk.continuous.refine`: the path between the instants is the
+model's Brownian bridge). Boole's and Hunter's chain bound on the refined
+grid bound the risk of the grid, which grows towards the continuous-time
+risk, and they grow without limit; the continuous-time bounds
+(``step_boole``, ``step_chain`` on the step events, and the grid lower
+bounds) bound the risk at any time, and the continuous-time Monte Carlo is
+the reference.
 """
 
 from __future__ import annotations
@@ -37,11 +48,14 @@ from ..closed_loop import closed_loop_distribution
 from ..models import ground_robot
 from ..plans import Plan
 from . import safety_levels
+from ..report import evaluate_distribution
 from .common import as_list, evaluate_rows, label, paper_environment
 
-__all__ = ["Config", "configure", "run", "render", "refined_distribution"]
+__all__ = ["Config", "configure", "run", "render", "refined_distribution", "run_refined_check"]
 
 BOUNDS = ("boole", "hunter_chain", "dawson_sankoff")
+GRID_BOUNDS = ("boole", "hunter_chain")
+CONTINUOUS = ("step_boole", "step_chain", "grid_frechet")
 
 
 @dataclass(frozen=True)
@@ -55,9 +69,15 @@ class Config:
     steps : tuple of int
         Step counts T to evaluate.
     samples : int
-        Monte Carlo samples at the finest step count.
+        Monte Carlo samples at the finest step count, and of the continuous-time Monte Carlo.
     Z, V, Q, R : float
         Model at the reference step (``plans.step``).
+    points : tuple of int
+        Points per step of the refined check (controller fixed).
+    refined_levels : tuple of int, optional
+        Indices of the levels that get the refined check (all by default).
+    depth : int
+        Refinement depth of the continuous-time Monte Carlo.
     """
 
     plans: safety_levels.Config = safety_levels.Config()
@@ -67,6 +87,9 @@ class Config:
     V: float = 1e-3
     Q: float = 1.0
     R: float = 1.0
+    points: tuple = (1, 2, 4, 8, 16, 32, 64)
+    refined_levels: tuple | None = None
+    depth: int = 8
 
     @classmethod
     def full(cls, seed: int = 0) -> "Config":
@@ -74,7 +97,8 @@ class Config:
 
     @classmethod
     def quick(cls, seed: int = 0) -> "Config":
-        return cls(plans=safety_levels.Config.quick(seed), steps=(13, 26), samples=4_000)
+        return cls(plans=safety_levels.Config.quick(seed), steps=(13, 26), samples=4_000, points=(1, 2, 4),
+                   refined_levels=(3,), depth=3)
 
 
 def configure(quick: bool, seed: int) -> Config:
@@ -115,8 +139,31 @@ def run(config: Config, progress=None, plans: list | None = None) -> dict:
             k += 1
             if progress:
                 progress(k, total)
-        levels.append({"alpha": float(alpha), "waypoints": as_list(res.waypoints), "bounds": per_steps, "monte_carlo": mc})
-    return {"config": {"steps": list(config.steps), "samples": config.samples, "levels": list(config.plans.levels)}, "levels": levels}
+        refined = None
+        if config.refined_levels is None or i in config.refined_levels:
+            refined = run_refined_check(res.distribution, env, config, seed=config.plans.seed + 3000 + i)
+        levels.append({"alpha": float(alpha), "waypoints": as_list(res.waypoints), "bounds": per_steps, "monte_carlo": mc,
+                       "refined": refined})
+    return {"config": {"steps": list(config.steps), "samples": config.samples, "levels": list(config.plans.levels),
+                       "points": list(config.points)}, "levels": levels}
+
+
+def run_refined_check(distribution, environment, config: Config, seed: int) -> dict:
+    """The controller fixed, the check refined: grid bounds at each K, the
+    continuous-time bounds and the continuous-time Monte Carlo (module notes)."""
+    from ..continuous import refined_distribution as on_grid
+    from ..estimators import continuous_monte_carlo
+
+    grid = {}
+    for K in config.points:
+        rows = evaluate_rows(on_grid(distribution, K), environment, bounds=GRID_BOUNDS, tol=config.plans.tol)
+        grid[str(K)] = {n: rows["bounds"][n]["value"] for n in GRID_BOUNDS}
+    rep = evaluate_distribution(distribution, environment, bounds=CONTINUOUS, time="continuous", tol=config.plans.tol)
+    cont = {b.name: b.value for b in rep.bounds.values()}
+    tab = continuous_monte_carlo(distribution, environment, samples=config.samples, depth=config.depth, rng=seed)
+    mc = {"value": tab.value(), "std_error": tab.std_error(), "samples": tab.samples,
+          "depths": [tab.value(d) for d in range(len(tab.depths))]}
+    return {"grid": grid, "continuous": cont, "continuous_monte_carlo": mc}
 
 
 _TITLES = {
@@ -179,4 +226,48 @@ def render(data: dict, out_dir) -> list[Path]:
     path = out_dir / "discretization.csv"
     plotting.write_csv(path, ["alpha", "steps", "bound", "value", "ci_low", "ci_high"], rows)
     written.append(path)
+    written += _render_refined(data, out_dir)
+    return written
+
+
+def _render_refined(data: dict, out_dir: Path) -> list[Path]:
+    """One figure per level: grid bounds against K, the continuous-time ones flat."""
+    written, rows = [], []
+    for lv in data["levels"]:
+        ref = lv.get("refined")
+        if ref is None:
+            continue
+        Ks = [int(k) for k in ref["grid"]]
+        x = np.log2(Ks)
+        mc = ref["continuous_monte_carlo"]
+        flat = lambda v: [v] * len(Ks)  # noqa: E731
+        series = [
+            {"label": "Boole on the grid", "y": [ref["grid"][str(k)]["boole"] for k in Ks], "kind": "upper",
+             "style": {"color": "#d62728", "linestyle": "--"}},
+            {"label": "Hunter's chain on the grid", "y": [ref["grid"][str(k)]["hunter_chain"] for k in Ks], "kind": "upper",
+             "style": {"color": "#ff7f0e", "linestyle": "--"}},
+            {"label": "step_boole (continuous time)", "y": flat(ref["continuous"]["step_boole"]), "kind": "upper",
+             "style": {"color": "#d62728"}},
+            {"label": "step_chain (continuous time)", "y": flat(ref["continuous"]["step_chain"]), "kind": "upper",
+             "style": {"color": "#2ca02c"}},
+            {"label": "grid_frechet (continuous time, lower)", "y": flat(ref["continuous"]["grid_frechet"]), "kind": "lower",
+             "style": {"color": "#1f77b4"}},
+            {"label": f"continuous-time Monte Carlo ({mc['samples']:,}, +-2 SE)", "y": flat(mc["value"]),
+             "low": flat(mc["value"] - 2 * mc["std_error"]), "high": flat(mc["value"] + 2 * mc["std_error"]), "kind": "estimate"},
+        ]
+        fig = plotting.lines_figure(x, series, f"Refining the check, controller fixed: {100 * lv['alpha']:g}% plan",
+                                    "log2(points per step)", "probability of collision", xticks=x)
+        path = out_dir / f"discretization-refined-{100 * lv['alpha']:g}.png"
+        plotting.save_figure(fig, path)
+        written.append(path)
+        for k in Ks:
+            for n, v in ref["grid"][str(k)].items():
+                rows.append([lv["alpha"], k, f"grid_{n}", repr(v)])
+        for n, v in ref["continuous"].items():
+            rows.append([lv["alpha"], "", n, repr(v)])
+        rows.append([lv["alpha"], "", "continuous_monte_carlo", repr(mc["value"]), repr(mc["std_error"])])
+    if rows:
+        path = out_dir / "discretization-refined.csv"
+        plotting.write_csv(path, ["alpha", "points_per_step", "bound", "value", "std_error"], rows)
+        written.append(path)
     return written

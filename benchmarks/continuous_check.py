@@ -1,0 +1,116 @@
+"""Continuous-time bounds against the continuous-time Monte Carlo (the 'done when' checks).
+
+Cases: the demo, the bundled examples (corridor, rare, the continuous-time
+double integrator), the four safety-level plans and five random
+environments. For each: every continuous-time bound, the continuous-time
+Monte Carlo (1e5 paths) at every refinement depth, and the instants-only
+Monte Carlo. Writes docs/continuous-validation.json and .md.
+
+    python benchmarks/continuous_check.py [--samples N] [--quick] [--out docs]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from trajrisk.estimators import continuous_monte_carlo, monte_carlo
+from trajrisk.report import evaluate_distribution
+from trajrisk.scenario import bundled_scenario, load_scenario
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def cases(quick: bool):
+    yield "demo", bundled_scenario("demo").distribution(), bundled_scenario("demo").environment
+    for name in ("corridor", "rare", "double_integrator_ct"):
+        s = load_scenario(ROOT / "examples" / f"{name}.yaml")
+        yield name, s.distribution(), s.environment
+    from trajrisk.experiments import random_environments, safety_levels
+    from trajrisk.experiments.common import paper_environment
+    from trajrisk.planning import PlanningError, plan_nominal, random_environment
+
+    cfg = safety_levels.Config.quick(0) if quick else safety_levels.Config.full(0)
+    env, _, _ = paper_environment()
+    for alpha, res in zip(cfg.levels, safety_levels.safe_plans(cfg)):
+        yield f"safety {100 * alpha:g}%", res.distribution, env
+    rcfg = random_environments.Config.full(0)
+    for i in range(5):
+        seed = rcfg.seed * 100_003 + i
+        renv, start, goal = random_environment(seed)
+        try:
+            res = plan_nominal(renv, start, goal, step=rcfg.step, seed=seed, iterations=rcfg.iterations, fresh_process=True)
+        except PlanningError as e:
+            print(f"random {i}: no plan ({e})", file=sys.stderr)
+            continue
+        yield f"random {i}", res.distribution, renv
+
+
+def check(name, dist, env, samples, seed):
+    t0 = time.perf_counter()
+    rep = evaluate_distribution(dist, env, time="continuous")
+    bounds = {b.name: {"kind": b.kind, "value": b.value, "seconds": b.seconds, "certified": b.certified}
+              for b in rep.bounds.values()}
+    tab = continuous_monte_carlo(dist, env, samples=samples, rng=seed)
+    inst = monte_carlo(dist, env, samples=samples, rng=seed + 1)
+    mc, se = tab.value(), tab.std_error()
+    out = {
+        "case": name,
+        "steps": int(dist.T),
+        "path": dist.intra_step.law.path,
+        "bounds": bounds,
+        "mc": {"value": mc, "std_error": se, "samples": samples, "skipped": tab.skipped, "seconds": tab.seconds,
+               "depths": [{"depth": int(d), "low": int(tab.hits_low[d]) / samples, "up": int(tab.hits_up[d]) / samples}
+                          for d in tab.depths]},
+        "instants_mc": {"value": inst.value, "std_error": inst.std_error},
+        "violations": [n for n, b in bounds.items()
+                       if (b["kind"] == "upper" and b["value"] < mc - 4 * se) or (b["kind"] == "lower" and b["value"] > mc + 4 * se)],
+        "last_depth_change": abs(tab.value(-1) - tab.value(-2)),
+        "seconds": time.perf_counter() - t0,
+    }
+    if dist.intra_step.law.path == "smooth":
+        from trajrisk.continuous import rice_bound
+
+        out["rice_grid"] = {str(K): rice_bound(dist, env, points_per_step=K)[0] for K in (4, 16, 64)}
+    return out
+
+
+def markdown(records) -> str:
+    lines = ["| case | steps | continuous MC (SE) | instants MC | upper bounds (ratio to MC) | lower bounds | MC change, last two depths | wrong side by > 4 SE |",
+             "|---|---:|---|---:|---|---|---:|---|"]
+    for r in records:
+        mc, se = r["mc"]["value"], r["mc"]["std_error"]
+        ups = ", ".join(f"{n} {b['value']:.4g} ({b['value'] / mc:.3f})" if mc > 0 else f"{n} {b['value']:.3g}"
+                        for n, b in r["bounds"].items() if b["kind"] == "upper")
+        los = ", ".join(f"{n} {b['value']:.4g}" for n, b in r["bounds"].items() if b["kind"] == "lower")
+        lines.append(f"| {r['case']} | {r['steps']} | {mc:.5f} ({se:.1e}) | {r['instants_mc']['value']:.5f} | {ups} | {los} | "
+                     f"{r['last_depth_change']:.1e} | {', '.join(r['violations']) or 'none'} |")
+    return "\n".join(lines) + "\n"
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--samples", type=int, default=100_000)
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--out", default=str(ROOT / "docs"))
+    args = ap.parse_args(argv)
+    records = []
+    out = Path(args.out)
+    for k, (name, dist, env) in enumerate(cases(args.quick)):
+        r = check(name, dist, env, args.samples, seed=1000 + k)
+        records.append(r)
+        print(json.dumps({"case": name, "mc": r["mc"]["value"], "se": r["mc"]["std_error"],
+                          "bounds": {n: b["value"] for n, b in r["bounds"].items()}, "violations": r["violations"],
+                          "rice_grid": r.get("rice_grid")}), flush=True)
+        (out / "continuous-validation.json").write_text(json.dumps(records, indent=1))
+        (out / "continuous-validation.md").write_text(markdown(records))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
