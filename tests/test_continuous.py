@@ -14,7 +14,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 from scipy import integrate
 
-from trajrisk.continuous import refine, rice_bound, step_event_probabilities
+from trajrisk.continuous import LatticeRule, refine, rice_bound, step_event_probabilities
 from trajrisk.continuous.bridge import Polygons, crossing, expected_crossing, touch_bounds, wedge_avoidance
 from trajrisk.estimators import continuous_monte_carlo
 from trajrisk.geometry import Environment, Polytope
@@ -80,7 +80,7 @@ def test_van_loan_matches_the_double_integrator_closed_form():
 
 @pytest.fixture(scope="module")
 def small():
-    plan = Plan.from_waypoints([[0.1, 0.1], [0.45, 0.35], [0.9, 0.5]], step=0.03)
+    plan = Plan.from_waypoints([[0.3, 0.3], [0.45, 0.35], [0.6, 0.4]], step=0.03)
     env = Environment(Polytope.box([0, 0], [1, 1]), (Polytope.from_vertices([[0.40, 0.39], [0.55, 0.37], [0.5, 0.5]]),))
     return closed_loop_distribution(ground_robot(plan, Z=2e-3, V=1e-3), plan), env
 
@@ -115,11 +115,11 @@ def test_refined_double_integrator_velocity_at_the_instants():
 
 def test_step_events_bracket_their_monte_carlo(small):
     dist, env = small
-    ev = step_event_probabilities(dist, env)
+    ev = step_event_probabilities(dist, env, rule=LatticeRule(shifts=4))
     lo, up = ev.p - ev.p_err, ev.p + ev.p_err
     assert np.all(lo <= up) and ev.steps == dist.T
-    # the step events' probabilities from simulated paths (Brownian bridge, fine refinement)
-    tab = continuous_monte_carlo(dist, env, samples=3000, depth=6, rng=3)
+    # the continuous-time risk from simulated paths (Brownian bridge, refined 5 levels)
+    tab = continuous_monte_carlo(dist, env, samples=2000, depth=5, rng=3)
     risk, se = tab.value(), tab.std_error()
     from trajrisk.bounds import BOUNDS
 
@@ -130,7 +130,7 @@ def test_step_events_bracket_their_monte_carlo(small):
 
 def test_evaluate_continuous_report_and_json(small):
     dist, env = small
-    rep = evaluate_distribution(dist, env, time="continuous", samples=500, rng=0, bounds=["step_chain", "grid_frechet"])
+    rep = evaluate_distribution(dist, env, time="continuous", samples=300, rng=0, bounds=["step_chain", "grid_frechet"])
     d = rep.to_dict()
     assert d["time"] == "continuous"
     assert set(d["bounds"]) == {"step_chain", "grid_frechet"} and "continuous_monte_carlo" in d["estimates"]

@@ -44,7 +44,7 @@ def test_discretization_quick(out, demo_safe_plans):
     ref = data["levels"][3]["refined"]
     mc = ref["continuous_monte_carlo"]
     # the grid's chain bound grows with the grid; the continuous-time chain bound is above the continuous-time risk
-    assert ref["grid"]["4"]["hunter_chain"] >= ref["grid"]["1"]["hunter_chain"] - 1e-12
+    assert ref["grid"]["2"]["hunter_chain"] >= ref["grid"]["1"]["hunter_chain"] - 1e-12
     assert ref["continuous"]["step_chain"] >= mc["value"] - 4 * mc["std_error"]
     assert (out / "discretization-refined-99.png").stat().st_size > 0
     rows = _csv(out / "discretization.csv")

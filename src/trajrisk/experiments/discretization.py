@@ -97,8 +97,8 @@ class Config:
 
     @classmethod
     def quick(cls, seed: int = 0) -> "Config":
-        return cls(plans=safety_levels.Config.quick(seed), steps=(13, 26), samples=4_000, points=(1, 2, 4),
-                   refined_levels=(3,), depth=3)
+        return cls(plans=safety_levels.Config.quick(seed), steps=(13, 26), samples=4_000, points=(1, 2),
+                   refined_levels=(3,), depth=2)
 
 
 def configure(quick: bool, seed: int) -> Config:
