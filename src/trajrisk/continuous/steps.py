@@ -16,7 +16,7 @@ consecutive steps) coordinates in 2D.
 q_t is bounded pointwise from above and below (:func:`.bridge.touch_bounds`:
 supporting lines, facets' crossings and the vertices' tangent cones; both 1
 when an end is in an obstacle), and the expectations of the two bounds are computed by a
-randomly shifted rank-1 lattice rule (Korobov; the tent transform, then the
+randomly shifted rank-1 lattice rule (Korobov, 1021 points by default; the tent transform, then the
 inverse normal CDF; Sloan and Joe, *Lattice methods for multiple
 integration*, 1994; Hickernell 2002 for the tent transform) whose shifts give
 an unbiased estimate of each value and of its standard error. Upper values
@@ -48,9 +48,8 @@ from .refine import require_intra_step
 __all__ = ["step_event_probabilities", "LatticeRule"]
 
 # Korobov generators a (z = (1, a, a^2, ...) mod N) chosen by the P_2
-# criterion of the unweighted Korobov space for N = 1021.
-_KOROBOV = {4: 270, 6: 497}
-_N = 1021
+# criterion of the unweighted Korobov space, for N = 1021 and 4093 points.
+_KOROBOV = {1021: {4: 270, 6: 497}, 4093: {4: 1238, 6: 374}}
 
 
 @dataclass(frozen=True)
@@ -62,20 +61,24 @@ class LatticeRule:
     shifts : int
         Independent random shifts (>= 2); the standard error is their spread.
     z : float
-        Standard errors added on the safe side of each value.
+        Standard errors added on the safe side of the sums.
+    points : {1021, 4093}
+        Lattice points per shift (4093: about 2.6 times smaller standard
+        errors, 4 times the cost).
     """
 
     shifts: int = 8
     z: float = 3.0
+    points: int = 1021
 
 
-def _lattice(dim: int, shifts: int, rng) -> np.ndarray:
+def _lattice(dim: int, shifts: int, rng, N: int = 1021) -> np.ndarray:
     """Standard normal points (shifts, N, dim) of the shifted, tent-transformed Korobov lattice."""
-    z = np.array([pow(_KOROBOV[dim], j, _N) for j in range(dim)], dtype=np.int64)
-    base = (np.arange(_N, dtype=np.int64)[:, None] * z[None, :] % _N) / _N
+    z = np.array([pow(_KOROBOV[N][dim], j, N) for j in range(dim)], dtype=np.int64)
+    base = (np.arange(N, dtype=np.int64)[:, None] * z[None, :] % N) / N
     u = (base[None] + rng.random((shifts, 1, dim))) % 1.0
     u = 1.0 - np.abs(2.0 * u - 1.0)
-    return ndtri(np.clip(u, 0.5 / _N**2, 1 - 0.5 / _N**2))
+    return ndtri(np.clip(u, 0.5 / N**2, 1 - 0.5 / N**2))
 
 
 def _screen_bound(mean, cov, ob, W, R):
@@ -139,8 +142,8 @@ def step_event_probabilities(distribution, environment, pairs: str = "consecutiv
     t0 = time.perf_counter()
     if pairs not in ("consecutive", "none"):
         raise ValueError(f"pairs: expected 'consecutive' or 'none' for the step events, got {pairs!r}")
-    if not isinstance(rule, LatticeRule) or rule.shifts < 2:
-        raise ValueError("rule: expected a LatticeRule with at least 2 shifts")
+    if not isinstance(rule, LatticeRule) or rule.shifts < 2 or rule.points not in _KOROBOV:
+        raise ValueError(f"rule: expected a LatticeRule with at least 2 shifts and points in {sorted(_KOROBOV)}")
     loop = require_intra_step(distribution, "brownian")
     if environment.dim != 2:
         raise ValueError(f"environment: continuous-time step events are implemented in 2D, got dimension {environment.dim}")
@@ -151,7 +154,7 @@ def step_event_probabilities(distribution, environment, pairs: str = "consecutiv
     C = np.asarray(distribution.consecutive_cov, float)  # cov(t, t+1)
     T = m.shape[0] - 1
     obstacles = list(environment.obstacles)
-    Z4 = _lattice(4, rule.shifts, rng)
+    Z4 = _lattice(4, rule.shifts, rng, rule.points)
     up, lo = np.zeros(T), np.zeros(T)
     se_up, se_lo = np.zeros(T), np.zeros(T)
     active = []
@@ -189,7 +192,7 @@ def step_event_probabilities(distribution, environment, pairs: str = "consecutiv
     S = distribution.state_cov
     Ab = distribution.transition
     C2 = P @ S[:-2] @ np.swapaxes(Ab[:-1], 1, 2) @ np.swapaxes(Ab[1:], 1, 2) @ P.T  # cov(t-1, t+1)
-    Z6 = _lattice(6, rule.shifts, rng)
+    Z6 = _lattice(6, rule.shifts, rng, rule.points)
     plo = np.zeros(T - 1)
     se_p = np.zeros(T - 1)
     for t in range(1, T):
