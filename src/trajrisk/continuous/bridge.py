@@ -39,7 +39,8 @@ nu_n = n pi / alpha: the wedge's killed heat kernel (Carslaw and Jaeger,
 *Conduction of heat in solids*, 2nd ed., 1959, Sec. 14.11) over the free one;
 for alpha = pi it is the half-plane formula above. It is used where the
 line bounds leave a gap, with enough terms for the series to converge and
-not where the exponential factor would cost more than 13 digits.
+not where the exponential factor would amplify the sum's rounding above 1e-7
+(there the line bounds stand).
 
 The conditional expectation of the half-plane formula over one Gaussian end
 is in closed form (:func:`expected_crossing`).
@@ -198,12 +199,13 @@ def wedge_avoidance(r, theta, rho, phi, alpha):
     """P(a standard planar Brownian bridge over unit time avoids the closed
     complement of the wedge {0 < angle < alpha}), from (r, theta) to (rho, phi).
 
-    Returns (value, ok): ``ok`` is False where the series would lose more
-    than 13 digits (value then 0, unusable).
+    Returns (value, ok): ``ok`` is False where the exponential factor
+    exceeds e^16, where the sum's rounding could exceed 1e-7 (value then 0,
+    unusable).
     """
     z = r * rho
     E = z * (1.0 - np.cos(theta - phi))
-    ok = (E < 30.0) & (z < 400.0)
+    ok = (E < 16.0) & (z < 400.0)  # e^16 ~ 9e6: rounding of the sum stays below 1e-7
     val = np.zeros(z.shape)
     # terms while nu_n < z + 12 sqrt(z) + 25 (ive(nu, z) is below 1e-30 of
     # its peak beyond), in buckets of z so that small z need few terms
