@@ -59,6 +59,7 @@ def check(name, dist, env, samples, seed):
     tab = continuous_monte_carlo(dist, env, samples=samples, rng=seed)
     inst = monte_carlo(dist, env, samples=samples, rng=seed + 1)
     mc, se = tab.value(), tab.std_error()
+    se_check = max(se, 1.0 / samples)  # no hit: the binomial SE estimate is 0; one hit's worth instead
     out = {
         "case": name,
         "steps": int(dist.T),
@@ -69,7 +70,8 @@ def check(name, dist, env, samples, seed):
                           for d in tab.depths]},
         "instants_mc": {"value": inst.value, "std_error": inst.std_error},
         "violations": [n for n, b in bounds.items()
-                       if (b["kind"] == "upper" and b["value"] < mc - 4 * se) or (b["kind"] == "lower" and b["value"] > mc + 4 * se)],
+                       if (b["kind"] == "upper" and b["value"] < mc - 4 * se_check)
+                       or (b["kind"] == "lower" and b["value"] > mc + 4 * se_check)],
         "last_depth_change": abs(tab.value(-1) - tab.value(-2)),
         "seconds": time.perf_counter() - t0,
     }
@@ -91,6 +93,15 @@ def markdown(records) -> str:
         lines.append(f"| {r['case']} | {r['steps']} | {mc:.5f} ({se:.1e}) | {r['instants_mc']['value']:.5f} | {ups} | {los} | "
                      f"{r['last_depth_change']:.1e} | {', '.join(r['violations']) or 'none'} |")
     return "\n".join(lines) + "\n"
+
+
+def rejudge(records):
+    """Recompute the violations of stored records with the SE floor of :func:`check`."""
+    for r in records:
+        mc, se = r["mc"]["value"], max(r["mc"]["std_error"], 1.0 / r["mc"]["samples"])
+        r["violations"] = [n for n, b in r["bounds"].items()
+                           if (b["kind"] == "upper" and b["value"] < mc - 4 * se) or (b["kind"] == "lower" and b["value"] > mc + 4 * se)]
+    return records
 
 
 def main(argv=None):
