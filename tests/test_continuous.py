@@ -40,7 +40,7 @@ def test_wedge_series_at_a_straight_angle_is_the_half_plane_formula(r, rho, th, 
     th, ph = th % np.pi, ph % np.pi
     v, ok = wedge_avoidance(np.array([r]), np.array([th]), np.array([rho]), np.array([ph]), np.array([np.pi]))
     assert ok[0]
-    assert 1 - v[0] == pytest.approx(np.exp(-2 * r * np.sin(th) * rho * np.sin(ph)), abs=1e-10)
+    assert ok[0] and 1 - v[0] == pytest.approx(np.exp(-2 * r * np.sin(th) * rho * np.sin(ph)), abs=1e-8)  # rounding under e^E
 
 
 def _square():

@@ -39,14 +39,18 @@ def test_safety_levels_quick(out, demo_safe_plans):
 
 
 def test_discretization_quick(out, demo_safe_plans):
-    data = discretization.run(discretization.Config.quick(0), plans=demo_safe_plans)
+    from dataclasses import replace
+
+    # the refined check (controller fixed) is the slow test below; here its rendering, on given values
+    data = discretization.run(replace(discretization.Config.quick(0), refined_levels=()), plans=demo_safe_plans)
+    data["levels"][3]["refined"] = {
+        "grid": {"1": {"boole": 0.01, "hunter_chain": 0.008}, "2": {"boole": 0.02, "hunter_chain": 0.01}},
+        "continuous": {"step_boole": 0.03, "step_chain": 0.02, "grid_frechet": 0.001},
+        "continuous_monte_carlo": {"value": 0.015, "std_error": 0.001, "samples": 1000, "depths": [0.015]},
+    }
     discretization.render(data, out)
-    ref = data["levels"][3]["refined"]
-    mc = ref["continuous_monte_carlo"]
-    # the grid's chain bound grows with the grid; the continuous-time chain bound is above the continuous-time risk
-    assert ref["grid"]["2"]["hunter_chain"] >= ref["grid"]["1"]["hunter_chain"] - 1e-12
-    assert ref["continuous"]["step_chain"] >= mc["value"] - 4 * mc["std_error"]
     assert (out / "discretization-refined-99.png").stat().st_size > 0
+    assert len(_csv(out / "discretization-refined.csv")) == 4 + 3 + 1
     rows = _csv(out / "discretization.csv")
     boole = {(float(r["alpha"]), int(r["steps"])): float(r["value"]) for r in rows if r["bound"] == "boole"}
     # Boole grows as the step shrinks (more events, each about as likely)
@@ -54,6 +58,18 @@ def test_discretization_quick(out, demo_safe_plans):
         assert boole[(alpha, 26)] >= boole[(alpha, 13)]
     for name in ("boole", "hunter-chain", "dawson-sankoff"):
         assert (out / f"discretization-{name}.png").stat().st_size > 0
+
+
+@pytest.mark.slow
+def test_discretization_refined_check(demo_safe_plans, tmp_path):
+    data = discretization.run(discretization.Config.quick(0), plans=demo_safe_plans)
+    ref = data["levels"][3]["refined"]
+    mc = ref["continuous_monte_carlo"]
+    # the grid's chain bound grows with the grid; the continuous-time chain bound is above the continuous-time risk
+    assert ref["grid"]["2"]["hunter_chain"] >= ref["grid"]["1"]["hunter_chain"] - 1e-12
+    assert ref["continuous"]["step_chain"] >= mc["value"] - 4 * mc["std_error"]
+    discretization.render(data, tmp_path)
+    assert (tmp_path / "discretization-refined-99.png").stat().st_size > 0
 
 
 def test_random_environments_quick_and_resume(tmp_path, monkeypatch):
