@@ -16,10 +16,10 @@ ROOT = SRC.parents[1]
 # Layers, lowest first: a module may import only from its own layer or below.
 LAYERS = [
     ("utilities", ["_validate", "_linalg"]),
-    ("model", ["plans", "systems", "lqg", "models"]),
+    ("model", ["plans", "systems", "lqg", "models", "intra_step"]),
     ("closed-loop distribution", ["distribution", "closed_loop"]),
-    ("event probabilities", ["geometry", "_ck", "_ck3", "gaussian", "screening", "pair_summary", "events"]),
-    ("bounds and estimators", ["bounds", "estimators"]),
+    ("event probabilities", ["geometry", "_ck", "_ck3", "gaussian", "screening", "pair_summary", "events", "continuous"]),
+    ("bounds and estimators", ["bounds", "estimators", "continuous_bounds"]),
     ("reports", ["report"]),
     ("top", ["planning", "experiments", "scenario", "_scenario_fields", "plotting", "cli", "__init__", "__main__"]),
 ]
