@@ -18,7 +18,7 @@ LAYERS = [
     ("utilities", ["_validate", "_linalg"]),
     ("model", ["plans", "systems", "lqg", "models", "intra_step"]),
     ("closed-loop distribution", ["distribution", "closed_loop"]),
-    ("event probabilities", ["geometry", "_ck", "_ck3", "gaussian", "screening", "pair_summary", "events", "continuous"]),
+    ("event probabilities", ["geometry", "_ck", "_ck3", "gaussian", "screening", "pair_summary", "events", "triples", "continuous"]),
     ("bounds and estimators", ["bounds", "estimators", "continuous_bounds"]),
     ("reports", ["report"]),
     ("top", ["planning", "experiments", "scenario", "_scenario_fields", "plotting", "cli", "__init__", "__main__"]),

@@ -246,7 +246,10 @@ def _cmd_reproduce(args) -> int:
     from .plotting import write_text
 
     mod = experiment(args.name)
-    config = mod.configure(args.quick, args.seed)
+    if args.noise_scale is not None and args.name != "random-environments":
+        raise ValueError("--noise-scale: only for random-environments")
+    config = (mod.configure(args.quick, args.seed, args.noise_scale if args.noise_scale is not None else 1.0)
+              if args.name == "random-environments" else mod.configure(args.quick, args.seed))
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     progress = Progress(args.name)
@@ -357,6 +360,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="out", help="output directory (default out/)")
     p.add_argument("--quick", action="store_true", help="a small version, for tests")
     p.add_argument("--seed", type=_nonneg_int, default=0, help="seed of all randomness (default 0)")
+    p.add_argument("--noise-scale", type=_positive_float, default=None, metavar="K",
+                   help="random-environments: process and measurement noise both times K (default 1)")
     p.set_defaults(func=_cmd_reproduce)
     return ap
 

@@ -73,6 +73,10 @@ class EventProbabilities:
         For long plans, what the all-pairs bounds read from every p_st
         (sums, per-step sums, a spanning tree's weight) in place of the
         (T+1, T+1) matrices, which are then None.
+    triples : TripleProbabilities or None
+        Triple probabilities p_rst of some step triples
+        (:func:`trajrisk.triples.triple_probabilities`), for the third-order
+        bounds; None when not computed.
     """
 
     p: np.ndarray
@@ -88,6 +92,7 @@ class EventProbabilities:
     certified_pairs: bool = True
     tol: float | None = None
     pair_summary: PairSummary | None = None
+    triples: object | None = None
 
     def __post_init__(self):
         # The bounds read both triangles of p_pair and trust the error bars:

@@ -20,6 +20,7 @@ from .distribution import TrajectoryDistribution
 from .estimators import ESTIMATORS, Estimate
 from .events import EventProbabilities, event_probabilities
 from .geometry import Environment
+from .triples import triple_probabilities, unique_triples
 
 __all__ = ["BoundResult", "RiskReport", "evaluate", "evaluate_distribution"]
 
@@ -80,6 +81,25 @@ class RiskReport:
     warnings: tuple = ()
     time: str = "discrete"
 
+    def best(self, kind: str) -> tuple[float, str] | None:
+        """The smallest upper (``kind='upper'``) or largest lower bound
+        computed, and the name of the bound attaining it; None if none."""
+        found = [(b.value, b.name) for b in self.bounds.values() if b.kind == kind]
+        if not found:
+            return None
+        pick = min if kind == "upper" else max
+        return pick(found, key=lambda x: x[0])  # the first computed wins a tie
+
+    @property
+    def best_upper(self) -> tuple[float, str] | None:
+        """(value, name) of the smallest upper bound computed."""
+        return self.best("upper")
+
+    @property
+    def best_lower(self) -> tuple[float, str] | None:
+        """(value, name) of the largest lower bound computed."""
+        return self.best("lower")
+
     def to_dict(self) -> dict[str, Any]:
         """The JSON object of ``trajrisk evaluate --json`` (plain Python types)."""
         return {
@@ -97,6 +117,8 @@ class RiskReport:
             },
             "estimates": {name: e.to_dict() for name, e in self.estimates.items()},
             "warnings": list(self.warnings),
+            **{f"best_{k}": (None if self.best(k) is None else {"value": float(self.best(k)[0]), "bound": self.best(k)[1]})
+               for k in ("upper", "lower")},
         }
 
     def table(self) -> str:
@@ -107,6 +129,10 @@ class RiskReport:
             for b in self.bounds.values():
                 if b.kind == kind:
                     rows.append(f"{b.name:<24}{b.kind:<8}{_fmt(b.value):>14}{b.seconds:>11.4f}")
+        for kind in ("upper", "lower"):
+            b = self.best(kind)
+            if b is not None:
+                rows.append(f"{'best_' + kind:<24}{kind:<8}{_fmt(b[0]):>14}{'':>11}  ({b[1]})")
         for name, e in self.estimates.items():
             ci = f"[{_fmt(e.ci95[0])}, {_fmt(e.ci95[1])}]"
             rows.append(f"{name:<24}{'estimate':<8}{_fmt(e.value):>14}{e.seconds:>11.4f}  95% CI {ci}, {e.samples} samples")
@@ -211,14 +237,16 @@ def evaluate_distribution(
             t0 = _time.perf_counter()
             ev = event_probabilities(distribution, environment, pairs=level, tol=tol, progress=progress)
             by_level[level] = (ev, _time.perf_counter() - t0)
-        ev, ev_seconds = by_level[level]
+        if bound.triples is not None and "triples" not in by_level:
+            by_level["triples"] = _with_triples(distribution, environment, by_level[level], names)
+        ev, ev_seconds = by_level["triples" if bound.triples is not None else level]
         t0 = _time.perf_counter()
         value = float(bound.func(ev))
         results[name] = BoundResult(name, bound.kind, value, ev_seconds + _time.perf_counter() - t0, is_certified(name, ev))
     if not by_level:  # no bound asked: still report p
         by_level["none"] = (event_probabilities(distribution, environment, pairs="none", tol=tol), 0.0)
     seconds = setup_seconds + _time.perf_counter() - t_start
-    richest = max(by_level, key=lambda lv: {"none": 0, "consecutive": 1, "all": 2}[lv])
+    richest = max(by_level, key=lambda lv: {"none": 0, "consecutive": 1, "all": 2, "triples": 3}[lv])
     events = by_level[richest][0]
     estimates: dict[str, Estimate] = {}
     # Monte Carlo draws from rng itself, every other estimator from a child
@@ -266,7 +294,7 @@ def _warnings(tol, by_level, results) -> tuple:
         out.append(f"tol: {tol:g} is below what double precision can deliver here; the event probabilities "
                    f"were computed to {used:.3g} (8 ulps of the largest p_t)")
     for name, b in results.items():
-        ev = by_level[pairs_needed([name])][0]
+        ev = by_level["triples" if BOUNDS[name].triples is not None else pairs_needed([name])][0]
         width = abs(b.value - float(BOUNDS[name].func(_nominal(ev))))
         if width > 0.1 * b.value and width > 0:
             out.append(f"{name}: its numerical error ({width:.2g}) exceeds a tenth of its value ({b.value:.3g}); "
@@ -278,8 +306,22 @@ def _nominal(ev: EventProbabilities) -> EventProbabilities:
     """The same values with every error bound zero (what a bound would be
     without its widening)."""
     zero = lambda a: None if a is None else np.where(np.isnan(a), np.nan, 0.0)  # noqa: E731  (NaN: not computed)
+    tri = ev.triples if ev.triples is None else dataclasses.replace(ev.triples, err=zero(ev.triples.err))
     return dataclasses.replace(ev, p_err=zero(ev.p_err), p_consecutive_err=zero(ev.p_consecutive_err),
-                               p_pair_err=zero(ev.p_pair_err))
+                               p_pair_err=zero(ev.p_pair_err), triples=tri)
+
+
+def _with_triples(distribution, environment, computed, names):
+    """The event probabilities with the triples that the third-order bounds
+    among ``names`` read (their union, computed once), and the seconds of
+    the pairs plus the triples. Without dense pairs or in 3D there are none
+    (the bounds then fall back to their safe ends)."""
+    ev, seconds = computed
+    if ev.p_pair is None or distribution.dim != 2 or ev.pairs != "all":
+        return ev, seconds
+    wanted = unique_triples(*[BOUNDS[n].triples(ev) for n in names if BOUNDS[n].triples is not None])
+    tri = triple_probabilities(distribution, environment, ev, wanted)
+    return dataclasses.replace(ev, triples=tri), seconds + tri.seconds
 
 
 def evaluate(

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Callable, Iterable, Literal
+from typing import TYPE_CHECKING, Any, Callable, Iterable, Literal
 
 if TYPE_CHECKING:  # bounds only read the dataclass's fields
     from trajrisk.events import EventProbabilities
@@ -31,6 +31,10 @@ class Bound:
         The pair probabilities it reads: none, p_{t,t+1} only, or every p_st.
     func : callable(EventProbabilities) -> float
     reference : str
+    triples : callable(EventProbabilities) -> ndarray of int, shape (K, 3), or None
+        For a bound that also reads triple probabilities
+        (``EventProbabilities.triples``): the step triples it would use.
+        Without them it falls back to their safe ends (0 and the smallest pair).
     """
 
     name: str
@@ -38,6 +42,7 @@ class Bound:
     needs: Needs
     func: Callable[["EventProbabilities"], float]
     reference: str = ""
+    triples: Callable[["EventProbabilities"], Any] | None = None
 
     def __call__(self, events: "EventProbabilities") -> float:
         return self.func(events)
@@ -46,7 +51,7 @@ class Bound:
 BOUNDS: dict[str, Bound] = {}
 
 
-def register(name: str, kind: Kind, needs: Needs, reference: str = "", *, overwrite: bool = False):
+def register(name: str, kind: Kind, needs: Needs, reference: str = "", *, overwrite: bool = False, triples=None):
     """Decorator registering ``func(events) -> float`` as ``BOUNDS[name]``.
 
     A registered bound must stay valid under the numerical error of its
@@ -62,6 +67,8 @@ def register(name: str, kind: Kind, needs: Needs, reference: str = "", *, overwr
         Where the inequality comes from.
     overwrite : bool
         Replace a bound already registered under ``name`` (refused otherwise).
+    triples : callable(EventProbabilities) -> ndarray (K, 3), optional
+        The step triples the bound reads (see :class:`Bound`).
     """
     if not isinstance(name, str) or not name:
         raise ValueError(f"name: expected a non-empty string, got {name!r}")
@@ -73,7 +80,7 @@ def register(name: str, kind: Kind, needs: Needs, reference: str = "", *, overwr
         raise ValueError(f"name: a bound {name!r} is already registered (pass overwrite=True to replace it)")
 
     def deco(func):
-        BOUNDS[name] = Bound(name=name, kind=kind, needs=needs, func=func, reference=reference)
+        BOUNDS[name] = Bound(name=name, kind=kind, needs=needs, func=func, reference=reference, triples=triples)
         return func
 
     return deco
@@ -113,8 +120,12 @@ def available_bounds(events: "EventProbabilities") -> list[str]:
 def is_certified(name: str, events: "EventProbabilities") -> bool:
     """Whether bound ``name`` evaluated on ``events`` is proven: every error
     bound of the inputs it reads is proven, none estimated."""
-    if _bound(name).needs == "p":
+    b = _bound(name)
+    if b.needs == "p":
         return bool(events.certified_p)
+    tri = getattr(events, "triples", None)
+    if b.triples is not None and tri is not None and not tri.certified:
+        return False
     return bool(events.certified_p and events.certified_pairs)
 
 

@@ -26,6 +26,11 @@ LABELS = {
     "dawson_sankoff": "Dawson",
     "de_caen": "de Caen",
     "kuai_alajaji_takahara": "Kuai-Alajaji-Takahara",
+    "cherry": "Cherry tree (Bukszar-Prekopa)",
+    "window2": "Window U_2",
+    "window_lower1": "Window lower L_1",
+    "best_upper": "Best upper",
+    "best_lower": "Best lower",
 }
 
 

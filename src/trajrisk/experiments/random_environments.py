@@ -21,8 +21,14 @@ from pathlib import Path
 import numpy as np
 
 from .. import plotting
+from ..closed_loop import Execution
+from ..models import MODELS, ModelSpec
 from ..planning import PlanningError, plan_nominal, random_environment
 from .common import PAPER_BOUNDS, evaluate_rows, label
+
+#: The bounds of the table: the paper's, two more second-order lower bounds,
+#: and the third-order ones (which read triple probabilities).
+TABLE_BOUNDS = (*PAPER_BOUNDS, "de_caen", "kuai_alajaji_takahara", "cherry", "window2", "window_lower1")
 
 __all__ = ["Config", "configure", "run", "run_one", "summarize", "render"]
 
@@ -47,6 +53,12 @@ class Config:
     tol : float
         Accuracy of each event probability (the bounds stay valid at any
         tolerance; the quick versions use a coarser one).
+    noise_scale : float
+        Process and measurement noise of the ground robot, both times this
+        factor (Z = V = 1e-3 K; 1 is the default model).
+    bounds : tuple of str
+        The bounds of the table: the paper's eight, de Caen's and
+        Kuai-Alajaji-Takahara's, and the third-order ones.
     """
 
     environments: int = 100
@@ -55,18 +67,29 @@ class Config:
     seed: int = 0
     iterations: int = 2000
     tol: float = 1e-10
+    noise_scale: float = 1.0
+    bounds: tuple = TABLE_BOUNDS
 
     @classmethod
-    def full(cls, seed: int = 0) -> "Config":
-        return cls(seed=seed)
+    def full(cls, seed: int = 0, noise_scale: float = 1.0) -> "Config":
+        return cls(seed=seed, noise_scale=noise_scale)
 
     @classmethod
-    def quick(cls, seed: int = 0) -> "Config":
-        return cls(seed=seed, environments=3, samples=4_000, iterations=400, step=0.04, tol=1e-7)
+    def quick(cls, seed: int = 0, noise_scale: float = 1.0) -> "Config":
+        return cls(seed=seed, environments=3, samples=4_000, iterations=400, step=0.04, tol=1e-7, noise_scale=noise_scale)
 
 
-def configure(quick: bool, seed: int) -> Config:
-    return Config.quick(seed) if quick else Config.full(seed)
+def configure(quick: bool, seed: int, noise_scale: float = 1.0) -> Config:
+    if not (isinstance(noise_scale, (int, float)) and noise_scale > 0 and np.isfinite(noise_scale)):
+        raise ValueError(f"noise_scale: must be a positive number, got {noise_scale!r}")
+    return Config.quick(seed, noise_scale) if quick else Config.full(seed, noise_scale)
+
+
+def _execution(config: Config) -> Execution:
+    """The paper's ground robot with its noise scaled by ``config.noise_scale``."""
+    defaults = MODELS["ground_robot"].defaults
+    K = float(config.noise_scale)
+    return Execution(ModelSpec("ground_robot", {"Z": K * defaults["Z"], "V": K * defaults["V"]}))
 
 
 def _env_seed(config: Config, i: int) -> int:
@@ -81,10 +104,12 @@ def run_one(config: Config, i: int) -> dict:
     env_seed = _env_seed(config, i)
     env, start, goal = random_environment(env_seed)
     try:
-        res = plan_nominal(env, start, goal, step=config.step, seed=env_seed, iterations=config.iterations, fresh_process=True)
+        res = plan_nominal(env, start, goal, step=config.step, seed=env_seed, iterations=config.iterations,
+                           fresh_process=True, execution=_execution(config))
     except PlanningError as e:
         return {"index": i, "env_seed": env_seed, "error": str(e)}
-    rows = evaluate_rows(res.distribution, env, bounds=PAPER_BOUNDS, samples=config.samples, seed=env_seed, tol=config.tol)
+    rows = evaluate_rows(res.distribution, env, bounds=list(config.bounds), samples=config.samples, seed=env_seed,
+                         tol=config.tol)
     return {
         "index": i,
         "env_seed": env_seed,
@@ -164,6 +189,22 @@ def summarize(records: list[dict]) -> list[dict]:
                 "environments": len(ok),
             }
         )
+    # the best of each kind per environment, and the bound attaining it most often
+    for kind, pick in (("upper", np.argmin), ("lower", np.argmax)):
+        names = [n for n in ok[0]["bounds"] if ok[0]["bounds"][n]["kind"] == kind]
+        if not names:
+            continue
+        V = np.array([[r["bounds"][n]["value"] for n in names] for r in ok])
+        S = np.array([[r["bounds"][n]["seconds"] for n in names] for r in ok])
+        j = pick(V, axis=1)
+        v = V[np.arange(len(ok)), j]
+        wrong = (v < mc - 4 * se) if kind == "upper" else (v > mc + 4 * se)
+        outside = (v < lo) if kind == "upper" else (v > hi)
+        counts = np.bincount(j, minlength=len(names))
+        table.append({"bound": f"best_{kind}", "kind": kind, "mae_pp": float(100 * np.mean(np.abs(v - mc))),
+                      "seconds": float(np.mean(S.max(axis=1))), "violations": int(np.count_nonzero(wrong)),
+                      "outside_ci95": int(np.count_nonzero(outside)), "environments": len(ok),
+                      "attained_by": {names[q]: int(counts[q]) for q in np.flatnonzero(counts)}})
     table.append(
         {
             "bound": "monte_carlo",
@@ -188,7 +229,8 @@ def markdown_table(data: dict) -> str:
     mc = table.get("monte_carlo")
     lines = [
         f"Comparison of bounds over {n_ok} trajectories (of {len(recs)} random environments) in terms of mean "
-        f"absolute error with respect to Monte Carlo ({data['config']['samples']:,} samples) and computation time.",
+        f"absolute error with respect to Monte Carlo ({data['config']['samples']:,} samples) and computation time"
+        f"{_noise_note(data['config'])}.",
         "",
         "| Estimates | Mean Absolute Error [%] | Avg. Time [s] |",
         "|---|---:|---:|",
@@ -202,6 +244,11 @@ def markdown_table(data: dict) -> str:
                 lines.append(f"| {label(name)} | {row['mae_pp']:.3f} | {row['seconds']:.5f} |")
     rows = [r for r in data["table"] if r["kind"] != "estimate"]
     lines.append("")
+    for r in rows:
+        if "attained_by" in r:
+            who = ", ".join(f"{label(n)} {c}" for n, c in sorted(r["attained_by"].items(), key=lambda x: -x[1]))
+            lines.append(f"{label(r['bound'])} is the best of each environment's {r['kind']} bounds (attained by: {who}); "
+                         f"its time is that of the slowest of them.")
     bad = [f"{r['bound']} ({r['violations']})" for r in rows if r["violations"]]
     lines.append(
         "No bound is on the wrong side of Monte Carlo by more than 4 standard errors in any environment."
@@ -215,6 +262,11 @@ def markdown_table(data: dict) -> str:
             "(environments): " + ", ".join(near) + "."
         )
     return "\n".join(lines) + "\n"
+
+
+def _noise_note(config: dict) -> str:
+    K = float(config.get("noise_scale", 1.0))
+    return "" if K == 1.0 else f", process and measurement noise {K:g} times the default"
 
 
 def render(data: dict, out_dir) -> list[Path]:
