@@ -13,14 +13,15 @@ origin, where the Gaussian factor is rho exp(-rho^2/2) / (2 pi): B' is cut
 at its vertex angles into pieces in which the ray enters through one edge
 (or at the origin) and leaves through one edge, rho is truncated at R with
 the proven tail P(|z| > R) = exp(-R^2/2), and each piece is integrated by a
-tensor Gauss-Kronrod rule (7 x 7 nodes, the embedded 3 x 3 Gauss rule for
-the error estimate), bisected adaptively where the estimate exceeds the
-tolerance.
+tensor Gauss-Kronrod rule (7 x 7 nodes; the embedded 3-point Gauss rule in
+each direction gives the error estimate of that direction), bisected along
+the worse direction where the estimate exceeds the cell's share of the
+tolerance (its share of the parameter area).
 
 Error bound: the tail (proven), the inner pair masses' error bounds
 integrated with the rule's weights, the bounds of nodes skipped because the
 conditional mass of A or C is provably negligible (proven), and
-|K7 x K7 - G3 x G3| per cell (an a-posteriori estimate, so the result is
+|K7 x K7 - G3 x K7| + |K7 x K7 - K7 x G3| per cell (an a-posteriori estimate, so the result is
 *estimated*, never certified).
 """
 
@@ -47,10 +48,11 @@ WK = np.array(list(_WK[:-1]) + list(_WK[::-1]))
 WG = np.array(list(_WG[:-1]) + list(_WG[::-1]))
 NQ = NODES.size
 _WK2 = np.outer(WK, WK).ravel()
-_WG2 = np.outer(WG, WG).ravel()
+_WGK = np.outer(WG, WK).ravel()
+_WKG = np.outer(WK, WG).ravel()
 
 #: bisection rounds of the adaptive outer quadrature
-MAX_ROUNDS = 10
+MAX_ROUNDS = 16
 
 
 def _pieces(Bz):
@@ -112,7 +114,8 @@ def _rays(th, n_near, b_near, n_far, b_far, R):
 
 
 def _cell_integrals(cells, law, tol_node):
-    """K7 x K7 and G3 x G3 integrals of phi_2 g over each cell, and the
+    """K7 x K7 integrals of phi_2 g over each cell, the error estimates in
+    theta and in v (the differences from G3 x K7 and K7 x G3), and the
     error bound of the inner masses integrated with the Kronrod weights.
 
     cells : dict of arrays (item, th0, th1, v0, v1, n_near, b_near, n_far, b_far, R)
@@ -136,9 +139,10 @@ def _cell_integrals(cells, law, tol_node):
     g = g.reshape(n, NQ * NQ)
     ge = ge.reshape(n, NQ * NQ)
     K = np.sum(jac * _WK2 * g, axis=1)
-    G = np.sum(jac * _WG2 * g, axis=1)
+    e_th = np.abs(K - np.sum(jac * _WGK * g, axis=1))  # Gauss in theta, Kronrod in v
+    e_v = np.abs(K - np.sum(jac * _WKG * g, axis=1))
     inner = np.sum(jac * _WK2 * ge, axis=1)
-    return K, G, inner
+    return K, e_th, e_v, inner
 
 
 def _inner(law, item, z, tol):
@@ -318,33 +322,31 @@ def _conditioned(mean3, cov6, A, B, C, tol):
     p = np.zeros(N)
     err = tail + law["floor"]  # the tail, and the skipped nodes (weights sum to at most 1)
     tol_node = 0.25 * tol
+    # a cell may keep the share of the tolerance of its part of the (theta, v) parameter area
+    area = np.bincount(item, weights=cells["th1"] - cells["th0"], minlength=N)
     for rnd in range(MAX_ROUNDS + 1):
         if cells["item"].size == 0:
             break
-        K, G, inner = _cell_integrals(cells, law, tol_node)
-        est = np.abs(K - G) + inner
+        K, e_th, e_v, inner = _cell_integrals(cells, law, tol_node)
+        est = e_th + e_v + inner
         it = cells["item"]
         total = np.bincount(it, weights=est, minlength=N) + err
-        ncell = np.bincount(it, minlength=N)
-        # accept the cells of converged items, and the small cells of the others
-        share = (0.5 * tol / np.maximum(ncell, 1))[it]
-        accept = (total[it] <= tol[it]) | (est <= share) | (rnd == MAX_ROUNDS)
+        frac = (cells["th1"] - cells["th0"]) * (cells["v1"] - cells["v0"]) / np.maximum(area[it], 1e-300)
+        accept = (total[it] <= tol[it]) | (est <= 0.5 * tol[it] * frac) | (rnd == MAX_ROUNDS)
         np.add.at(p, it[accept], K[accept])
         err = err + np.bincount(it[accept], weights=est[accept], minlength=N)
         split = ~accept
-        cells = _bisect({k: a[split] for k, a in cells.items()})
+        cells = _bisect({k: a[split] for k, a in cells.items()}, (e_th >= e_v)[split])
     return np.maximum(p, 0.0), err
 
 
-def _bisect(cells):
-    """Split each cell into four (halving theta and v)."""
+def _bisect(cells, in_theta):
+    """Split each cell in two, halving theta where ``in_theta``, else v."""
     if cells["item"].size == 0:
         return cells
-    tm = 0.5 * (cells["th0"] + cells["th1"])
-    vm = 0.5 * (cells["v0"] + cells["v1"])
-    out = {k: np.concatenate([a] * 4) for k, a in cells.items()}
-    out["th0"] = np.concatenate([cells["th0"], cells["th0"], tm, tm])
-    out["th1"] = np.concatenate([tm, tm, cells["th1"], cells["th1"]])
-    out["v0"] = np.concatenate([cells["v0"], vm, cells["v0"], vm])
-    out["v1"] = np.concatenate([vm, cells["v1"], vm, cells["v1"]])
+    out = {k: np.concatenate([a, a]) for k, a in cells.items()}
+    for lo, hi, where in (("th0", "th1", in_theta), ("v0", "v1", ~in_theta)):
+        mid = 0.5 * (cells[lo] + cells[hi])
+        out[hi][: where.size] = np.where(where, mid, cells[hi])
+        out[lo][where.size :] = np.where(where, mid, cells[lo])
     return out

@@ -1,0 +1,116 @@
+"""Property tests of the third-order bounds (trajrisk.bounds.third_order) on
+the enumerated probability spaces of test_bound_properties: p_t, p_st and the
+triples p_rst the bounds ask for are exact sums over atoms."""
+
+import numpy as np
+from hypothesis import given
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
+
+from trajrisk.bounds import BOUNDS, compute_bounds
+from trajrisk.triples import TripleProbabilities, unique_triples
+
+from test_bound_properties import SETTINGS, check_valid, exact, make_events, spaces
+
+THIRD = [n for n, b in BOUNDS.items() if b.triples is not None]
+
+
+def exact_triples(B, w, idx):
+    r, s, t = idx.T
+    return ((B[r] & B[s] & B[t]) * w).sum(axis=1) if idx.size else np.zeros(0)
+
+
+def with_triples(ev, B, w, keep=None, err=None, rng=None):
+    """``ev`` with the exact triples of every third-order bound (a subset
+    where ``keep`` is given; each value moved within ``err`` where given)."""
+    import dataclasses
+
+    idx = unique_triples(*[BOUNDS[n].triples(ev) for n in THIRD])
+    if keep is not None:
+        idx = idx[keep(idx.shape[0])]
+    val = exact_triples(B, w, idx)
+    e = np.zeros(idx.shape[0]) if err is None else err * (val + 1e-3 * w.sum())
+    if err is not None:
+        val = np.clip(val + e * rng.uniform(-1, 1, val.size), 0, 1)
+    return dataclasses.replace(ev, triples=TripleProbabilities(idx, val, e))
+
+
+def check_third_order(b, S1):
+    tol = 1e-12 * S1 + 1e-300
+    assert b["cherry"] <= b["hunter"] + tol
+    assert b["window2"] <= b["hunter_chain"] + tol
+    assert b["window_lower1"] >= b["bonferroni"] - tol
+
+
+@SETTINGS
+@given(spaces())
+def test_third_order_bounds_hold_on_exact_inputs(space):
+    B, w = space
+    p, P, union = exact(B, w)
+    b = compute_bounds(with_triples(make_events(p, P), B, w))
+    check_valid(b, union, p.sum())
+    check_third_order(b, p.sum())
+
+
+@SETTINGS
+@given(spaces(), st.data())
+def test_third_order_bounds_hold_with_some_triples_and_perturbed_inputs(space, data):
+    """Only a random subset of the triples (the others screened out), every
+    value anywhere within its error bound: still valid for the true union."""
+    B, w = space
+    p, P, union = exact(B, w)
+    n = p.size
+    S1 = p.sum()
+    scale = data.draw(st.sampled_from([1e-1, 1e-3, 0.0]))
+    seed = data.draw(st.integers(0, 2**32 - 1))
+    rng = np.random.default_rng(seed)
+    p_err = scale * (p + 1e-3 * S1) * rng.uniform(0, 1, n)
+    P_err = np.triu(scale * (P + 1e-3 * S1) * rng.uniform(0, 1, (n, n)), 1)
+    P_err = P_err + P_err.T
+    np.fill_diagonal(P_err, p_err)
+    rp = np.clip(p + p_err * rng.uniform(-1, 1, n), 0, 1)
+    D = np.triu(rng.uniform(-1, 1, (n, n)), 1)
+    rP = np.clip(P + P_err * (D + D.T), 0, 1)
+    np.fill_diagonal(rP, rp)
+    frac = data.draw(st.sampled_from([0.0, 0.5, 1.0]))
+    ev = make_events(rp, rP, p_err, P_err)
+    ev = with_triples(ev, B, w, keep=lambda k: rng.uniform(size=k) < frac, err=scale, rng=rng)
+    b = compute_bounds(ev)
+    check_valid(b, union, S1)
+    check_third_order(b, S1)
+
+
+@SETTINGS
+@given(spaces())
+def test_third_order_bounds_without_triples_fall_back(space):
+    """No triples at all: valid, and never better than with the exact ones."""
+    B, w = space
+    p, P, union = exact(B, w)
+    ev = make_events(p, P)
+    b0 = compute_bounds(ev, THIRD)
+    b1 = compute_bounds(with_triples(ev, B, w), THIRD)
+    check_valid(b0, union, p.sum())
+    for name in THIRD:
+        if BOUNDS[name].kind == "upper":
+            assert b1[name] <= b0[name] + 1e-15, name
+        else:
+            assert b1[name] >= b0[name] - 1e-15, name
+
+
+@SETTINGS
+@given(st.integers(3, 9), st.data())
+def test_window2_is_exact_for_events_of_runs(n, data):
+    """Events that are runs of consecutive steps of one atom each: the
+    union is the sum over atoms, and U_2 is exact when no run has a gap."""
+    m = data.draw(st.integers(1, 5))
+    w = data.draw(arrays(np.float64, m, elements=st.floats(0.01, 1.0)))
+    w = w / w.sum() * 0.5
+    B = np.zeros((n, m), dtype=bool)
+    for j in range(m):
+        a = data.draw(st.integers(0, n - 1))
+        b = data.draw(st.integers(a, n - 1))
+        B[a : b + 1, j] = True
+    p, P, union = exact(B, w)
+    b = compute_bounds(with_triples(make_events(p, P), B, w), ["window2", "window_lower1"])
+    assert abs(b["window2"] - union) <= 1e-12
+    assert abs(b["window_lower1"] - union) <= 1e-12
