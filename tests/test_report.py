@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import trajrisk
-from trajrisk.bounds import BOUNDS
+from trajrisk.bounds import BOUNDS, default_bounds
 from trajrisk.scenario import bundled_path, load_scenario
 
 SCENARIOS = [bundled_path(n) for n in ("demo", "rare", "corridor", "double_integrator")]
@@ -40,7 +40,7 @@ def _check_order(report):
 @pytest.mark.parametrize("path", SCENARIOS, ids=lambda p: p.stem)
 def test_bounds_bracket_monte_carlo(path):
     report = trajrisk.evaluate(load_scenario(path), samples=20_000, rng=11)
-    assert set(BOUNDS) == set(report.bounds)
+    assert set(default_bounds()) == set(report.bounds)
     _check_order(report)
     _check_against_mc(report)
 

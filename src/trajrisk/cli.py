@@ -70,6 +70,10 @@ def _bound_names(text: str | None):
     names = [n.strip() for n in text.split(",") if n.strip()]
     if not names:
         raise ValueError("--bounds: give a comma-separated list of bound names")
+    if names == ["all"]:
+        from .bounds import BOUNDS
+
+        return list(BOUNDS)
     return names
 
 
@@ -318,7 +322,8 @@ def _parser() -> argparse.ArgumentParser:
     def eval_options(p, default_samples_help):
         p.add_argument("--json", action="store_true", help="print the report as one JSON object")
         p.add_argument("--bounds", metavar="NAMES",
-                       help=f"comma-separated bounds to compute (default: all): {', '.join(BOUNDS)}")
+                       help="comma-separated bounds to compute, or 'all' (default: all but the third-order "
+                            f"ones, which read triple probabilities): {', '.join(BOUNDS)}")
         p.add_argument("--samples", type=_nonneg_int, metavar="N", help=f"Monte Carlo samples, 0 skips it ({default_samples_help})")
         p.add_argument("--seed", type=_nonneg_int, help="Monte Carlo seed (default: the scenario's monte_carlo.seed)")
         p.add_argument("--tol", type=_positive_float, default=None, metavar="TOL",

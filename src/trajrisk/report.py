@@ -15,7 +15,7 @@ from typing import Any, Callable, Iterable
 
 import numpy as np
 
-from .bounds import BOUNDS, is_certified, pairs_needed
+from .bounds import BOUNDS, default_bounds, is_certified, pairs_needed
 from .distribution import TrajectoryDistribution
 from .estimators import ESTIMATORS, Estimate
 from .events import EventProbabilities, event_probabilities
@@ -176,8 +176,9 @@ def evaluate_distribution(
     distribution : TrajectoryDistribution
     environment : Environment
     bounds : iterable of str, optional
-        Names from :data:`trajrisk.bounds.BOUNDS`; all by default. Only the
-        pair probabilities the chosen bounds need are computed.
+        Names from :data:`trajrisk.bounds.BOUNDS`; by default all but the
+        third-order ones (:func:`trajrisk.bounds.default_bounds`). Only the
+        pair (and triple) probabilities the chosen bounds need are computed.
     samples : int
         Monte Carlo samples; 0 skips Monte Carlo.
     rng : None, int or numpy.random.Generator
@@ -214,7 +215,7 @@ def evaluate_distribution(
     if time == "continuous":
         return _evaluate_continuous(distribution, environment, bounds, samples, rng, tol, progress, setup_seconds,
                                     importance, points_per_step)
-    names = list(BOUNDS) if bounds is None else list(dict.fromkeys(bounds))
+    names = default_bounds() if bounds is None else list(dict.fromkeys(bounds))
     unknown = [n for n in names if n not in BOUNDS]
     if unknown:
         raise ValueError(f"bounds: unknown bound {unknown[0]!r} (expected some of {', '.join(BOUNDS)})")

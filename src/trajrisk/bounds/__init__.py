@@ -20,7 +20,7 @@ Worsley 1982); the sharpest bound from these numbers is the value of an
 exponential-size linear program (Boole's problem, Prekopa 1988).
 """
 
-from ._registry import BOUNDS, Bound, available_bounds, compute_bounds, is_certified, pairs_needed, register
+from ._registry import BOUNDS, Bound, available_bounds, compute_bounds, default_bounds, is_certified, pairs_needed, register
 from .upper import boole, hunter, hunter_chain, kounias, kwerel  # noqa: I001  (registration order: upper first)
 from .lower import bonferroni, dawson_sankoff, de_caen, frechet, kuai_alajaji_takahara
 from .third_order import cherry, window2, window_lower1
@@ -32,6 +32,7 @@ __all__ = [
     "compute_bounds",
     "pairs_needed",
     "available_bounds",
+    "default_bounds",
     "is_certified",
     "boole",
     "kwerel",

@@ -8,7 +8,8 @@ from typing import TYPE_CHECKING, Any, Callable, Iterable, Literal
 if TYPE_CHECKING:  # bounds only read the dataclass's fields
     from trajrisk.events import EventProbabilities
 
-__all__ = ["Bound", "BOUNDS", "register", "pairs_needed", "available_bounds", "compute_bounds", "is_certified"]
+__all__ = ["Bound", "BOUNDS", "register", "pairs_needed", "available_bounds", "compute_bounds", "is_certified",
+           "default_bounds"]
 
 Pairs = Literal["none", "consecutive", "all"]  # as trajrisk.events.Pairs
 Kind = Literal["upper", "lower"]
@@ -35,6 +36,10 @@ class Bound:
         For a bound that also reads triple probabilities
         (``EventProbabilities.triples``): the step triples it would use.
         Without them it falls back to their safe ends (0 and the smallest pair).
+    default : bool
+        Whether :func:`trajrisk.evaluate` computes it when no bounds are
+        named (the third-order bounds are not: their triples cost far more
+        than the pairs).
     """
 
     name: str
@@ -43,6 +48,7 @@ class Bound:
     func: Callable[["EventProbabilities"], float]
     reference: str = ""
     triples: Callable[["EventProbabilities"], Any] | None = None
+    default: bool = True
 
     def __call__(self, events: "EventProbabilities") -> float:
         return self.func(events)
@@ -51,7 +57,8 @@ class Bound:
 BOUNDS: dict[str, Bound] = {}
 
 
-def register(name: str, kind: Kind, needs: Needs, reference: str = "", *, overwrite: bool = False, triples=None):
+def register(name: str, kind: Kind, needs: Needs, reference: str = "", *, overwrite: bool = False, triples=None,
+             default: bool = True):
     """Decorator registering ``func(events) -> float`` as ``BOUNDS[name]``.
 
     A registered bound must stay valid under the numerical error of its
@@ -69,6 +76,8 @@ def register(name: str, kind: Kind, needs: Needs, reference: str = "", *, overwr
         Replace a bound already registered under ``name`` (refused otherwise).
     triples : callable(EventProbabilities) -> ndarray (K, 3), optional
         The step triples the bound reads (see :class:`Bound`).
+    default : bool
+        Part of the default set of :func:`trajrisk.evaluate` (see :class:`Bound`).
     """
     if not isinstance(name, str) or not name:
         raise ValueError(f"name: expected a non-empty string, got {name!r}")
@@ -80,7 +89,8 @@ def register(name: str, kind: Kind, needs: Needs, reference: str = "", *, overwr
         raise ValueError(f"name: a bound {name!r} is already registered (pass overwrite=True to replace it)")
 
     def deco(func):
-        BOUNDS[name] = Bound(name=name, kind=kind, needs=needs, func=func, reference=reference, triples=triples)
+        BOUNDS[name] = Bound(name=name, kind=kind, needs=needs, func=func, reference=reference, triples=triples,
+                             default=default)
         return func
 
     return deco
@@ -109,6 +119,11 @@ def pairs_needed(names: Iterable[str] | None = None) -> Pairs:
     level = max((_NEEDS_ORDER[_bound(n).needs] for n in names), default=0)
     needs = {v: k for k, v in _NEEDS_ORDER.items()}[level]
     return _PAIRS_OF_NEEDS[needs]
+
+
+def default_bounds() -> list[str]:
+    """Names of the registered bounds that :func:`trajrisk.evaluate` computes by default."""
+    return [n for n, b in BOUNDS.items() if b.default]
 
 
 def available_bounds(events: "EventProbabilities") -> list[str]:

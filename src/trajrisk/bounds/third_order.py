@@ -71,7 +71,7 @@ def _window2_triples(ev: "EventProbabilities") -> np.ndarray:
 
 @register("window2", "upper", "all", "the window bound U_2 = sum_t P(E_t, not E_{t-1}, not E_{t-2}) "
           "(Hunter 1976's argument with a window of two; inclusion-exclusion with consecutive triples)",
-          triples=_window2_triples)
+          triples=_window2_triples, default=False)
 def window2(events: "EventProbabilities") -> float:
     """``U_2 = sum_t P(E_t and not E_{t-1} and not E_{t-2})``.
 
@@ -164,7 +164,7 @@ def _cherry_triples(ev: "EventProbabilities") -> np.ndarray:
     return _cherry_candidates(parent, grand, best)[0]
 
 
-@register("cherry", "upper", "all", "Bukszar and Prekopa (2001), t-cherry tree on the Hunter tree", triples=_cherry_triples)
+@register("cherry", "upper", "all", "Bukszar and Prekopa (2001), t-cherry tree on the Hunter tree", triples=_cherry_triples, default=False)
 def cherry(events: "EventProbabilities") -> float:
     """A t-cherry-tree bound on Hunter's tree (Bukszar and Prekopa 2001,
     "Probability bounds with cherry trees", Math. Oper. Res. 26).
@@ -209,7 +209,8 @@ def _window_lower1_triples(ev: "EventProbabilities") -> np.ndarray:
 
 
 @register("window_lower1", "lower", "all", "the window lower bound L_1 (Bonferroni over the earlier events "
-          "of each term of P(union) = sum_t P(E_t, no earlier E), with a window of one)", triples=_window_lower1_triples)
+          "of each term of P(union) = sum_t P(E_t, no earlier E), with a window of one)", triples=_window_lower1_triples,
+          default=False)
 def window_lower1(events: "EventProbabilities") -> float:
     """``L_1 = sum_t max(0, P(E_t, not E_{t-1}) - sum_{s < t-1} P(E_s, E_t, not E_{t-1}))``.
 
