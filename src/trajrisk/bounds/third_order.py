@@ -202,10 +202,21 @@ def cherry(events: "EventProbabilities") -> float:
 
 # ------------------------------------------------------------ window lower L_1
 def _window_lower1_triples(ev: "EventProbabilities") -> np.ndarray:
+    """The triples (s, t-1, t), s < t-1, of the steps t whose term can be
+    positive: with every triple at its upper end (the smallest pair) the
+    term of a step t is an upper bound of its value with any triples, and
+    where that is 0 no triple of t can move the bound."""
     if not _dense(ev):
         return np.zeros((0, 3), dtype=int)
-    s, t = np.triu_indices(ev.steps, 2)
-    return np.stack([s, t - 1, t], axis=1)
+    n = ev.steps
+    s, t = np.triu_indices(n, 2)
+    PL, PU = pair_lower(ev), pair_upper(ev)
+    hi = np.minimum(np.minimum(PU[s, t], PU[s, t - 1]), PU[t - 1, t])
+    best = p_upper(ev).copy()
+    best[1:] -= consecutive_lower(ev, "window_lower1")
+    best -= np.bincount(t, weights=np.maximum(PL[s, t] - hi, 0.0), minlength=n)
+    keep = best[t] > 0
+    return np.stack([s[keep], t[keep] - 1, t[keep]], axis=1)
 
 
 @register("window_lower1", "lower", "all", "the window lower bound L_1 (Bonferroni over the earlier events "
