@@ -10,7 +10,8 @@ triples are computed, after screening:
   computed (a bound reading it falls back to its safe default: 0 from
   below, the smallest pair from above);
 * within a live step triple, the obstacle triples with the smallest bounds
-  min(p_{r,a}, p_{s,b}, p_{t,c}) are skipped while their sum stays within a
+  min(p_{r,a}, p_{s,b}, p_{t,c}, p_{rs,ab}, p_{st,bc}) (the obstacle-pair
+  masses from the pair kernel, where they can matter) are skipped while their sum stays within a
   quarter of the step triple's share (value and error half the bound);
 * every remaining obstacle triple is asked for an equal share of half the
   budget.
@@ -28,6 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .events import _padded_vertices
+from .gaussian._pair2d import _polygon_pair_mass
 from .gaussian._triple2d import triple_masses
 
 __all__ = ["TripleProbabilities", "triple_probabilities", "TRIPLE_RELATIVE_TOL"]
@@ -124,6 +126,24 @@ def _greedy_skip(bounds, budget):
     return skip
 
 
+def _obstacle_pair_bounds(distribution, verts, po, i, j, floor):
+    """Upper ends of P(x_i in O_a, x_j in O_b), shape (K, L, L), for step
+    pairs (i[k], j[k]): the pair kernel where the smaller mass exceeds
+    ``floor`` (to an accuracy of ``floor``), the smaller mass elsewhere."""
+    K, L = i.size, po.shape[1]
+    ub = np.minimum(po[i][:, :, None], po[j][:, None, :])
+    pairs, inv = np.unique(np.stack([i, j], axis=1), axis=0, return_inverse=True)
+    inv = inv.reshape(-1)
+    pub = np.minimum(po[pairs[:, 0]][:, :, None], po[pairs[:, 1]][:, None, :])  # (P, L, L)
+    q, la, lb = np.nonzero(pub > floor)
+    if q.size:
+        si, sj = pairs[q, 0], pairs[q, 1]
+        m, S, X = distribution.mean, distribution.marginal_cov, distribution.pair_cov
+        v, e, _ = _polygon_pair_mass(m[si], S[si], verts[la], m[sj], S[sj], verts[lb], X[si, sj], np.full(q.size, floor))
+        pub[q, la, lb] = np.minimum(pub[q, la, lb], v + e)
+    return np.minimum(ub, pub[inv])
+
+
 def triple_probabilities(distribution, environment, events, triples, budget: float | None = None) -> TripleProbabilities:
     """p_rst for the requested step triples, after screening.
 
@@ -176,6 +196,12 @@ def triple_probabilities(distribution, environment, events, triples, budget: flo
     a, b, c = (x.ravel() for x in np.meshgrid(np.arange(L), np.arange(L), np.arange(L), indexing="ij"))
     obs_ub = np.minimum(np.minimum(po[r][:, a], po[s][:, b]), po[t][:, c])  # (K, L^3)
     share = 0.25 * (0.25 * budget / K)
+    if L > 1:
+        # tighter: the obstacle-pair masses of (r, s) and (s, t) (a robot in two
+        # different obstacles at nearby steps is rare), where they can matter
+        verts = _padded_vertices(environment)
+        for i, j, u, v in ((r, s, a, b), (s, t, b, c)):
+            obs_ub = np.minimum(obs_ub, _obstacle_pair_bounds(distribution, verts, po, i, j, 0.01 * share / L)[:, u, v])
     # per step triple: skip the smallest obstacle triples within its share
     order = np.argsort(obs_ub, axis=1, kind="stable")
     srt = np.take_along_axis(obs_ub, order, axis=1)
