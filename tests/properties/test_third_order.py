@@ -101,7 +101,7 @@ def test_third_order_bounds_without_triples_fall_back(space):
 @given(st.integers(3, 9), st.data())
 def test_window2_is_exact_for_events_of_runs(n, data):
     """Events that are runs of consecutive steps of one atom each: the
-    union is the sum over atoms, and U_2 is exact when no run has a gap."""
+    union is the sum over atoms, and U_2, L_1 and KAT on the entries are exact."""
     m = data.draw(st.integers(1, 5))
     w = data.draw(arrays(np.float64, m, elements=st.floats(0.01, 1.0)))
     w = w / w.sum() * 0.5
@@ -111,6 +111,6 @@ def test_window2_is_exact_for_events_of_runs(n, data):
         b = data.draw(st.integers(a, n - 1))
         B[a : b + 1, j] = True
     p, P, union = exact(B, w)
-    b = compute_bounds(with_triples(make_events(p, P), B, w), ["window2", "window_lower1"])
-    assert abs(b["window2"] - union) <= 1e-12
-    assert abs(b["window_lower1"] - union) <= 1e-12
+    b = compute_bounds(with_triples(make_events(p, P), B, w), ["window2", "window_lower1", "kat_entries"])
+    for name in b:  # one entry per atom: the entry events are disjoint
+        assert abs(b[name] - union) <= 1e-12, name

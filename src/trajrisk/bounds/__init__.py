@@ -14,7 +14,8 @@ Modules: ``_registry`` (the registry and drivers), ``safe`` (safe inputs),
 ``upper`` (Boole, Kwerel, Kounias, Hunter, Hunter's chain), ``lower``
 (Frechet, Bonferroni, Dawson-Sankoff, de Caen, Kuai-Alajaji-Takahara),
 ``third_order`` (the cherry-tree and window bounds, which also read triple
-probabilities p_rst, ``EventProbabilities.triples``).
+probabilities p_rst, ``EventProbabilities.triples``), ``entries``
+(Kuai-Alajaji-Takahara on the entry events E_t and not E_{t-1}).
 Hunter's bound is the best *tree* bound from p_t and p_st (Hunter 1976;
 Worsley 1982); the sharpest bound from these numbers is the value of an
 exponential-size linear program (Boole's problem, Prekopa 1988).
@@ -24,6 +25,7 @@ from ._registry import BOUNDS, Bound, available_bounds, compute_bounds, default_
 from .upper import boole, hunter, hunter_chain, kounias, kwerel  # noqa: I001  (registration order: upper first)
 from .lower import bonferroni, dawson_sankoff, de_caen, frechet, kuai_alajaji_takahara
 from .third_order import cherry, window2, window_lower1
+from .entries import kat_entries
 
 __all__ = [
     "Bound",
@@ -47,4 +49,5 @@ __all__ = [
     "cherry",
     "window2",
     "window_lower1",
+    "kat_entries",
 ]

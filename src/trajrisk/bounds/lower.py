@@ -135,7 +135,13 @@ def kuai_alajaji_takahara(events: EventProbabilities) -> float:
         Uses ``p`` (T+1,), ``p_pair`` : ndarray, shape (T+1, T+1), and errors.
     """
     require_all(events, "kuai_alajaji_takahara")
-    p, alpha = _conditional_counts(events)
+    return clip01(kat_terms(*_conditional_counts(events)).sum())
+
+
+def kat_terms(p: np.ndarray, alpha: np.ndarray) -> np.ndarray:
+    """The terms of Kuai-Alajaji-Takahara's bound from p_i (n,) and
+    alpha_i = sum_j p_ij (n,, j = i included), each increasing in p_i and
+    decreasing in alpha_i - p_i (see :func:`kuai_alajaji_takahara`)."""
     pos = p > 0
     p, alpha = p[pos], alpha[pos]
     with np.errstate(over="ignore"):
@@ -145,5 +151,4 @@ def kuai_alajaji_takahara(events: EventProbabilities) -> float:
     k = np.floor(m)
     theta = m - k
     terms = p * ((1.0 - theta) / k + theta / (k + 1.0))
-    terms = np.where(big, p * (p / alpha), terms)
-    return clip01(terms.sum())
+    return np.where(big, p * (p / alpha), terms)
