@@ -1,7 +1,9 @@
 """Timing of the third-order bounds (triple probabilities included) against
 Hunter's bound, measured in the same run.
 
-    python benchmarks/bench_third_order.py [--repeat N]
+    python benchmarks/bench_third_order.py [--repeat N] [--quick]
+
+(``--quick``: the demo only.)
 
 Workloads: the bundled demo (65 positions, 7 polygons), and the demo with its
 noise tripled (Z = V = 3e-3, risk about 0.41). For each: the median wall time
@@ -46,9 +48,12 @@ def workloads():
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument("--quick", action="store_true", help="the demo only")
     args = ap.parse_args(argv)
     third = [n for n, b in BOUNDS.items() if b.triples is not None]
     for name, dist_fn, env in workloads():
+        if args.quick and name != "demo":
+            break
         # a fresh distribution each time: its pair covariances are cached on it
         run = lambda names: evaluate_distribution(dist_fn(), env, bounds=names)  # noqa: E731
         base = median_time(lambda: run(["hunter"]), args.repeat)
