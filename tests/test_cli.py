@@ -269,3 +269,20 @@ def test_progress_bar_uses_a_maintained_library():
     bar = Progress("x")
     bar(1, 10)
     bar.close()
+
+
+def test_demo_legend_covers_no_obstacle():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from trajrisk.plotting import plan_figure
+    from trajrisk.scenario import bundled_scenario
+
+    sc = bundled_scenario("demo")
+    d = sc.distribution()
+    fig = plan_figure(sc.environment, d.mean, d.marginal_cov, "demo", legend="planned positions")
+    fig.canvas.draw()
+    ax = fig.axes[0]
+    legend = ax.get_legend().get_window_extent()
+    # the legend lies outside the axes (below them), so it covers neither the plan nor an obstacle
+    assert legend.y1 <= ax.get_window_extent().y0 + 1

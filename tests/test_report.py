@@ -110,3 +110,18 @@ def test_default_tolerance_follows_a_rare_risk():
     coarse = trajrisk.evaluate(sc, samples=0, tol=1e-10, bounds=["boole", "dawson_sankoff"])
     assert coarse.bounds["dawson_sankoff"].value < 0.2 * est.value
     assert any(w.startswith("dawson_sankoff: its numerical error") for w in coarse.warnings)
+
+
+def test_tolerance_below_double_precision_is_raised_and_memory_bounded():
+    # a tolerance no double can meet is raised to 8 ulps of the largest p_t,
+    # with a warning, and the adaptive quadrature's memory stays bounded
+    import tracemalloc
+
+    sc = trajrisk.load_scenario("rare")
+    tracemalloc.start()
+    r = trajrisk.evaluate(sc, samples=0, tol=1e-300, bounds=["boole", "hunter_chain"])
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    assert peak < 200 * 2**20
+    assert r.events.tol == pytest.approx(8 * np.finfo(float).eps * r.events.p.max(), rel=1e-6)
+    assert any(w.startswith("tol: 1e-300 is below what double precision can deliver") for w in r.warnings)

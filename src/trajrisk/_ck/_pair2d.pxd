@@ -18,6 +18,7 @@ cdef struct Interval:
     double lo, hi  # in theta = asin(rho)
     double target  # share of the tolerance
     double vK, est # Kronrod value and error estimate
+    double floor   # the part of est that halving cannot reduce (rounding, rectangle errors)
 
 
 cdef struct PairWork:

@@ -481,10 +481,10 @@ DEF NE = 14  # constants per live edge pair
 
 
 cdef void _interval_rule(const double* Er, double lo, double hi, double target, int stage,
-                         double* vK_out, double* est_out) noexcept nogil:
+                         double* vK_out, double* est_out, double* floor_out) noexcept nogil:
     """Kronrod value and error estimate of int_lo^hi c f_y R d lam over one
-    interval in theta = asin(rho) (trajrisk.gaussian._plackett._interval_rule for one
-    interval): nodes with provably small contributions take the midpoint of
+    interval in theta = asin(rho) (tests/oracles/plackett_numpy.py is the numpy
+    reference): nodes with provably small contributions take the midpoint of
     their bounds (R in [0, 1], or the Frechet bounds of R from the two
     interval masses), with half its width as error, while those errors add
     up to at most SKIP_FRAC of the target."""
@@ -507,7 +507,7 @@ cdef void _interval_rule(const double* Er, double lo, double hi, double target, 
     cdef double mp[15]      # Frechet midpoint
     cdef int cand[15]
     cdef int order[15]
-    cdef double vK = 0.0, vG = 0.0, est = 0.0, sgw = 0.0
+    cdef double vK = 0.0, vG = 0.0, est = 0.0, sgw = 0.0, floor = 0.0
     for q in range(n):
         th = mid + half * RX[stage][q]
         lam = sin(th) / re
@@ -583,12 +583,16 @@ cdef void _interval_rule(const double* Er, double lo, double hi, double target, 
             Rv = _rect(lim[q][0], lim[q][1], lim[q][2], lim[q][3], lim[q][4], lim[q][5], lim[q][6])
             R[q] = 0.0 if Rv < 0.0 else (1.0 if Rv > 1.0 else Rv)
             Rerr[q] = gw[q] * RECT_ERR
+            floor += gw[q] * RECT_ERR
     for q in range(n):
         vK += g[q] * R[q] * wk[q]
         vG += g[q] * R[q] * half * RWG[stage][q]
         est += Rerr[q]
     vK_out[0] = vK
     est_out[0] = fabs(vK - vG) + est + 16.0 * EPS * sgw
+    # the rectangles' absolute errors and the rounding scale with the interval's
+    # weight, so halving the interval leaves their sum where it is
+    floor_out[0] = floor + 16.0 * EPS * sgw
 
 
 cdef inline double fmin40(double x) noexcept nogil:
@@ -712,7 +716,8 @@ cdef int plackett_pair(const double* zs, int VA, const double* wt, int VB, const
         cur = w.iv
         tot = 0.0
         for i in range(nI):
-            _interval_rule(E + cur[i].e * NE, cur[i].lo, cur[i].hi, cur[i].target, cur[i].stage, &cur[i].vK, &cur[i].est)
+            _interval_rule(E + cur[i].e * NE, cur[i].lo, cur[i].hi, cur[i].target, cur[i].stage,
+                           &cur[i].vK, &cur[i].est, &cur[i].floor)
             tot += cur[i].est
         # accept every interval when the estimates fit in what is left of the
         # budget together (global acceptance, as in QUADPACK's qag), else those
@@ -722,9 +727,12 @@ cdef int plackett_pair(const double* zs, int VA, const double* wt, int VB, const
                 val[0] += cur[i].vK
                 spent += cur[i].est
             break
+        # an interval is also done when only its floor misses the target, or when
+        # what is left above the floor is no larger than the floor itself (a tol
+        # below what doubles deliver): refining could not lower either much
         nN = 0
         for i in range(nI):
-            if cur[i].est <= cur[i].target:
+            if cur[i].est <= cur[i].target or cur[i].est <= fmax2(cur[i].floor + 0.5 * cur[i].target, 2.0 * cur[i].floor):
                 val[0] += cur[i].vK
                 spent += cur[i].est
             else:
@@ -737,7 +745,7 @@ cdef int plackett_pair(const double* zs, int VA, const double* wt, int VB, const
         nxt = w.iv_next
         nN = 0
         for i in range(nI):
-            if cur[i].est <= cur[i].target:
+            if cur[i].est <= cur[i].target or cur[i].est <= fmax2(cur[i].floor + 0.5 * cur[i].target, 2.0 * cur[i].floor):
                 continue
             nxt[nN] = cur[i]
             if cur[i].stage == 0:
