@@ -58,6 +58,10 @@ class EventProbabilities:
         when ``p_pair`` is.
     seconds : float
         Wall time spent computing these values.
+    stage_seconds : tuple of float
+        Wall times at which p (first) and then the consecutive pairs
+        (second, when computed) were done, within ``seconds``: what a bound
+        that needs only those cost (the report's per-bound times).
     p_obstacle : ndarray, shape (T+1, L) or None
         The per-obstacle masses p_{t,l} = P(x_t in obstacle l) that sum to
         p (kept for the estimators and reports that need them).
@@ -66,6 +70,8 @@ class EventProbabilities:
         Whether every error bound of ``p`` is proven (not estimated).
     certified_pairs : bool
         The same for the pair probabilities.
+    certified_consecutive : bool or None
+        The same for the consecutive pairs alone (None: as ``certified_pairs``).
     tol : float or None
         The absolute tolerance the values were computed to (None when not
         computed by :func:`event_probabilities`).
@@ -82,10 +88,12 @@ class EventProbabilities:
     p_pair: np.ndarray | None = None
     p_pair_err: np.ndarray | None = None
     seconds: float = 0.0
+    stage_seconds: tuple = ()
     p_obstacle: np.ndarray | None = None
     p_obstacle_err: np.ndarray | None = None
     certified_p: bool = True
     certified_pairs: bool = True
+    certified_consecutive: bool | None = None
     tol: float | None = None
     pair_summary: PairSummary | None = None
 
@@ -119,6 +127,12 @@ class EventProbabilities:
             if po.shape[0] != n:
                 raise ValueError(f"p_obstacle: expected {n} rows (one per step), got shape {po.shape}")
             as_array(self.p_obstacle_err, "p_obstacle_err", shape=po.shape, nonneg=True)
+
+    def seconds_for(self, pairs: Pairs) -> float:
+        """Wall time until the values of level ``pairs`` ('none',
+        'consecutive' or 'all') were available."""
+        stage = {"none": 0, "consecutive": 1}.get(pairs, 2)
+        return self.stage_seconds[stage] if stage < len(self.stage_seconds) else self.seconds
 
     @property
     def steps(self) -> int:
@@ -333,38 +347,42 @@ def event_probabilities(
     tol = resolved
     p = np.clip(pl.sum(axis=1), 0.0, 1.0)
     p_err = el.sum(axis=1)
+    seconds = lambda: time.perf_counter() - t0  # noqa: E731
+    stages = (seconds(),)
     common = dict(p_obstacle=pl, p_obstacle_err=el, certified_p=cert_p, tol=tol)
     if pairs == "none":
         nan = np.full(T, np.nan)
-        return EventProbabilities(p, p_err, nan, nan.copy(), seconds=time.perf_counter() - t0, **common)
+        return EventProbabilities(p, p_err, nan, nan.copy(), seconds=stages[0], stage_seconds=stages, **common)
 
-    seconds = lambda: time.perf_counter() - t0  # noqa: E731
     if pairs == "all" and T1 > DENSE_STEPS:
         val, err, cert_pairs, summary = _streamed_pairs(distribution, mean, cov, environment, pl, el, p, p_err, tol, progress)
-        return EventProbabilities(p, p_err, val, err, seconds=seconds(), pair_summary=summary, certified_pairs=cert_pairs,
+        return EventProbabilities(p, p_err, val, err, seconds=seconds(), stage_seconds=stages, pair_summary=summary,
+                                  certified_pairs=cert_pairs, **common)
+    # the consecutive pairs first, then (for 'all') the others: screening and
+    # tolerances are per pair, so the values are those of one batch, and a
+    # report learns what the chain bound alone would have cost
+    s_idx = np.arange(T)
+    cons = lambda s, t: np.asarray(distribution.consecutive_cov, dtype=float)[s]  # noqa: E731
+    cval, cerr, cert_pairs = _pair_values(mean, cov, cons, environment, pl, el, p, p_err, s_idx, s_idx + 1, tol, progress)
+    stages += (seconds(),)
+    if pairs == "consecutive":
+        return EventProbabilities(p, p_err, cval, cerr, seconds=stages[1], stage_seconds=stages, certified_pairs=cert_pairs,
                                   **common)
-    if pairs == "consecutive":
-        s_idx = np.arange(T)
-        t_idx = s_idx + 1
-        cross = lambda s, t: np.asarray(distribution.consecutive_cov, dtype=float)[s]  # noqa: E731
-    else:
-        s_idx, t_idx = np.triu_indices(T1, k=1)
-        cross = lambda s, t: np.asarray(distribution.pair_cov, dtype=float)[s, t]  # noqa: E731
-    val, err, cert_pairs = _pair_values(mean, cov, cross, environment, pl, el, p, p_err, s_idx, t_idx, tol, progress)
-    common["certified_pairs"] = cert_pairs
-    if pairs == "consecutive":
-        return EventProbabilities(p, p_err, val, err, seconds=seconds(), **common)
+    s_idx, t_idx = np.triu_indices(T1, k=2)
+    cross = lambda s, t: np.asarray(distribution.pair_cov, dtype=float)[s, t]  # noqa: E731
+    val, err, cert_rest = _pair_values(mean, cov, cross, environment, pl, el, p, p_err, s_idx, t_idx, tol, progress)
     P = np.zeros((T1, T1))
     E = np.zeros((T1, T1))
-    P[s_idx, t_idx] = val
-    E[s_idx, t_idx] = err
+    k = np.arange(T)
+    P[s_idx, t_idx], P[k, k + 1] = val, cval
+    E[s_idx, t_idx], E[k, k + 1] = err, cerr
     P = P + P.T
     E = E + E.T
     i = np.arange(T1)
     P[i, i] = p
     E[i, i] = p_err
-    k = np.arange(T)
-    return EventProbabilities(p, p_err, P[k, k + 1].copy(), E[k, k + 1].copy(), P, E, seconds=seconds(), **common)
+    return EventProbabilities(p, p_err, cval, cerr, P, E, seconds=seconds(), stage_seconds=stages,
+                              certified_pairs=cert_pairs and cert_rest, certified_consecutive=cert_pairs, **common)
 
 
 _PAIR_CHUNK = 4096  # obstacle pairs per 2D kernel call (the unit of progress)

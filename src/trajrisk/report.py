@@ -202,24 +202,19 @@ def evaluate_distribution(
     except (TypeError, ValueError):
         raise ValueError(f"rng: expected None, a non-negative integer or a numpy Generator, got {rng!r}") from None
     t_start = _time.perf_counter()
-    by_level: dict[str, tuple[EventProbabilities, float]] = {}
+    # one computation at the richest level the bounds need (it holds the
+    # poorer ones); each bound is timed as the stage it reads plus its own work
+    events = event_probabilities(distribution, environment, pairs=pairs_needed(names) if names else "none", tol=tol,
+                                 progress=progress)
     results: dict[str, BoundResult] = {}
     for name in names:
         bound = BOUNDS[name]
-        level = pairs_needed([name])
-        if level not in by_level:
-            t0 = _time.perf_counter()
-            ev = event_probabilities(distribution, environment, pairs=level, tol=tol, progress=progress)
-            by_level[level] = (ev, _time.perf_counter() - t0)
-        ev, ev_seconds = by_level[level]
         t0 = _time.perf_counter()
-        value = float(bound.func(ev))
-        results[name] = BoundResult(name, bound.kind, value, ev_seconds + _time.perf_counter() - t0, is_certified(name, ev))
-    if not by_level:  # no bound asked: still report p
-        by_level["none"] = (event_probabilities(distribution, environment, pairs="none", tol=tol), 0.0)
+        value = float(bound.func(events))
+        results[name] = BoundResult(name, bound.kind, value,
+                                    events.seconds_for(pairs_needed([name])) + _time.perf_counter() - t0,
+                                    is_certified(name, events))
     seconds = setup_seconds + _time.perf_counter() - t_start
-    richest = max(by_level, key=lambda lv: {"none": 0, "consecutive": 1, "all": 2}[lv])
-    events = by_level[richest][0]
     estimates: dict[str, Estimate] = {}
     # Monte Carlo draws from rng itself, every other estimator from a child
     # stream of its own: a result does not depend on which others ran
@@ -228,7 +223,7 @@ def evaluate_distribution(
     for name, n in (("monte_carlo", samples), ("importance_sampling", importance)):
         if n:
             estimates[name] = ESTIMATORS[name](distribution, environment, n, rng=streams[name], progress=progress, events=events)
-    warnings = _warnings(tol, by_level, results)
+    warnings = _warnings(tol, events, results)
     return RiskReport(steps=distribution.steps, seconds=seconds, events=events, bounds=results, estimates=estimates,
                       warnings=warnings)
 
@@ -258,16 +253,16 @@ def _evaluate_continuous(distribution, environment, bounds, samples, rng, tol, p
                       time="continuous")
 
 
-def _warnings(tol, by_level, results) -> tuple:
+def _warnings(tol, events, results) -> tuple:
     """The numerical caveats of a report (see :attr:`RiskReport.warnings`)."""
     out = []
-    used = max(ev.tol for ev, _ in by_level.values())
+    used = events.tol
+    nominal = _nominal(events)
     if tol is not None and used > tol:
         out.append(f"tol: {tol:g} is below what double precision can deliver here; the event probabilities "
                    f"were computed to {used:.3g} (8 ulps of the largest p_t)")
     for name, b in results.items():
-        ev = by_level[pairs_needed([name])][0]
-        width = abs(b.value - float(BOUNDS[name].func(_nominal(ev))))
+        width = abs(b.value - float(BOUNDS[name].func(nominal)))
         if width > 0.1 * b.value and width > 0:
             out.append(f"{name}: its numerical error ({width:.2g}) exceeds a tenth of its value ({b.value:.3g}); "
                        f"ask for a smaller tol")

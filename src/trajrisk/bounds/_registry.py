@@ -113,9 +113,13 @@ def available_bounds(events: "EventProbabilities") -> list[str]:
 def is_certified(name: str, events: "EventProbabilities") -> bool:
     """Whether bound ``name`` evaluated on ``events`` is proven: every error
     bound of the inputs it reads is proven, none estimated."""
-    if _bound(name).needs == "p":
+    needs = _bound(name).needs
+    if needs == "p":
         return bool(events.certified_p)
-    return bool(events.certified_p and events.certified_pairs)
+    pairs = events.certified_pairs
+    if needs == "consecutive" and events.certified_consecutive is not None:
+        pairs = events.certified_consecutive
+    return bool(events.certified_p and pairs)
 
 
 def compute_bounds(events: "EventProbabilities", names: Iterable[str] | None = None) -> dict[str, float]:
