@@ -5,7 +5,7 @@ from setuptools import Extension, setup
 
 extensions = [
     Extension(f"trajrisk._ck.{name}", [f"src/trajrisk/_ck/{name}.pyx"], extra_compile_args=["-O3"])
-    for name in ("_pair2d", "_events2d")
+    for name in ("_bvn2d", "_pair2d", "_events2d")
 ]
 
 setup(

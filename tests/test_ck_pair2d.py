@@ -17,6 +17,7 @@ from scipy.special import ndtr, owens_t
 from scipy.spatial import ConvexHull
 
 from trajrisk import _ck as CK
+from trajrisk._ck import _bvn2d as B2
 from trajrisk._ck import _pair2d as C2
 from trajrisk._linalg import RANK_TOL
 from trajrisk.gaussian import _plackett as PK
@@ -64,7 +65,7 @@ def test_bvn_against_owens_t():
     h = rng.normal(0, 3, n)
     k = rng.normal(0, 3, n)
     r = rng.uniform(-0.99, 0.99, n)
-    got = C2.bvn_upper_array(h, k, r)
+    got = B2.bvn_upper_array(h, k, r)
     assert np.max(np.abs(got - owen_upper(h, k, r))) < 1e-15
 
 
@@ -78,7 +79,7 @@ def test_bvn_near_one_against_mpmath():
     k = np.where(rng.uniform(size=n) < 0.5, h + rng.normal(0, 0.01, n), rng.normal(0, 2, n))
     r = np.sign(rng.normal(size=n)) * (1 - 10 ** rng.uniform(-10, np.log10(0.075), n))
     k = np.where(r < 0, -k, k)  # near the diagonal of the negative case too
-    got = C2.bvn_upper_array(h, k, r)
+    got = B2.bvn_upper_array(h, k, r)
     want = np.array([mp_upper(*a) for a in zip(h, k, r)])
     assert np.max(np.abs(got - want)) < 1e-15
 
@@ -89,7 +90,7 @@ def test_bvn_against_mpmath_extremes():
              (8.0, -8.0, -0.95), (1.0, 1.0, 0.75), (2.5, 2.6, 1 - 1e-12), (-0.5, 0.4, -1 + 1e-10)]
     for h, k, r in cases:
         want = mp_upper(h, k, r)
-        got = C2.bvn_upper_array(np.array([h]), np.array([k]), np.array([r]))[0]
+        got = B2.bvn_upper_array(np.array([h]), np.array([k]), np.array([r]))[0]
         assert abs(got - want) < 1e-15, (h, k, r, got, want)
 
 
@@ -104,18 +105,18 @@ def test_bvn_rect_accuracy():
     a2 = rng.normal(0, 3, n)
     b2 = a2 + rng.exponential(2, n)
     r = rng.uniform(-0.99, 0.99, n)
-    got = C2.bvn_rect_array(a1, b1, a2, b2, r)
+    got = B2.bvn_rect_array(a1, b1, a2, b2, r)
     want = owen_upper(a1, a2, r) - owen_upper(b1, a2, r) - owen_upper(a1, b2, r) + owen_upper(b1, b2, r)
     assert np.max(np.abs(got - want)) < 1e-15
     # infinite sides (beyond +-37.5): P(W1 < b1, W2 > a2), P(W1 > a1, W2 < b2), P(W2 in [a2, b2])
     inf = np.full(n, 40.0)
     U = owen_upper
-    assert np.max(np.abs(C2.bvn_rect_array(-inf, b1, a2, inf, r) - (U(-inf, a2, r) - U(b1, a2, r)))) < 1e-15
-    assert np.max(np.abs(C2.bvn_rect_array(a1, inf, -inf, b2, r) - (U(a1, -inf, r) - U(a1, b2, r)))) < 1e-15
-    assert np.max(np.abs(C2.bvn_rect_array(-inf, inf, a2, b2, r) - (ndtr(b2) - ndtr(a2)))) < 1e-15
+    assert np.max(np.abs(B2.bvn_rect_array(-inf, b1, a2, inf, r) - (U(-inf, a2, r) - U(b1, a2, r)))) < 1e-15
+    assert np.max(np.abs(B2.bvn_rect_array(a1, inf, -inf, b2, r) - (U(a1, -inf, r) - U(a1, b2, r)))) < 1e-15
+    assert np.max(np.abs(B2.bvn_rect_array(-inf, inf, a2, b2, r) - (ndtr(b2) - ndtr(a2)))) < 1e-15
     r = np.sign(rng.normal(size=n)) * (1 - 10 ** rng.uniform(-12, -0.5, n))
-    U = C2.bvn_upper_array
-    got = C2.bvn_rect_array(a1, b1, a2, b2, r)
+    U = B2.bvn_upper_array
+    got = B2.bvn_rect_array(a1, b1, a2, b2, r)
     assert np.max(np.abs(got - (U(a1, a2, r) - U(b1, a2, r) - U(a1, b2, r) + U(b1, b2, r)))) < 1e-15
 
 

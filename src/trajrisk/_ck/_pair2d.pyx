@@ -47,6 +47,7 @@ declared in ``_pair2d.pxd``.
 from libc.math cimport asin, atan2, ceil, cos, erfc, exp, fabs, hypot, log2, sin, sqrt
 from libc.stdlib cimport free, malloc, realloc
 
+from trajrisk._ck._bvn2d cimport bvn_rect as _bvn_rect, bvn_upper as _bvn_upper, phi_diff, rect_q
 cdef extern from "float.h":
     double DBL_EPSILON
 
@@ -54,7 +55,7 @@ cdef double EPS = DBL_EPSILON
 cdef double TWO_PI = 6.283185307179586
 cdef double INV_SQRT2 = 0.7071067811865476
 cdef double INV_SQRT_TWO_PI = 0.3989422804014327
-cdef double BIG = 37.5  # Phi(-37.5) = 4.6e-308: a limit beyond counts as infinite
+cdef double BIG = 9.0  # as in _bvn2d.rect_q: Q(9) = 1.1e-19, a limit beyond counts as infinite
 
 # ------------------------------------------------------------------ tuning
 # Plackett (the values of trajrisk.gaussian._plackett)
@@ -77,28 +78,6 @@ cdef double ISQ[NMAX + 2]
 for _k in range(NMAX + 2):
     SQ[_k] = sqrt(<double>_k)
     ISQ[_k] = 1.0 / SQ[_k] if _k else 0.0
-
-# Gauss-Legendre half rules of Genz's BVND (6, 12, 20 points; nodes negative)
-cdef double GX[3][10]
-cdef double GW[3][10]
-_gl = (
-    ((-0.9324695142031522, -0.6612093864662647, -0.2386191860831970),
-     (0.1713244923791705, 0.3607615730481384, 0.4679139345726904)),
-    ((-0.9815606342467191, -0.9041172563704750, -0.7699026741943050, -0.5873179542866171,
-      -0.3678314989981802, -0.1252334085114692),
-     (0.04717533638651177, 0.1069393259953183, 0.1600783285433464, 0.2031674267230659,
-      0.2334925365383547, 0.2491470458134029)),
-    ((-0.9931285991850949, -0.9639719272779138, -0.9122344282513259, -0.8391169718222188,
-      -0.7463319064601508, -0.6360536807265150, -0.5108670019508271, -0.3737060887154196,
-      -0.2277858511416451, -0.07652652113349733),
-     (0.01761400713915212, 0.04060142980038694, 0.06267204833410906, 0.08327674157670475,
-      0.1019301198172404, 0.1181945319615184, 0.1316886384491766, 0.1420961093183821,
-      0.1491729864726037, 0.1527533871307259)),
-)
-for _r in range(3):
-    for _k in range(len(_gl[_r][0])):
-        GX[_r][_k] = _gl[_r][0][_k]
-        GW[_r][_k] = _gl[_r][1][_k]
 
 # Gauss-Kronrod rules on [-1, 1]: (7, 15) (QUADPACK qk15) and (3, 7) (Kronrod 1965),
 # the same tables as trajrisk.gaussian._plackett (RULES)
@@ -139,197 +118,20 @@ def _rules():
 
 
 # ------------------------------------------------------------ normal CDFs
-cdef inline double Phi(double x) noexcept nogil:
-    """P(X <= x), X ~ N(0, 1)."""
-    return 0.5 * erfc(-x * INV_SQRT2)
-
-
-cdef inline double _phi_diff(double a, double b) noexcept nogil:
-    """Phi(b) - Phi(a), a <= b, on the side of the smaller tails."""
-    if a >= 0.0:
-        return 0.5 * (erfc(a * INV_SQRT2) - erfc(b * INV_SQRT2))
-    if b <= 0.0:
-        return 0.5 * (erfc(-b * INV_SQRT2) - erfc(-a * INV_SQRT2))
-    return 1.0 - 0.5 * (erfc(b * INV_SQRT2) + erfc(-a * INV_SQRT2))
-
-
 cdef double bvn_upper(double h, double k, double r) noexcept nogil:
-    """P(X > h, Y > k) for a standard bivariate normal of correlation r.
-
-    Genz's BVND (Genz 2004, "Numerical computation of rectangular bivariate
-    and trivariate normal and t probabilities", Statistics and Computing
-    14, sec. 2.2): Drezner-Wesolowsky's integral over asin(r) by 6, 12 or
-    20-point Gauss-Legendre for |r| < 0.3, 0.75, 0.925, and for larger |r|
-    the expansion around r = +-1 with its remainder by Gauss-Legendre.
-    Absolute accuracy about 1e-15 (tests/test_ck_pair2d.py).
-    """
-    cdef int i, ng, lg
-    cdef double hk, bvn, hs, asr, sn, as_, a, b, bs, c, d, xs, rs, ar = fabs(r)
-    if ar < 0.3:
-        ng, lg = 0, 3
-    elif ar < 0.75:
-        ng, lg = 1, 6
-    else:
-        ng, lg = 2, 10
-    hk = h * k
-    bvn = 0.0
-    if ar < 0.925:
-        hs = 0.5 * (h * h + k * k)
-        asr = asin(r)
-        for i in range(lg):
-            sn = sin(0.5 * asr * (GX[ng][i] + 1.0))
-            bvn += GW[ng][i] * exp((sn * hk - hs) / (1.0 - sn * sn))
-            sn = sin(0.5 * asr * (1.0 - GX[ng][i]))
-            bvn += GW[ng][i] * exp((sn * hk - hs) / (1.0 - sn * sn))
-        return bvn * asr / (2.0 * TWO_PI) + Phi(-h) * Phi(-k)
-    if r < 0.0:
-        k = -k
-        hk = -hk
-    if ar < 1.0:
-        as_ = (1.0 - r) * (1.0 + r)
-        a = sqrt(as_)
-        bs = (h - k) * (h - k)
-        c = (4.0 - hk) / 8.0
-        d = (12.0 - hk) / 16.0
-        bvn = a * exp(-0.5 * (bs / as_ + hk)) * (1.0 - c * (bs - as_) * (1.0 - d * bs / 5.0) / 3.0 + c * d * as_ * as_ / 5.0)
-        if hk > -160.0:
-            b = sqrt(bs)
-            bvn -= exp(-0.5 * hk) * sqrt(TWO_PI) * Phi(-b / a) * b * (1.0 - c * bs * (1.0 - d * bs / 5.0) / 3.0)
-        a = 0.5 * a
-        for i in range(lg):
-            xs = a * (GX[ng][i] + 1.0)
-            xs = xs * xs
-            rs = sqrt(1.0 - xs)
-            bvn += a * GW[ng][i] * (exp(-bs / (2.0 * xs) - hk / (1.0 + rs)) / rs
-                                    - exp(-0.5 * (bs / xs + hk)) * (1.0 + c * xs * (1.0 + d * xs)))
-            xs = 0.25 * as_ * (1.0 - GX[ng][i]) * (1.0 - GX[ng][i])
-            rs = sqrt(1.0 - xs)
-            bvn += a * GW[ng][i] * exp(-0.5 * (bs / xs + hk)) * (exp(-hk * (1.0 - rs) / (2.0 * (1.0 + rs))) / rs
-                                                                - (1.0 + c * xs * (1.0 + d * xs)))
-        bvn = -bvn / TWO_PI
-    if r > 0.0:
-        return bvn + Phi(-(h if h > k else k))
-    d = Phi(-h) - Phi(-k)
-    return -bvn + (d if d > 0.0 else 0.0)
-
-
-cdef double _bvn_corners(const double* hh, const double* kk, const double* sg, int m, double r,
-                         double P1P2) noexcept nogil:
-    """sum_i sg[i] bvn_upper(hh[i], kk[i], r) for the m <= 4 corners of a
-    rectangle with finite lower limits: :c:func:`bvn_upper` with the
-    quadrature nodes (which depend on r only) computed once for all corners,
-    and the corners' sum of Phi(-h) Phi(-k) in the |r| < 0.925 form
-    replaced by the product P1P2 of the rectangle's two interval masses."""
-    cdef int i, q, ng, lg
-    cdef double ar = fabs(r), out = 0.0, bvn, h, k, hk, hs, asr, as_, a, b, bs, c, d, e, pp
-    cdef double sn[20]
-    cdef double isn[20]
-    cdef double xs[20]
-    cdef double rs[20]
-    if ar < 0.3:
-        ng, lg = 0, 3
-    elif ar < 0.75:
-        ng, lg = 1, 6
-    else:
-        ng, lg = 2, 10
-    if ar < 0.925:
-        asr = asin(r)
-        for q in range(lg):
-            sn[2 * q] = sin(0.5 * asr * (GX[ng][q] + 1.0))
-            sn[2 * q + 1] = sin(0.5 * asr * (1.0 - GX[ng][q]))
-            isn[2 * q] = 1.0 / (1.0 - sn[2 * q] * sn[2 * q])
-            isn[2 * q + 1] = 1.0 / (1.0 - sn[2 * q + 1] * sn[2 * q + 1])
-        for i in range(m):
-            h, k = hh[i], kk[i]
-            hk = h * k
-            hs = 0.5 * (h * h + k * k)
-            bvn = 0.0
-            for q in range(lg):
-                bvn += GW[ng][q] * (exp((sn[2 * q] * hk - hs) * isn[2 * q]) + exp((sn[2 * q + 1] * hk - hs) * isn[2 * q + 1]))
-            out += sg[i] * bvn
-        return out * asr / (2.0 * TWO_PI) + P1P2
-    if ar < 1.0:
-        as_ = (1.0 - r) * (1.0 + r)
-        a = 0.5 * sqrt(as_)
-        for q in range(lg):
-            xs[2 * q] = a * (GX[ng][q] + 1.0)
-            xs[2 * q] = xs[2 * q] * xs[2 * q]
-            rs[2 * q] = sqrt(1.0 - xs[2 * q])
-            xs[2 * q + 1] = 0.25 * as_ * (1.0 - GX[ng][q]) * (1.0 - GX[ng][q])
-            rs[2 * q + 1] = sqrt(1.0 - xs[2 * q + 1])
-    for i in range(m):
-        h, k = hh[i], kk[i]
-        if r < 0.0:
-            k = -k
-        hk = h * k
-        bvn = 0.0
-        if ar < 1.0:
-            bs = (h - k) * (h - k)
-            c = (4.0 - hk) / 8.0
-            d = (12.0 - hk) / 16.0
-            bvn = 2.0 * a * exp(-0.5 * (bs / as_ + hk)) * (1.0 - c * (bs - as_) * (1.0 - d * bs / 5.0) / 3.0 + c * d * as_ * as_ / 5.0)
-            if hk > -160.0:
-                b = sqrt(bs)
-                bvn -= exp(-0.5 * hk) * sqrt(TWO_PI) * Phi(-b / (2.0 * a)) * b * (1.0 - c * bs * (1.0 - d * bs / 5.0) / 3.0)
-            for q in range(lg):
-                e = xs[2 * q]
-                bvn += a * GW[ng][q] * (exp(-bs / (2.0 * e) - hk / (1.0 + rs[2 * q])) / rs[2 * q]
-                                        - exp(-0.5 * (bs / e + hk)) * (1.0 + c * e * (1.0 + d * e)))
-                e = xs[2 * q + 1]
-                bvn += a * GW[ng][q] * exp(-0.5 * (bs / e + hk)) * (
-                    exp(-hk * (1.0 - rs[2 * q + 1]) / (2.0 * (1.0 + rs[2 * q + 1]))) / rs[2 * q + 1]
-                    - (1.0 + c * e * (1.0 + d * e)))
-            bvn = -bvn / TWO_PI
-        if r > 0.0:
-            out += sg[i] * (bvn + Phi(-(h if h > k else k)))
-        else:
-            pp = Phi(-h) - Phi(-k)
-            out += sg[i] * (-bvn + (pp if pp > 0.0 else 0.0))
-    return out
+    """P(X > h, Y > k), standard bivariate normal of correlation r (``_bvn2d``)."""
+    return _bvn_upper(h, k, r)
 
 
 cdef double bvn_rect(double a1, double b1, double a2, double b2, double r) noexcept nogil:
-    """P(a1 < W1 < b1, a2 < W2 < b2), standard bivariate normal of correlation r.
-
-    Inclusion-exclusion of bvn_upper at the corners (:c:func:`_bvn_corners`);
-    a limit beyond +-37.5 counts as infinite (its corner terms are below
-    1e-307), which saves the corners on that side.
-    """
-    return _rect(a1, b1, a2, b2, r, _phi_diff(a1, b1), _phi_diff(a2, b2))
+    """P(a1 < W1 < b1, a2 < W2 < b2), standard bivariate normal of correlation r (``_bvn2d``)."""
+    return _bvn_rect(a1, b1, a2, b2, r)
 
 
-cdef double _rect(double a1, double b1, double a2, double b2, double r, double P1, double P2) noexcept nogil:
-    """:c:func:`bvn_rect` given the interval masses P1 = Phi(b1) - Phi(a1),
-    P2 = Phi(b2) - Phi(a2) (unchanged by the reflections below)."""
-    cdef bint hi1 = b1 < BIG, hi2 = b2 < BIG
-    cdef double h[4]
-    cdef double k[4]
-    cdef double sg[4]
-    if a1 >= b1 or a2 >= b2 or a1 >= BIG or a2 >= BIG or b1 <= -BIG or b2 <= -BIG:
-        return 0.0
-    # a lower limit at -inf: reflect that coordinate (W -> -W turns the
-    # correlation to -r), so that both lower limits are finite
-    if a1 <= -BIG:
-        if not hi1:
-            return P2
-        return _rect(-b1, BIG, a2, b2, -r, P1, P2)
-    if a2 <= -BIG:
-        if not hi2:
-            return P1
-        return _rect(a1, b1, -b2, BIG, -r, P1, P2)
-    # a1, a2 finite
-    h[0], k[0], sg[0] = a1, a2, 1.0
-    if not hi1 and not hi2:
-        return _bvn_corners(h, k, sg, 1, r, P1 * P2)
-    if not hi1:
-        h[1], k[1], sg[1] = a1, b2, -1.0
-        return _bvn_corners(h, k, sg, 2, r, P1 * P2)
-    h[1], k[1], sg[1] = b1, a2, -1.0
-    if not hi2:
-        return _bvn_corners(h, k, sg, 2, r, P1 * P2)
-    h[2], k[2], sg[2] = a1, b2, -1.0
-    h[3], k[3], sg[3] = b1, b2, 1.0
-    return _bvn_corners(h, k, sg, 4, r, P1 * P2)
+cdef inline double _qa(double x) noexcept nogil:
+    """Q(|x|) = P(X > |x|), 0 beyond BIG (where :c:func:`rect_q` counts the limit as infinite)."""
+    x = fabs(x)
+    return 0.5 * erfc(x * INV_SQRT2) if x < BIG else 0.0
 
 
 # ------------------------------------------------------------- workspace
@@ -503,7 +305,7 @@ cdef void _interval_rule(const double* Er, double lo, double hi, double target, 
     cdef double R[15]
     cdef double Rerr[15]
     cdef double Bk[15]
-    cdef double lim[15][7]  # A1, B1, A2, B2, rho, P1, P2 of candidate nodes
+    cdef double lim[15][9]  # A1, B1, A2, B2, rho and Q(|.|) of the four limits, of candidate nodes
     cdef double mp[15]      # Frechet midpoint
     cdef int cand[15]
     cdef int order[15]
@@ -552,10 +354,10 @@ cdef void _interval_rule(const double* Er, double lo, double hi, double target, 
             rho = c12 / (sd1 * sd2)
             lim[q][4] = 1.0 if rho > 1.0 else (-1.0 if rho < -1.0 else rho)
             # Frechet bounds of R from the two interval masses
-            P1 = _phi_diff(lim[q][0], lim[q][1])
-            P2 = _phi_diff(lim[q][2], lim[q][3])
-            lim[q][5] = P1
-            lim[q][6] = P2
+            for i in range(4):
+                lim[q][5 + i] = _qa(lim[q][i])
+            P1 = phi_diff(lim[q][0], lim[q][1], lim[q][5], lim[q][6])
+            P2 = phi_diff(lim[q][2], lim[q][3], lim[q][7], lim[q][8])
             Rv = (P1 if P1 < P2 else P2) + 4e-16
             nA1 = P1 + P2 - 1.0 - 4e-16
             nA1 = nA1 if nA1 > 0.0 else 0.0
@@ -580,7 +382,7 @@ cdef void _interval_rule(const double* Er, double lo, double hi, double target, 
     for i in range(m, n):
         q = order[i]
         if cand[q]:
-            Rv = _rect(lim[q][0], lim[q][1], lim[q][2], lim[q][3], lim[q][4], lim[q][5], lim[q][6])
+            Rv = rect_q(lim[q][0], lim[q][1], lim[q][2], lim[q][3], lim[q][4], lim[q][5], lim[q][6], lim[q][7], lim[q][8])
             R[q] = 0.0 if Rv < 0.0 else (1.0 if Rv > 1.0 else Rv)
             Rerr[q] = gw[q] * RECT_ERR
     for q in range(n):
@@ -1242,42 +1044,6 @@ def _batch(int method, zs, wt, K, tol, marginals, int nmax=NMAX):
     if r < 0:
         raise MemoryError("pair kernel: out of memory")
     return val, err, flag
-
-
-def bvn_upper_array(h, k, r):
-    """P(X > h, Y > k) elementwise (:c:func:`bvn_upper`) for 1D float arrays."""
-    import numpy as np
-
-    h, k, r = (np.ascontiguousarray(x, dtype=np.float64) for x in np.broadcast_arrays(h, k, r))
-    out = np.empty(h.shape[0])
-    cdef const double[::1] H = h
-    cdef const double[::1] Kk = k
-    cdef const double[::1] R = r
-    cdef double[::1] O = out
-    cdef Py_ssize_t i
-    with nogil:
-        for i in range(H.shape[0]):
-            O[i] = bvn_upper(H[i], Kk[i], R[i])
-    return out
-
-
-def bvn_rect_array(a1, b1, a2, b2, r):
-    """P(a1 < W1 < b1, a2 < W2 < b2) elementwise (:c:func:`bvn_rect`)."""
-    import numpy as np
-
-    a1, b1, a2, b2, r = (np.ascontiguousarray(x, dtype=np.float64) for x in np.broadcast_arrays(a1, b1, a2, b2, r))
-    out = np.empty(a1.shape[0])
-    cdef const double[::1] A1 = a1
-    cdef const double[::1] B1 = b1
-    cdef const double[::1] A2 = a2
-    cdef const double[::1] B2 = b2
-    cdef const double[::1] R = r
-    cdef double[::1] O = out
-    cdef Py_ssize_t i
-    with nogil:
-        for i in range(A1.shape[0]):
-            O[i] = bvn_rect(A1[i], B1[i], A2[i], B2[i], R[i])
-    return out
 
 
 def polygon_moments(P, int nmax):

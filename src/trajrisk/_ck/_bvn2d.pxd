@@ -1,0 +1,9 @@
+# cython: language_level=3
+"""C-level entry points of the standard bivariate normal probabilities (see _bvn2d.pyx)."""
+
+cdef double owens_t_core(double h, double a, double ah) noexcept nogil
+cdef double bvn_upper(double h, double k, double r) noexcept nogil
+cdef double bvn_rect(double a1, double b1, double a2, double b2, double r) noexcept nogil
+cdef double phi_diff(double a, double b, double qa, double qb) noexcept nogil
+cdef double rect_q(double a1, double b1, double a2, double b2, double r,
+                   double qa1, double qb1, double qa2, double qb2) noexcept nogil
