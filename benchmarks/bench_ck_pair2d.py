@@ -1,123 +1,162 @@
-"""End-to-end timing of event_probabilities with the numpy pair kernel
-(trajrisk._plackett) and the compiled one (trajrisk._ck), measured in the
-same run (medians, ratios), swapped in at the seam trajrisk.gaussian._pair_kernel.
+"""End-to-end timing of event_probabilities with the compiled 2D pair kernel
+(trajrisk._ck), against the p_t-only call (``pairs='none'``) and, optionally,
+against the kernel of another git revision, all in the same run.
 
-    python benchmarks/bench_ck_pair2d.py [--quick] [--profile NAME]
+    python benchmarks/bench_ck_pair2d.py [--quick] [--against REV] [--rounds N]
 
-Workloads: ``hard`` (the bundled demo with noise Z = V = 3e-3: 64 steps, 7
-polygons), ``cluttered-<seed>`` (random_environment(seed, 12 obstacles),
-plan_safe at alpha 0.5: about 47 steps), the same plans resampled to 1000
-steps, and the easy ones: the plain demo and bench_events' paper-like
-example. Also checks that the two kernels agree within their error bounds,
-and reports the share of pair values whose error is certified.
+Workloads: ``hard`` and ``cluttered`` of benchmarks/run.py (the plans as
+given and resampled to 1000 steps), the plain demo and the paper-like
+example. For each workload and pairs mode the table gives the median time
+of ``pairs='none'``, of the kernel of REV (if given) and of this tree's,
+the ratios to ``pairs='none'`` (the targets are such ratios) and REV / this,
+the largest |difference| / (sum of the two error bounds), and the share of
+pair values whose error is certified. Calls are interleaved round by round
+(none, REV, this) so that the load of this shared machine hits all alike.
+
+``--against REV`` builds ``_pair2d``, ``_bvn2d`` (when REV has it) and
+``_events2d`` of that revision into a temporary package (about two minutes)
+and swaps its ``std_pair_mass`` and ``whiten_pairs`` in at the seam
+trajrisk.events uses.
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib
+import statistics
+import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
-import yaml
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
 
-import trajrisk.gaussian as G  # noqa: E402
-from bench_events import distribution as paper_distribution  # noqa: E402
-from bench_events import environment as paper_environment  # noqa: E402
-from bench_events import median_time  # noqa: E402
+import trajrisk.events as EV  # noqa: E402
+from run import workloads as run_workloads  # noqa: E402
 from trajrisk import _ck  # noqa: E402
-from trajrisk._plackett import std_pair_mass_plackett  # noqa: E402
-from trajrisk.closed_loop import closed_loop  # noqa: E402
-from trajrisk.events import event_probabilities  # noqa: E402
-from trajrisk.lqg import lqg_tracker  # noqa: E402
-from trajrisk.planning import plan_safe, random_environment  # noqa: E402
-from trajrisk.planning.safety import ground_robot_distribution  # noqa: E402
-from trajrisk.plans import Plan  # noqa: E402
-from trajrisk.scenario import bundled_path, parse_scenario  # noqa: E402
 
-OLD = std_pair_mass_plackett
 STATS = {"n": 0, "certified": 0}
+SETUP = '''
+from Cython.Build import cythonize
+from setuptools import Extension, setup
+ext = [Extension(f"{pkg}.{{n}}", [f"{pkg}/{{n}}.pyx"], extra_compile_args=["-O3"]) for n in {names!r}]
+setup(ext_modules=cythonize(ext, compiler_directives={{"language_level": 3, "boundscheck": False, "wraparound": False,
+      "cdivision": True, "initializedcheck": False}}))
+'''
 
 
-def new_kernel(zs, wt, K, tol, marginals=None):
-    val, err, cert = _ck.std_pair_mass(zs, wt, K, tol, marginals)
-    STATS["n"] += cert.size
-    STATS["certified"] += int(cert.sum())
-    return val, err
+def build_revision(rev: str, where: Path):
+    """The compiled kernel of git revision ``rev`` as a package in ``where``:
+    (std_pair_mass, whiten_pairs) of that revision."""
+    root = HERE.parent
+    pkg = "ck_" + "".join(c if c.isalnum() else "_" for c in rev)
+    d = where / pkg
+    d.mkdir()
+    (d / "__init__.py").write_text("")
+    names = []
+    for name in ("_bvn2d", "_pair2d", "_events2d"):
+        for ext in ("pyx", "pxd"):
+            got = subprocess.run(["git", "-C", str(root), "show", f"{rev}:src/trajrisk/_ck/{name}.{ext}"],
+                                 capture_output=True, text=True)
+            if got.returncode == 0:
+                # the revision's own modules cimport one another under its package name
+                (d / f"{name}.{ext}").write_text(got.stdout.replace("trajrisk._ck.", f"{pkg}."))
+                if ext == "pyx":
+                    names.append(name)
+    (where / "setup.py").write_text(SETUP.format(pkg=pkg, names=tuple(names)))
+    subprocess.run([sys.executable, "setup.py", "build_ext", "--inplace"], cwd=where, check=True, capture_output=True)
+    sys.path.insert(0, str(where))
+    pair = importlib.import_module(f"{pkg}._pair2d")
+    events = importlib.import_module(f"{pkg}._events2d")
+
+    def kernel(zs, wt, K, tol, marginals):
+        val, err, flag = pair._batch(0, zs, wt, K, tol, marginals)
+        return val, err, flag.astype(bool)
+
+    return kernel, events.whiten_pairs
 
 
-def demo(noise=None, steps=None):
-    data = yaml.safe_load(bundled_path("demo").read_text())
-    if noise is not None:
-        data["noise"] = {"Z": noise, "V": noise}
-    if steps is not None:
-        data["plan"] = {"waypoints": data["plan"]["waypoints"], "steps": steps}
-    sc = parse_scenario(data)
-    return closed_loop(sc.system, lqg_tracker(sc.system, Q=sc.Q, R=sc.R), sc.plan), sc.environment
+def counting(kernel):
+    def run(zs, wt, K, tol, marginals):
+        val, err, cert = kernel(zs, wt, K, tol, marginals)
+        STATS["n"] += cert.size
+        STATS["certified"] += int(cert.sum())
+        return val, err, cert
 
-
-def cluttered(seed, steps=None):
-    env, s, g = random_environment(seed, n_obstacles=(12, 12))
-    res = plan_safe(env, s, g, 0.5, seed=seed, fresh_process=True)
-    if steps is None:
-        return res.distribution, env
-    return ground_robot_distribution(Plan.from_waypoints(res.waypoints, steps=steps)), env
+    return run
 
 
 def workloads(quick):
-    yield "hard", lambda: demo(3.0e-3)
-    for seed in (4,) if quick else (4, 0, 1, 3, 5):
-        yield f"cluttered-{seed}", lambda seed=seed: cluttered(seed)
-    yield "plain demo", lambda: demo()
-    yield "paper-like", lambda: (paper_distribution(step=0.02), paper_environment())
-    if not quick:
-        yield "hard, 1000 steps", lambda: demo(3.0e-3, steps=1000)
-        yield "cluttered-4, 1000 steps", lambda: cluttered(4, steps=1000)
+    wls = {w.name: w for w in run_workloads()}
+    for name in ("hard", "cluttered"):
+        yield name, wls[name].env, lambda w=wls[name]: w.make()
+        if not quick:
+            yield f"{name}, 1000 steps", wls[name].env, lambda w=wls[name]: w.make(1000)
+    yield "plain demo", wls["demo"].env, lambda: wls["demo"].make()
+    yield "paper-like", wls["paper-like"].env, lambda: wls["paper-like"].make()
 
 
-def run(kernel, dist, env, pairs):
-    G._pair_kernel = kernel
-    return event_probabilities(dist, env, pairs=pairs)
+def timed(fn):
+    t = time.perf_counter()
+    fn()
+    return time.perf_counter() - t
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="fewer workloads, no 1000-step plans")
-    ap.add_argument("--profile", metavar="NAME", help="cProfile the new kernel's all-pairs run of this workload")
+    ap.add_argument("--quick", action="store_true", help="no 1000-step plans")
+    ap.add_argument("--against", metavar="REV", help="also time the kernel of this git revision (e.g. main)")
+    ap.add_argument("--rounds", type=int, default=11, help="rounds per row (3 for the 1000-step plans)")
     args = ap.parse_args(argv)
-    print(f"{'workload':26s} {'pairs':12s} {'steps':>5s} {'old s':>9s} {'new s':>9s} {'old/new':>8s}  "
-          f"{'max |d|/(e_old+e_new)':>22s} {'certified':>9s}")
-    for name, make in workloads(args.quick):
-        dist, env = make()
-        _ = dist.pair_cov  # the distribution's own cost is not the kernel's
-        big = dist.steps > 500
-        for pairs in ("all", "consecutive", "none"):
-            reps = 1 if big and pairs == "all" else 5
-            t_old = median_time(lambda: run(OLD, dist, env, pairs), reps, min_seconds=0.0 if big else 0.3)
-            STATS.update(n=0, certified=0)
-            t_new = median_time(lambda: run(new_kernel, dist, env, pairs), reps if not big else 3, min_seconds=0.0 if big else 0.3)
-            cert = STATS["certified"] / max(STATS["n"], 1)
-            a = run(OLD, dist, env, pairs)
-            b = run(new_kernel, dist, env, pairs)
-            if pairs == "all":
-                d = np.abs(a.p_pair - b.p_pair) / np.maximum(a.p_pair_err + b.p_pair_err, 1e-300)
-            elif pairs == "consecutive":
-                d = np.abs(a.p_consecutive - b.p_consecutive) / np.maximum(a.p_consecutive_err + b.p_consecutive_err, 1e-300)
-            else:
-                d = np.zeros(1)
-            print(f"{name:26s} {pairs:12s} {dist.steps:5d} {t_old:9.4f} {t_new:9.4f} {t_old / t_new:8.1f}  "
-                  f"{d.max():22.3f} {cert if pairs != 'none' else float('nan'):9.3f}", flush=True)
-        if args.profile == name:
-            import cProfile
-            import pstats
+    this = (counting(_ck.std_pair_mass), EV.whiten_pairs)
+    tmp = tempfile.TemporaryDirectory()
+    other = build_revision(args.against, Path(tmp.name)) if args.against else None
 
-            G._pair_kernel = new_kernel
-            cProfile.runctx("for _ in range(5): event_probabilities(dist, env, pairs='all')", globals(), locals(), "/tmp/bench_ck.prof")
-            pstats.Stats("/tmp/bench_ck.prof").sort_stats("tottime").print_stats(12)
-    G._pair_kernel = OLD
+    def use(k):
+        EV.std_pair_mass, EV.whiten_pairs = k
+
+    print(f"{'workload':22s} {'pairs':12s} {'none s':>8s} {'rev s':>8s} {'this s':>8s} {'rev/none':>8s} "
+          f"{'this/none':>9s} {'rev/this':>8s} {'max|d|/(e+e)':>12s} {'certified':>9s}")
+    for name, env, make in workloads(args.quick):
+        dist = make()
+        _ = dist.pair_cov, dist.consecutive_cov  # the distribution's own cost is not the kernel's
+        rounds = 3 if dist.steps > 500 else args.rounds
+        for pairs in ("consecutive", "all"):
+            run = lambda p=pairs: EV.event_probabilities(dist, env, pairs=p)  # noqa: E731
+            use(this)
+            run(), run("none")  # warm-up
+            t_none, t_rev, t_this = [], [], []
+            for _ in range(rounds):
+                use(this)
+                t_none.append(timed(lambda: run("none")))
+                if other is not None:
+                    use(other)
+                    t_rev.append(timed(run))
+                use(this)
+                t_this.append(timed(run))
+            STATS.update(n=0, certified=0)
+            use(this)
+            b = run()
+            cert = STATS["certified"] / max(STATS["n"], 1)
+            tn, tt = statistics.median(t_none), statistics.median(t_this)
+            tr, dmax = float("nan"), float("nan")
+            if other is not None:
+                use(other)
+                a = run()
+                tr = statistics.median(t_rev)
+                if pairs == "all":
+                    d = np.abs(a.p_pair - b.p_pair) / np.maximum(a.p_pair_err + b.p_pair_err, 1e-300)
+                else:
+                    d = np.abs(a.p_consecutive - b.p_consecutive) / np.maximum(a.p_consecutive_err + b.p_consecutive_err, 1e-300)
+                dmax = float(d.max())
+            print(f"{name + ' (' + str(dist.steps) + ')':22s} {pairs:12s} {tn:8.4f} {tr:8.4f} {tt:8.4f} {tr / tn:8.2f} "
+                  f"{tt / tn:9.2f} {tr / tt:8.2f} {dmax:12.3f} {cert:9.3f}", flush=True)
+    use(this)
+    tmp.cleanup()
     return 0
 
 

@@ -1,5 +1,5 @@
-"""Tests of the compiled 2D pair kernel (trajrisk._ck): its bivariate normal
-CDF against scipy's Owen's T and mpmath, the Mehler moments against mpmath
+"""Tests of the compiled 2D pair kernel (trajrisk._ck): its Owen's T and
+bivariate normal CDF (``_bvn2d``) against scipy's Owen's T and mpmath, the Mehler moments against mpmath
 quadrature, the Mehler and Plackett paths against each other, the numpy
 kernel (trajrisk.gaussian._plackett), the cell oracle (tests/oracles/cell_pairs.py)
 and separable boxes (scipy.integrate.quad), and degenerate inputs."""
@@ -58,6 +58,31 @@ def mp_upper(h, k, r):
     return float(mpmath.quad(f, pts + [mpmath.inf]))
 
 
+def test_owens_t_against_scipy():
+    # the compiled Patefield-Tandy T (every method and the a > 1 identity)
+    # against scipy's implementation of the same algorithm
+    rng = np.random.default_rng(2)
+    n = 200_000
+    h = rng.normal(0, 3, n)
+    a = np.exp(rng.normal(0, 2, n)) * np.sign(rng.normal(size=n))
+    assert np.max(np.abs(B2.owens_t_array(h, a) - owens_t(h, a))) < 3e-16
+
+
+def mp_owens_t(h, a):
+    mpmath.mp.dps = 30
+    f = lambda x: mpmath.exp(-mpmath.mpf(h) ** 2 * (1 + x * x) / 2) / (1 + x * x)  # noqa: E731
+    return float(mpmath.quad(f, [0, a]) / (2 * mpmath.pi))
+
+
+def test_owens_t_against_mpmath():
+    # one point in each of Patefield and Tandy's method regions (T1..T6), and a > 1
+    cases = [(0.01, 0.02), (0.05, 0.5), (0.5, 0.05), (0.3, 0.3), (1.0, 0.7), (2.0, 0.1), (2.0, 0.95),
+             (3.0, 0.6), (4.0, 0.3), (5.5, 0.05), (6.0, 0.8), (1.5, 0.999995), (8.0, 0.2), (0.7, 3.0), (2.0, 50.0)]
+    for h, a in cases:
+        got = B2.owens_t_array(np.array([h]), np.array([a]))[0]
+        assert abs(got - mp_owens_t(h, a)) < 2e-16, (h, a)
+
+
 def test_bvn_against_owens_t():
     # Owen's formula on scipy's owens_t is accurate to ~1e-16 away from |rho| = 1
     rng = np.random.default_rng(0)
@@ -84,6 +109,23 @@ def test_bvn_near_one_against_mpmath():
     assert np.max(np.abs(got - want)) < 1e-15
 
 
+@pytest.mark.slow
+def test_bvn_rect_owen_region_against_mpmath():
+    # Owen's formula (|rho| >= 0.925): rectangles near the diagonal, where
+    # its numerator k - rho h cancels, against four mpmath corners; RECT_ERR
+    # of the Plackett path (2e-15) is twice the bound asserted here
+    rng = np.random.default_rng(3)
+    for _ in range(30):
+        r = np.sign(rng.normal()) * (1 - 10 ** rng.uniform(-10, np.log10(0.075)))
+        a1 = rng.normal(0, 2)
+        b1 = a1 + rng.exponential(1.0)
+        a2 = (a1 if r > 0 else -b1) + rng.normal(0, 0.01)
+        b2 = a2 + rng.exponential(1.0)
+        want = mp_upper(a1, a2, r) - mp_upper(b1, a2, r) - mp_upper(a1, b2, r) + mp_upper(b1, b2, r)
+        got = B2.bvn_rect_array(np.array([a1]), np.array([b1]), np.array([a2]), np.array([b2]), np.array([r]))[0]
+        assert abs(got - want) < 1e-15, (a1, b1, a2, b2, r, got - want)
+
+
 def test_bvn_against_mpmath_extremes():
     # |rho| -> 1, far tails, and the corners of the branches
     cases = [(0.3, -0.2, 0.999999), (-1.0, 2.0, -0.9999999), (5.0, 5.0, 0.93), (-6.0, -6.5, 0.926),
@@ -108,7 +150,7 @@ def test_bvn_rect_accuracy():
     got = B2.bvn_rect_array(a1, b1, a2, b2, r)
     want = owen_upper(a1, a2, r) - owen_upper(b1, a2, r) - owen_upper(a1, b2, r) + owen_upper(b1, b2, r)
     assert np.max(np.abs(got - want)) < 1e-15
-    # infinite sides (beyond +-37.5): P(W1 < b1, W2 > a2), P(W1 > a1, W2 < b2), P(W2 in [a2, b2])
+    # infinite sides (a limit beyond +-9 counts as infinite): P(W1 < b1, W2 > a2), P(W1 > a1, W2 < b2), P(W2 in [a2, b2])
     inf = np.full(n, 40.0)
     U = owen_upper
     assert np.max(np.abs(B2.bvn_rect_array(-inf, b1, a2, inf, r) - (U(-inf, a2, r) - U(b1, a2, r)))) < 1e-15

@@ -3,8 +3,8 @@
 :func:`std_pair_mass` -- the 2D pair mass P(z in A, K z + u in B) on
 whitened polygons (the kernel behind :func:`trajrisk.gaussian.polygon_pair_mass`):
 Mehler's series with a proven error bound for weakly correlated pairs,
-Plackett's identity with Genz's bivariate normal CDF for the others (see
-``_pair2d.pyx``). ``_events2d.pyx`` holds the compiled screening and
+Plackett's identity with the bivariate normal CDF of ``_bvn2d.pyx`` for
+the others (see ``_pair2d.pyx``). ``_events2d.pyx`` holds the compiled screening and
 whitening of the pair driver (:mod:`trajrisk.events`).
 """
 
@@ -21,8 +21,8 @@ def std_pair_mass(zs, wt, K, tol, marginals):
     """P(z in zs, K z + u in wt) for z, u ~ N(0, I_2) independent.
 
     Per pair Mehler's series where the largest canonical correlation
-    r1 = |K|_2 / sqrt(1 + |K|_2^2) is at most 0.45 and the series meets the
-    tolerance within 40 orders, Plackett's identity otherwise
+    r1 = |K|_2 / sqrt(1 + |K|_2^2) is at most 0.6 and the a-priori truncation
+    bound meets the tolerance within 24 orders, Plackett's identity otherwise
     (``_pair2d.pyx``).
 
     Parameters

@@ -31,7 +31,7 @@ is measured against mpmath and Owen's formula on scipy's owens_t in
 tests/test_ck_pair2d.py (below RECT_ERR of the Plackett path).
 """
 
-from libc.math cimport asin, atan, atan2, erf, erfc, exp, expm1, fabs, sin, sqrt
+from libc.math cimport asin, atan, atan2, cos, erf, erfc, exp, expm1, fabs, sin, sqrt
 
 cdef double TWO_PI = 6.283185307179586
 cdef double INV_TWO_PI = 0.15915494309189535
@@ -39,6 +39,10 @@ cdef double INV_SQRT_TWO_PI = 0.3989422804014327
 cdef double INV_SQRT2 = 0.7071067811865476
 cdef double BIG = 9.0  # Q(9) = 1.1e-19: a limit beyond counts as infinite (rect_q)
 cdef double GL_TO = 0.925  # Genz's Gauss-Legendre form below (cheaper there), Owen's formula above
+cdef double TET_TO = 0.6    # rect_q: the tetrachoric series below (cheaper there than Gauss-Legendre)
+cdef double TET_TAIL = 1e-17  # its proven truncation bound
+DEF TET_N = 160             # and its largest order (|r| < TET_TO needs at most 80)
+cdef double CRAMER = 0.4334178408720567  # Cramer's constant 1.086435 / sqrt(2 pi)
 
 # Patefield and Tandy (2000), Table 4 for double precision: the (h, a) grid,
 # the method code of each cell, and per code the method (T1..T6) and order
@@ -116,6 +120,13 @@ for _r, (_xs, _ws) in enumerate((
     for _i in range(len(_xs)):
         GX[_r][_i] = _xs[_i]
         GW[_r][_i] = _ws[_i]
+
+# sqrt(k) and 1 / sqrt(k) for the tetrachoric series
+cdef double SQ[TET_N + 1]
+cdef double ISQ[TET_N + 1]
+for _i in range(TET_N + 1):
+    SQ[_i] = _i ** 0.5
+    ISQ[_i] = 1.0 / SQ[_i] if _i else 0.0
 
 
 cdef inline double Q(double x) noexcept nogil:
@@ -287,7 +298,7 @@ cdef double _gl_corners(const double* hh, const double* kk, const double* sg, in
     Gauss-Legendre (|r| < 0.3, 0.75, 0.925), its nodes computed once for all
     corners."""
     cdef int i, q, ng, lg
-    cdef double out = 0.0, bvn, h, k, hk, hs, asr = asin(r), ar = fabs(r)
+    cdef double out = 0.0, bvn, h, k, hk, hs, asr = asin(r), ar = fabs(r), sa, ca, sx, cx, c
     cdef double sn[20]
     cdef double isn[20]
     if ar < 0.3:
@@ -296,11 +307,19 @@ cdef double _gl_corners(const double* hh, const double* kk, const double* sg, in
         ng, lg = 1, 6
     else:
         ng, lg = 2, 10
+    # nodes al (1 +- x_q), al = asin(r) / 2, by the angle-addition formulas:
+    # one sin and cos of al x_q per pair of nodes, and 1 - sin^2 as cos^2
+    sa = sin(0.5 * asr)
+    ca = cos(0.5 * asr)
     for q in range(lg):
-        sn[2 * q] = sin(0.5 * asr * (GX[ng][q] + 1.0))
-        sn[2 * q + 1] = sin(0.5 * asr * (1.0 - GX[ng][q]))
-        isn[2 * q] = 1.0 / (1.0 - sn[2 * q] * sn[2 * q])
-        isn[2 * q + 1] = 1.0 / (1.0 - sn[2 * q + 1] * sn[2 * q + 1])
+        sx = sin(0.5 * asr * GX[ng][q])
+        cx = cos(0.5 * asr * GX[ng][q])
+        sn[2 * q] = sa * cx + ca * sx
+        sn[2 * q + 1] = sa * cx - ca * sx
+        c = ca * cx - sa * sx
+        isn[2 * q] = 1.0 / (c * c)
+        c = ca * cx + sa * sx
+        isn[2 * q + 1] = 1.0 / (c * c)
     for i in range(m):
         h, k = hh[i], kk[i]
         hk = h * k
@@ -331,6 +350,58 @@ cdef double bvn_upper(double h, double k, double r) noexcept nogil:
             - _owen_t2(h, k, r, sqrt((1.0 - r) * (1.0 + r)), 1.0 - r, 1.0 + r, qh, qk))
 
 
+cdef double _tetrachoric(double a1, double b1, double a2, double b2, double r, double P1, double P2) noexcept nogil:
+    """P(a1 < W1 < b1, a2 < W2 < b2) for |r| < TET_TO by the tetrachoric
+    series (Pearson 1900; Mehler's expansion of the bivariate density
+    integrated over the rectangle, Kendall and Stuart, "The Advanced Theory
+    of Statistics" I, sec. 10.5): with g_k(x) = phi(x) He_k(x) / sqrt(k!)
+    (0 at an infinite limit),
+
+        P = P1 P2 + sum_{n >= 1} r^n / n (g_{n-1}(a1) - g_{n-1}(b1)) (g_{n-1}(a2) - g_{n-1}(b2)).
+
+    Cramer's inequality |He_k(x)| exp(-x^2 / 4) <= 1.086435 sqrt(k!)
+    (Abramowitz and Stegun 22.14.17) bounds |g_k(x)| by CRAMER exp(-x^2 / 4),
+    so the terms after order N add up to at most
+    C1 C2 |r|^(N+1) / ((N + 1) (1 - |r|)), C_i = CRAMER (exp(-a_i^2 / 4) +
+    exp(-b_i^2 / 4)): the order grows until that is below TET_TAIL. Four
+    exponentials and a short recurrence instead of 24 to 48 of Genz's.
+    """
+    cdef double x[4]
+    cdef double g0[4]
+    cdef double g1[4]
+    cdef double e2, c1, c2, u, v, t, rn, ar = fabs(r), sum_ = 0.0, pw = 1.0
+    cdef int i, n
+    x[0], x[1], x[2], x[3] = a1, b1, a2, b2
+    for i in range(4):
+        if fabs(x[i]) < BIG:
+            e2 = exp(-0.5 * x[i] * x[i])
+            g0[i] = e2 * INV_SQRT_TWO_PI
+            g1[i] = sqrt(e2)  # exp(-x^2 / 4), for the bound
+        else:
+            g0[i] = 0.0
+            g1[i] = 0.0
+    c1 = CRAMER * (g1[0] + g1[1])
+    c2 = CRAMER * (g1[2] + g1[3])
+    # g_{-1} = 0, g_0 = phi
+    for i in range(4):
+        g1[i] = 0.0
+    rn = ar * c1 * c2 / (1.0 - ar)  # bound of the tail after order 0, times (N + 1)
+    for n in range(1, TET_N):
+        if rn <= TET_TAIL * n:
+            break
+        pw *= r
+        u = g0[0] - g0[1]
+        v = g0[2] - g0[3]
+        sum_ += pw * ISQ[n] * ISQ[n] * u * v
+        # g_n = (x g_{n-1} - sqrt(n - 1) g_{n-2}) / sqrt(n)
+        for i in range(4):
+            t = (x[i] * g0[i] - SQ[n - 1] * g1[i]) * ISQ[n]
+            g1[i] = g0[i]
+            g0[i] = t
+        rn *= ar
+    return P1 * P2 + sum_
+
+
 cdef double rect_q(double a1, double b1, double a2, double b2, double r,
                    double qa1, double qb1, double qa2, double qb2) noexcept nogil:
     """P(a1 < W1 < b1, a2 < W2 < b2), standard bivariate normal of correlation
@@ -355,6 +426,9 @@ cdef double rect_q(double a1, double b1, double a2, double b2, double r,
     cdef double qk[4]
     if a1 >= b1 or a2 >= b2 or a1 >= BIG or a2 >= BIG or b1 <= -BIG or b2 <= -BIG:
         return 0.0
+    if fabs(r) < TET_TO:
+        return _tetrachoric(a1, b1, a2, b2, r, phi_diff(a1, b1, qa1 if a1 > -BIG else 0.0, qb1 if b1 < BIG else 0.0),
+                            phi_diff(a2, b2, qa2 if a2 > -BIG else 0.0, qb2 if b2 < BIG else 0.0))
     if a1 <= -BIG:
         if b1 >= BIG:
             return phi_diff(a2, b2, qa2, qb2)

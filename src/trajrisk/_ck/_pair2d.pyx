@@ -36,9 +36,12 @@ Two methods per polygon pair, both with the error semantics of
   functions (exp, erfc) are taken as accurate to a few ulps.
 * **Plackett** (everything else): the algorithm of :mod:`trajrisk.gaussian._plackett`
   per polygon pair in C (same screening, graded mesh, (3, 7) / (7, 15)
-  Gauss-Kronrod rules, global acceptance, Frechet node skipping), with
-  Genz's BVND for the rectangle probabilities. Its error is rigorous parts
-  plus the a-posteriori |Kronrod - Gauss| estimate.
+  Gauss-Kronrod rules, global acceptance, Frechet node skipping), with the
+  rectangle probabilities of ``_bvn2d`` (Genz's Gauss-Legendre form for
+  |rho| < 0.925, Owen's formula on Patefield and Tandy's T above; the tail
+  masses of the four limits shared with the Frechet bounds; a limit beyond
+  9 counts as infinite, within Q(9) = 1.1e-19 each, inside RECT_ERR). Its
+  error is rigorous parts plus the a-posteriori |Kronrod - Gauss| estimate.
 
 The Python entry points are in :mod:`trajrisk._ck`; the C-level ones are
 declared in ``_pair2d.pxd``.
