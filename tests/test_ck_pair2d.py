@@ -1,12 +1,11 @@
 """Tests of the compiled 2D pair kernel (trajrisk._ck): its Owen's T and
 bivariate normal CDF (``_bvn2d``) against scipy's Owen's T and mpmath, the Mehler moments against mpmath
 quadrature, the Mehler and Plackett paths against each other, the numpy
-kernel (trajrisk.gaussian._plackett), the cell oracle (tests/oracles/cell_pairs.py)
+kernel (oracles.plackett_numpy), the cell oracle (tests/oracles/cell_pairs.py)
 and separable boxes (scipy.integrate.quad), and degenerate inputs."""
 
 from __future__ import annotations
 
-import math
 
 import mpmath
 import numpy as np
@@ -20,7 +19,7 @@ from trajrisk import _ck as CK
 from trajrisk._ck import _bvn2d as B2
 from trajrisk._ck import _pair2d as C2
 from trajrisk._linalg import RANK_TOL
-from trajrisk.gaussian import _plackett as PK
+import oracles.plackett_numpy as PK
 from trajrisk.gaussian._frames import chol2 as _chol2
 from trajrisk.gaussian._frames import whiten2 as _whiten2
 from trajrisk.screening import greedy_skip

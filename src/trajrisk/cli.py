@@ -87,6 +87,7 @@ def _report(scenario, args, label: str):
             tol=args.tol,
             progress=progress,
             importance=args.importance,
+            time=args.time,
         )
     finally:
         progress.close()
@@ -322,6 +323,9 @@ def _parser() -> argparse.ArgumentParser:
                             "relative to the risk for rare collisions)")
         p.add_argument("--importance", type=_nonneg_int, default=0, metavar="N",
                        help="also estimate by importance sampling with N samples, for rare collisions (default 0: off)")
+        p.add_argument("--time", choices=("discrete", "continuous"), default=None,
+                       help="collision at the sampling instants (the paper's) or at any time (default: the scenario's time, "
+                            "else discrete)")
 
     p = sub.add_parser("evaluate", help="bounds and Monte Carlo for a scenario file")
     p.add_argument("scenario", help="scenario YAML file, '-' for standard input, or a bundled scenario's name (demo --list)")
