@@ -1,5 +1,5 @@
-"""Tests of the compiled 2D pair kernel (trajrisk._ck): its bivariate normal
-CDF against scipy's Owen's T and mpmath, the Mehler moments against mpmath
+"""Tests of the compiled 2D pair kernel (trajrisk._ck): its Owen's T and
+bivariate normal CDF (``_bvn2d``) against scipy's Owen's T and mpmath, the Mehler moments against mpmath
 quadrature, the Mehler and Plackett paths against each other, the numpy
 kernel (oracles.plackett_numpy), the cell oracle (tests/oracles/cell_pairs.py)
 and separable boxes (scipy.integrate.quad), and degenerate inputs."""
@@ -16,6 +16,7 @@ from scipy.special import ndtr, owens_t
 from scipy.spatial import ConvexHull
 
 from trajrisk import _ck as CK
+from trajrisk._ck import _bvn2d as B2
 from trajrisk._ck import _pair2d as C2
 from trajrisk._linalg import RANK_TOL
 import oracles.plackett_numpy as PK
@@ -56,6 +57,31 @@ def mp_upper(h, k, r):
     return float(mpmath.quad(f, pts + [mpmath.inf]))
 
 
+def test_owens_t_against_scipy():
+    # the compiled Patefield-Tandy T (every method and the a > 1 identity)
+    # against scipy's implementation of the same algorithm
+    rng = np.random.default_rng(2)
+    n = 200_000
+    h = rng.normal(0, 3, n)
+    a = np.exp(rng.normal(0, 2, n)) * np.sign(rng.normal(size=n))
+    assert np.max(np.abs(B2.owens_t_array(h, a) - owens_t(h, a))) < 3e-16
+
+
+def mp_owens_t(h, a):
+    mpmath.mp.dps = 30
+    f = lambda x: mpmath.exp(-mpmath.mpf(h) ** 2 * (1 + x * x) / 2) / (1 + x * x)  # noqa: E731
+    return float(mpmath.quad(f, [0, a]) / (2 * mpmath.pi))
+
+
+def test_owens_t_against_mpmath():
+    # one point in each of Patefield and Tandy's method regions (T1..T6), and a > 1
+    cases = [(0.01, 0.02), (0.05, 0.5), (0.5, 0.05), (0.3, 0.3), (1.0, 0.7), (2.0, 0.1), (2.0, 0.95),
+             (3.0, 0.6), (4.0, 0.3), (5.5, 0.05), (6.0, 0.8), (1.5, 0.999995), (8.0, 0.2), (0.7, 3.0), (2.0, 50.0)]
+    for h, a in cases:
+        got = B2.owens_t_array(np.array([h]), np.array([a]))[0]
+        assert abs(got - mp_owens_t(h, a)) < 2e-16, (h, a)
+
+
 def test_bvn_against_owens_t():
     # Owen's formula on scipy's owens_t is accurate to ~1e-16 away from |rho| = 1
     rng = np.random.default_rng(0)
@@ -63,7 +89,7 @@ def test_bvn_against_owens_t():
     h = rng.normal(0, 3, n)
     k = rng.normal(0, 3, n)
     r = rng.uniform(-0.99, 0.99, n)
-    got = C2.bvn_upper_array(h, k, r)
+    got = B2.bvn_upper_array(h, k, r)
     assert np.max(np.abs(got - owen_upper(h, k, r))) < 1e-15
 
 
@@ -77,9 +103,26 @@ def test_bvn_near_one_against_mpmath():
     k = np.where(rng.uniform(size=n) < 0.5, h + rng.normal(0, 0.01, n), rng.normal(0, 2, n))
     r = np.sign(rng.normal(size=n)) * (1 - 10 ** rng.uniform(-10, np.log10(0.075), n))
     k = np.where(r < 0, -k, k)  # near the diagonal of the negative case too
-    got = C2.bvn_upper_array(h, k, r)
+    got = B2.bvn_upper_array(h, k, r)
     want = np.array([mp_upper(*a) for a in zip(h, k, r)])
     assert np.max(np.abs(got - want)) < 1e-15
+
+
+@pytest.mark.slow
+def test_bvn_rect_owen_region_against_mpmath():
+    # Owen's formula (|rho| >= 0.925): rectangles near the diagonal, where
+    # its numerator k - rho h cancels, against four mpmath corners; RECT_ERR
+    # of the Plackett path (2e-15) is twice the bound asserted here
+    rng = np.random.default_rng(3)
+    for _ in range(30):
+        r = np.sign(rng.normal()) * (1 - 10 ** rng.uniform(-10, np.log10(0.075)))
+        a1 = rng.normal(0, 2)
+        b1 = a1 + rng.exponential(1.0)
+        a2 = (a1 if r > 0 else -b1) + rng.normal(0, 0.01)
+        b2 = a2 + rng.exponential(1.0)
+        want = mp_upper(a1, a2, r) - mp_upper(b1, a2, r) - mp_upper(a1, b2, r) + mp_upper(b1, b2, r)
+        got = B2.bvn_rect_array(np.array([a1]), np.array([b1]), np.array([a2]), np.array([b2]), np.array([r]))[0]
+        assert abs(got - want) < 1e-15, (a1, b1, a2, b2, r, got - want)
 
 
 def test_bvn_against_mpmath_extremes():
@@ -88,7 +131,7 @@ def test_bvn_against_mpmath_extremes():
              (8.0, -8.0, -0.95), (1.0, 1.0, 0.75), (2.5, 2.6, 1 - 1e-12), (-0.5, 0.4, -1 + 1e-10)]
     for h, k, r in cases:
         want = mp_upper(h, k, r)
-        got = C2.bvn_upper_array(np.array([h]), np.array([k]), np.array([r]))[0]
+        got = B2.bvn_upper_array(np.array([h]), np.array([k]), np.array([r]))[0]
         assert abs(got - want) < 1e-15, (h, k, r, got, want)
 
 
@@ -103,18 +146,18 @@ def test_bvn_rect_accuracy():
     a2 = rng.normal(0, 3, n)
     b2 = a2 + rng.exponential(2, n)
     r = rng.uniform(-0.99, 0.99, n)
-    got = C2.bvn_rect_array(a1, b1, a2, b2, r)
+    got = B2.bvn_rect_array(a1, b1, a2, b2, r)
     want = owen_upper(a1, a2, r) - owen_upper(b1, a2, r) - owen_upper(a1, b2, r) + owen_upper(b1, b2, r)
     assert np.max(np.abs(got - want)) < 1e-15
-    # infinite sides (beyond +-37.5): P(W1 < b1, W2 > a2), P(W1 > a1, W2 < b2), P(W2 in [a2, b2])
+    # infinite sides (a limit beyond +-9 counts as infinite): P(W1 < b1, W2 > a2), P(W1 > a1, W2 < b2), P(W2 in [a2, b2])
     inf = np.full(n, 40.0)
     U = owen_upper
-    assert np.max(np.abs(C2.bvn_rect_array(-inf, b1, a2, inf, r) - (U(-inf, a2, r) - U(b1, a2, r)))) < 1e-15
-    assert np.max(np.abs(C2.bvn_rect_array(a1, inf, -inf, b2, r) - (U(a1, -inf, r) - U(a1, b2, r)))) < 1e-15
-    assert np.max(np.abs(C2.bvn_rect_array(-inf, inf, a2, b2, r) - (ndtr(b2) - ndtr(a2)))) < 1e-15
+    assert np.max(np.abs(B2.bvn_rect_array(-inf, b1, a2, inf, r) - (U(-inf, a2, r) - U(b1, a2, r)))) < 1e-15
+    assert np.max(np.abs(B2.bvn_rect_array(a1, inf, -inf, b2, r) - (U(a1, -inf, r) - U(a1, b2, r)))) < 1e-15
+    assert np.max(np.abs(B2.bvn_rect_array(-inf, inf, a2, b2, r) - (ndtr(b2) - ndtr(a2)))) < 1e-15
     r = np.sign(rng.normal(size=n)) * (1 - 10 ** rng.uniform(-12, -0.5, n))
-    U = C2.bvn_upper_array
-    got = C2.bvn_rect_array(a1, b1, a2, b2, r)
+    U = B2.bvn_upper_array
+    got = B2.bvn_rect_array(a1, b1, a2, b2, r)
     assert np.max(np.abs(got - (U(a1, a2, r) - U(b1, a2, r) - U(a1, b2, r) + U(b1, b2, r)))) < 1e-15
 
 
