@@ -150,3 +150,22 @@ def test_no_citation_of_what_a_reader_cannot_see():
                 continue
             for i, line in enumerate(p.read_text(errors="replace").splitlines(), 1):
                 assert not bad.search(line), f"{p.relative_to(ROOT)}:{i}: {line.strip()[:100]}"
+
+
+def _layer_table(text: str) -> str:
+    lines = text[text.index("| layer | modules | what they hold |"):].splitlines()
+    n = next((i for i, line in enumerate(lines) if not line.startswith("|")), len(lines))
+    return "\n".join(lines[:n])
+
+
+def test_readme_layout_is_the_design_of_record():
+    # the README's table is the design's, and the design's modules are the ones checked here
+    root = SRC.parents[1]
+    design = _layer_table((root / "docs" / "design.md").read_text())
+    assert _layer_table((root / "README.md").read_text()) == design
+    rows = [r.split("|") for r in design.splitlines()[2:]]
+    table = {r[1].strip(): {m.strip(" `/") for m in r[2].replace("(with `_scenario_fields`)", ", `_scenario_fields`").split(",")}
+             for r in rows}
+    for layer, names in LAYERS:
+        listed = table[layer]
+        assert listed == set(names) - {"__init__", "__main__"}, layer

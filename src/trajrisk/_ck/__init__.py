@@ -50,7 +50,7 @@ def std_pair_mass(zs, wt, K, tol, marginals):
 
 def plackett_pair_mass(zs, wt, K, tol, marginals):
     """:func:`std_pair_mass` by Plackett's identity for every pair (the
-    compiled :func:`trajrisk.gaussian._plackett.std_pair_mass_plackett`).
+    compiled version of tests/oracles/plackett_numpy.py).
 
     Returns
     -------

@@ -13,7 +13,7 @@ from libc.stdlib cimport free, malloc
 
 cdef int _greedy(const double* a, const double* b, int L, double budget, double* key, int* idx,
                  double* skipped) noexcept nogil:
-    """Greedy screening of one step pair (trajrisk.gaussian._plackett.greedy_skip on
+    """Greedy screening of one step pair (trajrisk.screening.greedy_skip on
     the L x L bounds u[l, m] = min(a[l], b[m])): the smallest bounds, in
     increasing order (stable), while their running sum stays <= budget.
     Only bounds <= budget can be skipped, so only those are sorted. Leaves

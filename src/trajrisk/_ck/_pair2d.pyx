@@ -2,7 +2,7 @@
 """Compiled 2D pair kernel: P(z in A, K z + u in B) for z, u ~ N(0, I_2).
 
 Two methods per polygon pair, both with the error semantics of
-:mod:`trajrisk.gaussian._plackett` (|value - truth| <= err):
+the numpy reference tests/oracles/plackett_numpy.py (|value - truth| <= err):
 
 * **Mehler** (weak correlation, certified). Whiten both points: z and
   y' = W y, W (I + K K^T) W^T = I (W = L^-1, L the Cholesky factor, so
@@ -34,7 +34,7 @@ Two methods per polygon pair, both with the error semantics of
   neglected second-order terms, plus a bound for the rounding of the
   frames (vertices and correlations; see :func:`mehler_pair`); elementary
   functions (exp, erfc) are taken as accurate to a few ulps.
-* **Plackett** (everything else): the algorithm of :mod:`trajrisk.gaussian._plackett`
+* **Plackett** (everything else): the algorithm of the numpy reference tests/oracles/plackett_numpy.py
   per polygon pair in C (same screening, graded mesh, (3, 7) / (7, 15)
   Gauss-Kronrod rules, global acceptance, Frechet node skipping), with the
   rectangle probabilities of ``_bvn2d`` (Genz's Gauss-Legendre form for
@@ -61,7 +61,7 @@ cdef double INV_SQRT_TWO_PI = 0.3989422804014327
 cdef double BIG = 9.0  # as in _bvn2d.rect_q: Q(9) = 1.1e-19, a limit beyond counts as infinite
 
 # ------------------------------------------------------------------ tuning
-# Plackett (the values of trajrisk.gaussian._plackett)
+# Plackett (the values of tests/oracles/plackett_numpy.py)
 cdef int LEVELS = 12
 cdef double GRADE = 3.0
 cdef double K15_FROM = 1.5
@@ -83,7 +83,7 @@ for _k in range(NMAX + 2):
     ISQ[_k] = 1.0 / SQ[_k] if _k else 0.0
 
 # Gauss-Kronrod rules on [-1, 1]: (7, 15) (QUADPACK qk15) and (3, 7) (Kronrod 1965),
-# the same tables as trajrisk.gaussian._plackett (RULES)
+# the same tables as tests/oracles/plackett_numpy.py (RULES)
 cdef double RX[2][15]
 cdef double RWK[2][15]
 cdef double RWG[2][15]
@@ -239,7 +239,7 @@ cdef inline double _spectral_norm(const double* K) noexcept nogil:
 
 cdef inline double _min_quadratic(double al, double be, double r) noexcept nogil:
     """min over rho in [0, |r|] of (al^2 - 2 rho s al be + be^2) / (1 - rho^2),
-    s = sign(r) (trajrisk.gaussian._plackett._min_quadratic)."""
+    s = sign(r) (tests/oracles/plackett_numpy.py)."""
     cdef double b = be if r >= 0.0 else -be
     cdef double aa = fabs(al), ab = fabs(b), big, rho = 0.0
     if r == 0.0:
@@ -407,7 +407,7 @@ cdef inline double fmin40(double x) noexcept nogil:
 cdef int plackett_pair(const double* zs, int VA, const double* wt, int VB, const double* K, double tol,
                        double ps, double pse, double pt, double pte, PairWork* w,
                        double* val, double* err) noexcept nogil:
-    """One polygon pair by Plackett's identity (trajrisk.gaussian._plackett for one
+    """One polygon pair by Plackett's identity (tests/oracles/plackett_numpy.py for one
     pair). Returns 1 when the error is rigorous (no edge pair needed the
     quadrature), 0 when it includes the a-posteriori estimate, -1 when out
     of memory."""
@@ -446,7 +446,7 @@ cdef int plackett_pair(const double* zs, int VA, const double* wt, int VB, const
         KB[VB + j] = K[1] * bx + K[3] * by
         KB[2 * VB + j] = K[0] * sx + K[2] * sy
         KB[3 * VB + j] = K[1] * sx + K[3] * sy
-    # a-priori bound per edge pair (trajrisk.gaussian._plackett.std_pair_mass_plackett)
+    # a-priori bound per edge pair (tests/oracles/plackett_numpy.py)
     for i in range(VA):
         if FA[7 * VA + i] == 0.0:
             continue
