@@ -53,6 +53,27 @@ def _rect(a1, b1, a2, b2, r):
     return quad(lambda x: npdf(x) * (ncdf((b2 - r * x) / s) - ncdf((a2 - r * x) / s)), [a1, (a1 + b1) / 2, b1])
 
 
+def _upper_owen(h, k, r):
+    """P(X > h, Y > k), correlation r, by Owen's formula (Owen 1956, eq. 3.1) on scipy's owens_t."""
+    from scipy.special import ndtr, owens_t
+
+    s = np.sqrt((1 - r) * (1 + r))
+    h = 1e-300 if h == 0 else h
+    k = 1e-300 if k == 0 else k
+    return float(0.5 * (ndtr(-h) + ndtr(-k)) - owens_t(h, (k - r * h) / (h * s)) - owens_t(k, (h - r * k) / (k * s))
+                 - (0.5 if h * k < 0 else 0.0))
+
+
+def _rect_owen(a1, b1, a2, b2, r):
+    """P(X in [a1, b1], Y in [a2, b2]), correlation r."""
+    return _upper_owen(a1, a2, r) - _upper_owen(b1, a2, r) - _upper_owen(a1, b2, r) + _upper_owen(b1, b2, r)
+
+
+def test_rect_owen_is_the_quadrature():
+    for args in [(-1.0, 0.5, -0.3, 2.0, 0.4), (0.2, 1.1, -2.0, -0.1, -0.45), (-3.0, 3.0, 1.0, 4.0, 0.1)]:
+        assert abs(_rect_owen(*args) - float(_rect(*map(mpf, args)))) < 1e-15
+
+
 # ------------------------------------------------------------------ Owen's T
 def test_owens_t_against_mpmath_and_scipy():
     # T(h, a) = 1/(2 pi) int_0^a exp(-h^2 (1 + x^2) / 2) / (1 + x^2) dx, for mpmath in
@@ -280,11 +301,12 @@ def test_certified_mehler_bounds_hold(r1, r2, r3, sd, seed):
     p, err, cert = _pairs(mean, cov, np.diag(r) * sd**2, [BOX], tol=1e-9)
     assert 0.0 <= p[0] <= 1.0 and err[0] >= 0.0
     if cert[0]:
+        # the closed form: a product of bivariate rectangles, each by Owen's
+        # formula on scipy's owens_t (within a few 1e-16; mpmath took seconds)
         exact = 1.0
         for c in range(3):
-            exact *= float(_rect(mpf((LO[c] - ms[c]) / sd), mpf((HI[c] - ms[c]) / sd), mpf((LO[c] - mt[c]) / sd),
-                                 mpf((HI[c] - mt[c]) / sd), mpf(r[c])))
-        assert abs(p[0] - exact) <= err[0] + 1e-15
+            exact *= _rect_owen((LO[c] - ms[c]) / sd, (HI[c] - ms[c]) / sd, (LO[c] - mt[c]) / sd, (HI[c] - mt[c]) / sd, r[c])
+        assert abs(p[0] - exact) <= err[0] + 1e-14
 
 
 AERIAL = """

@@ -125,14 +125,30 @@ def test_bvn_rect_owen_region_against_mpmath():
         assert abs(got - want) < 1e-15, (a1, b1, a2, b2, r, got - want)
 
 
+# |rho| -> 1, far tails, and the corners of the branches: (h, k, rho, P(X > h, Y > k))
+# with the values of mp_upper (30 digits; test_bvn_extremes_reference_values recomputes them)
+BVN_EXTREMES = [
+    (0.3, -0.2, 0.999999, 0.3820885778110474),
+    (-1.0, 2.0, -0.9999999, 0.0),
+    (5.0, 5.0, 0.93, 9.275010194822952e-08),
+    (-6.0, -6.5, 0.926, 0.9999999989992955),
+    (8.0, -8.0, -0.95, 5.017050956203478e-16),
+    (1.0, 1.0, 0.75, 0.09045695072001238),
+    (2.5, 2.6, 0.999999999999, 0.004661188023718749),
+    (-0.5, 0.4, -0.9999999999, 0.03604071966368893),
+]
+
+
 def test_bvn_against_mpmath_extremes():
-    # |rho| -> 1, far tails, and the corners of the branches
-    cases = [(0.3, -0.2, 0.999999), (-1.0, 2.0, -0.9999999), (5.0, 5.0, 0.93), (-6.0, -6.5, 0.926),
-             (8.0, -8.0, -0.95), (1.0, 1.0, 0.75), (2.5, 2.6, 1 - 1e-12), (-0.5, 0.4, -1 + 1e-10)]
-    for h, k, r in cases:
-        want = mp_upper(h, k, r)
+    for h, k, r, want in BVN_EXTREMES:
         got = B2.bvn_upper_array(np.array([h]), np.array([k]), np.array([r]))[0]
         assert abs(got - want) < 1e-15, (h, k, r, got, want)
+
+
+@pytest.mark.slow
+def test_bvn_extremes_reference_values():
+    for h, k, r, want in BVN_EXTREMES:
+        assert abs(mp_upper(h, k, r) - want) <= 1e-17 + 1e-15 * want
 
 
 def test_bvn_rect_accuracy():

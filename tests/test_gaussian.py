@@ -228,6 +228,7 @@ def test_polygon_mass_far_tail_relative():
     _check_far(12, seed=3)
 
 
+@pytest.mark.slow
 def test_polygon_mass_far_tail_relative_mpmath():
     _check_far(1, seed=13, reference=mp_std_mass)
 

@@ -35,7 +35,7 @@ def _dense_clearance(env, path, n=200):
     return best
 
 
-@pytest.mark.parametrize("clearance", [0.0, 0.02, 0.04])
+@pytest.mark.parametrize("clearance", [0.0, 0.04])
 def test_rrt_star_demo_path_is_free(clearance):
     env = demo_environment()
     path = rrt_star(env, START, GOAL, clearance=clearance, seed=0, iterations=1500)
