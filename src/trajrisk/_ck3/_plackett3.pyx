@@ -1,6 +1,6 @@
 """3D pair masses by Plackett's identity over facet pairs (C level).
 
-The algorithm of :func:`trajrisk._plackett.pair_mass_plackett_3d`,
+The algorithm of the numpy reference tests/oracles/plackett3d_numpy.py,
 compiled: with the cross-covariance C scaled by lam in [0, 1] (Plackett
 1954, "A reduction formula for normal multivariate integrals",
 Biometrika 41),
@@ -12,7 +12,7 @@ f_y the density of y = (a_f . x_s, b_g . x_t) at the facet planes and R_fg
 the probability that the tangential coordinates w = (T_f^T x_s, T_g^T x_t)
 lie in the two facet polygons given y: a 2D pair mass under a 4D Gaussian,
 computed by the compiled 2D pair kernel (trajrisk._ck._pair2d.pair_mass_2d,
-Mehler or Plackett over edge pairs with Genz's BVND) after whitening the
+Mehler or Plackett over edge pairs, rectangles by _ck._bvn2d) after whitening the
 conditional law (z = L1^-1 (w_s - mu_s), y' = L2^-1 (w_t - mu_t - B z) ...).
 Facet pairs whose a-priori bound |c| max_lam f_y (R <= 1) is negligible are
 skipped greedily within a quarter of the tolerance; the others are
@@ -236,7 +236,7 @@ cdef void interval(FacetPair* q, double lo, double hi, double target, double ito
                    const double* FB, int VB, PairWork* w, double* vk, double* qerr, double* ierr) noexcept nogil:
     """One interval [lo, hi] of theta = asin(rho), rho = lam c / sqrt(v1 v2)
     the correlation of the two normal coordinates (the substitution of
-    Drezner and Wesolowsky 1990, as trajrisk._plackett in 2D): there
+    Drezner and Wesolowsky 1990, as the 2D kernel): there
     c f_y dlam = sign(c) exp(-Q / 2) dtheta / (2 pi), without the density's
     1 / sqrt(1 - rho^2). Returns the K15 value, QUADPACK's estimate of its
     error (+ the rounding of the weights) and the other errors: the inner
@@ -297,7 +297,7 @@ def plackett3_batch(const double[:, ::1] mean_s, const double[:, :, ::1] cov_s, 
     Parameters
     ----------
     mean_s, cov_s, mean_t, cov_t, cross : (M, 3), (M, 3, 3) (positive definite), ...
-    na, oa, Ta, FA : facets of A (:func:`trajrisk._plackett.facets_3d`): outward
+    na, oa, Ta, FA : facets of A (Polytope.facets, trajrisk._ck3.topology): outward
         unit normals (Fa, 3), offsets (Fa,), tangent bases (Fa, 3, 2), polygons
         (Fa, V, 2) (V <= 16); nb, ob, Tb, FB the same for B
     tol : (M,) target absolute error; ps, pse, pt, pte : (M,) the marginal
