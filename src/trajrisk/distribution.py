@@ -177,31 +177,53 @@ class TrajectoryDistribution:
     def pair_cov(self) -> np.ndarray:
         """cov(s, t) for all pairs, shape (T+1, T+1, d, d); ``[t, t]`` is X_t.
 
-        Built lag by lag: R_k[s] = Abar_{s+k-1} ... Abar_s Sigma_s P^T, so that
-        E[(x_{s+k} - m)(x_s - m)^T] = P R_k[s]; T batched products in all,
-        O(T^2 N^2 d) work and (T+1)^2 d^2 memory.
+        Built step by step: Z_t = [Abar_{t-1} ... Abar_s Sigma_s P^T]_{s <= t},
+        an N x (t+1) d matrix, so that E[(x_t - m)(x_s - m)^T] = P Z_t[s] and
+        Z_{t+1} = [Abar_t Z_t, Sigma_{t+1} P^T]: one matrix product per step
+        (T in all, O(T^2 N^2 d) work, instead of T^2 / 2 small ones) and
+        (T+1)^2 d^2 memory.
         """
         T1, d = self.steps, self.dim
-        P = self.position_map
         out = np.empty((T1, T1, d, d))
+        for t, E in self._rows_after(0, T1):
+            out[t, : t + 1] = E
+        # the upper triangle by the transposed lower one, in tiles that fit
+        # the cache (a plain transposed copy of the whole array is 3x slower)
+        b = 64
+        for i in range(0, T1, b):
+            tile = out[i : i + b, i : i + b]  # on the diagonal: its own lower part
+            upper = np.triu(np.ones(tile.shape[:2], dtype=bool), 1)
+            tile[upper] = np.swapaxes(tile, 0, 1).swapaxes(2, 3)[upper]
+            for j in range(i + b, T1, b):
+                out[i : i + b, j : j + b] = np.swapaxes(out[j : j + b, i : i + b], 0, 1).swapaxes(2, 3)
         idx = np.arange(T1)
         out[idx, idx] = self.marginal_cov
-        R = self.state_cov @ P.T  # (T+1, N, d): lag 0
-        for k in range(1, T1):
-            R = self.transition[k - 1 :] @ R[:-1]  # R_k[s] for s = 0..T-k
-            lagged = P @ R  # [s] = E[x_{s+k} x_s^T]
-            s = idx[: T1 - k]
-            out[s + k, s] = lagged
-            out[s, s + k] = np.swapaxes(lagged, 1, 2)
         return out
+
+    def _rows_after(self, s0: int, s1: int):
+        """For t = s0, ..., T: (t, E) with E[j] = E[(x_t - m)(x_{s0+j} - m)^T]
+        for the steps s0 <= s0 + j <= min(t, s1 - 1), shape (k, d, d)."""
+        T1, d = self.steps, self.dim
+        P = self.position_map
+        N = P.shape[1]
+        SP = self.state_cov[s0:s1] @ P.T  # (s1 - s0, N, d)
+        Z = np.empty((N, (s1 - s0) * d))
+        for t in range(s0, T1):
+            k = min(t, s1 - 1) - s0 + 1  # columns s0 .. min(t, s1 - 1)
+            if t > s0:
+                j = min(t - s0, s1 - s0) * d  # the columns already there
+                Z[:, :j] = self.transition[t - 1] @ Z[:, :j]
+            if t < s1:
+                Z[:, (t - s0) * d : (t - s0 + 1) * d] = SP[t - s0]
+            yield t, (P @ Z[:, : k * d]).reshape(d, k, d).transpose(1, 0, 2)
 
     def cov_rows(self, s0: int, s1: int) -> np.ndarray:
         """cov(s, t) for the rows s0 <= s < s1 and every later step t > s.
 
-        The blocks of :attr:`pair_cov` above its diagonal, computed lag by
-        lag from the block's own state covariances (T batched products of
-        s1 - s0 matrices), so that all pairs of a long plan can be visited
-        in blocks without the (T+1)^2 d^2 array.
+        The blocks of :attr:`pair_cov` above its diagonal, computed step by
+        step from the block's own state covariances (one matrix product per
+        later step), so that all pairs of a long plan can be visited in
+        blocks without the (T+1)^2 d^2 array.
 
         Returns
         -------
@@ -212,15 +234,14 @@ class TrajectoryDistribution:
         T1, d = self.steps, self.dim
         if not (0 <= s0 <= s1 <= T1):
             raise ValueError(f"s0, s1: expected 0 <= s0 <= s1 <= {T1}, got {s0}, {s1}")
-        P = self.position_map
         n = s1 - s0
         out = np.zeros((n, T1, d, d))
-        R = self.state_cov[s0:s1] @ P.T  # (n, N, d): lag 0
-        rows = np.arange(n)
-        for k in range(1, T1 - s0):
-            m = min(n, T1 - s0 - k)  # rows with s + k <= T
-            R = self.transition[s0 + k - 1 : s0 + k - 1 + m] @ R[:m]
-            out[rows[:m], s0 + rows[:m] + k] = np.swapaxes(P @ R, 1, 2)
+        if n == 0:
+            return out
+        for t, E in self._rows_after(s0, s1):
+            k = min(t - s0, n)  # rows s < t
+            if k:
+                out[:k, t] = np.swapaxes(E[:k], 1, 2)
         return out
 
     def cov(self, s: int, t: int) -> np.ndarray:
