@@ -38,3 +38,28 @@ def test_cov_bad_index(ground_plan, ground_system):
         dist.cov(0, dist.steps)
     with pytest.raises(ValueError, match="n: must be a non-negative integer"):
         dist.sample(-1)
+
+
+def test_pair_cov_and_cov_rows_against_dense_products():
+    # every block against the product of transitions E[x_t x_s^T] = P Abar_{t-1}...Abar_s Sigma_s P^T,
+    # on a dense random chain of more than one 64-step tile; cov_rows over uneven blocks
+    rng = np.random.default_rng(4)
+    T1, d = 70, 2
+    M = rng.normal(size=(T1 * d, T1 * d))
+    dist = TrajectoryDistribution.from_dense(rng.normal(size=(T1, d)), M @ M.T + 0.5 * np.eye(T1 * d))
+    P, A, S = dist.position_map, dist.transition, dist.state_cov
+    want = np.empty((T1, T1, d, d))
+    for s in range(T1):
+        R = S[s] @ P.T
+        want[s, s] = P @ R
+        for t in range(s + 1, T1):
+            R = A[t - 1] @ R
+            want[t, s] = P @ R
+            want[s, t] = want[t, s].T
+    np.testing.assert_allclose(dist.pair_cov, want, rtol=1e-9, atol=1e-9 * np.abs(want).max())
+    for s0, s1 in [(0, 1), (0, 64), (3, 67), (60, 70), (69, 70), (5, 5)]:
+        rows = dist.cov_rows(s0, s1)
+        assert rows.shape == (s1 - s0, T1, d, d)
+        for i, s in enumerate(range(s0, s1)):
+            np.testing.assert_array_equal(rows[i, : s + 1], 0.0)
+            np.testing.assert_allclose(rows[i, s + 1 :], want[s, s + 1 :], rtol=1e-9, atol=1e-9 * np.abs(want).max())
