@@ -455,8 +455,8 @@ def _pair_values(mean, cov, cross_of, environment, pl, el, p, p_err, s_idx, t_id
                                                   cross[k], ktol[k], tuple(x[k] for x in marg))
     else:
         v, e, c = pair_masses_3d(mean, cov, environment.obstacles, s, t, ll, mm, cross, ktol, pl, el, progress)
-    np.add.at(val, pair, v)
-    np.add.at(err, pair, e)
+    val += np.bincount(pair, weights=v, minlength=npairs)  # (np.add.at is 10x slower)
+    err += np.bincount(pair, weights=e, minlength=npairs)
     # the joint mass is at most min(p_s, p_t): clip without losing validity
     val = np.minimum(val, np.minimum(p[s_idx] + p_err[s_idx], p[t_idx] + p_err[t_idx]))
     return val, err, bool(c.all())
