@@ -410,7 +410,7 @@ def rrt_star(
     clearance: float = 0.0,
     seed: int = 0,
     iterations: int = 3000,
-    time_limit: float = 5.0,
+    time_limit: float = 60.0,
     goal_bias: float = 0.05,
     max_range: float | None = None,
     simplify: bool = True,
@@ -433,7 +433,9 @@ def rrt_star(
     iterations : int
         Iteration budget of RRT* (it keeps improving the path until then).
     time_limit : float
-        Wall-time cap in seconds, a safety net only.
+        Wall-time cap in seconds, a safety net only: the iteration budget
+        ends a run (a cap that a loaded machine reaches would make the path
+        depend on the load, not only on the seed).
     goal_bias : float
         Probability of sampling the goal.
     max_range : float, optional

@@ -246,7 +246,7 @@ def plan_safe(
     *,
     seed: int = 0,
     iterations: int = 2000,
-    time_limit: float = 5.0,
+    time_limit: float = 60.0,
     max_attempts: int = 6,
     fresh_process: bool = False,
 ) -> PlanResult:
@@ -339,7 +339,7 @@ def plan_nominal(
     *,
     clearance: float | None = None,
     iterations: int = 2000,
-    time_limit: float = 5.0,
+    time_limit: float = 60.0,
     max_attempts: int = 4,
     fresh_process: bool = False,
 ) -> PlanResult:
