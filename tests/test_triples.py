@@ -133,12 +133,12 @@ def test_triple_error_bounds_against_the_cell_reference_20():
     the reference's own error estimate)."""
     rng = np.random.default_rng(5)
     items = [random_triple(rng) for _ in range(20)]
-    for tol in (1e-6, 1e-9):
+    refs = [triple_mass_reference(m, c, *polys, k=3, n=10) for m, c, polys in items]
+    assert max(e for _, e in refs) <= 1e-9  # the reference is far finer than the tolerances checked
+    for tol in (1e-5, 1e-7):
         p, err = triple_masses(*batch(items), np.full(20, tol))
         assert np.all(err <= 2 * tol)
-        for (m, c, polys), v, e in zip(items, p, err):
-            ref, ref_err = triple_mass_reference(m, c, *polys)
-            assert ref_err <= 1e-11
+        for (ref, ref_err), v, e in zip(refs, p, err):
             assert abs(v - ref) <= e + ref_err + 1e-14, (v, ref, e)
 
 

@@ -229,26 +229,21 @@ def evaluate_distribution(
     except (TypeError, ValueError):
         raise ValueError(f"rng: expected None, a non-negative integer or a numpy Generator, got {rng!r}") from None
     t_start = _time.perf_counter()
-    by_level: dict[str, tuple[EventProbabilities, float]] = {}
+    # one computation at the richest level the bounds need (it holds the
+    # poorer ones); each bound is timed as the stage it reads plus its own work
+    events = event_probabilities(distribution, environment, pairs=pairs_needed(names) if names else "none", tol=tol,
+                                 progress=progress)
+    # the triples the third-order bounds among names ask for, computed once
+    events, tri_seconds = _with_triples(distribution, environment, events, names)
     results: dict[str, BoundResult] = {}
     for name in names:
         bound = BOUNDS[name]
-        level = pairs_needed([name])
-        if level not in by_level:
-            t0 = _time.perf_counter()
-            ev = event_probabilities(distribution, environment, pairs=level, tol=tol, progress=progress)
-            by_level[level] = (ev, _time.perf_counter() - t0)
-        if bound.triples is not None and "triples" not in by_level:
-            by_level["triples"] = _with_triples(distribution, environment, by_level[level], names)
-        ev, ev_seconds = by_level["triples" if bound.triples is not None else level]
         t0 = _time.perf_counter()
-        value = float(bound.func(ev))
-        results[name] = BoundResult(name, bound.kind, value, ev_seconds + _time.perf_counter() - t0, is_certified(name, ev))
-    if not by_level:  # no bound asked: still report p
-        by_level["none"] = (event_probabilities(distribution, environment, pairs="none", tol=tol), 0.0)
+        value = float(bound.func(events))
+        stage = events.seconds_for(pairs_needed([name])) + (tri_seconds if bound.triples is not None else 0.0)
+        results[name] = BoundResult(name, bound.kind, value, stage + _time.perf_counter() - t0,
+                                    is_certified(name, events))
     seconds = setup_seconds + _time.perf_counter() - t_start
-    richest = max(by_level, key=lambda lv: {"none": 0, "consecutive": 1, "all": 2, "triples": 3}[lv])
-    events = by_level[richest][0]
     estimates: dict[str, Estimate] = {}
     # Monte Carlo draws from rng itself, every other estimator from a child
     # stream of its own: a result does not depend on which others ran
@@ -257,7 +252,7 @@ def evaluate_distribution(
     for name, n in (("monte_carlo", samples), ("importance_sampling", importance)):
         if n:
             estimates[name] = ESTIMATORS[name](distribution, environment, n, rng=streams[name], progress=progress, events=events)
-    warnings = _warnings(tol, by_level, results)
+    warnings = _warnings(tol, events, results)
     return RiskReport(steps=distribution.steps, seconds=seconds, events=events, bounds=results, estimates=estimates,
                       warnings=warnings)
 
@@ -287,16 +282,16 @@ def _evaluate_continuous(distribution, environment, bounds, samples, rng, tol, p
                       time="continuous")
 
 
-def _warnings(tol, by_level, results) -> tuple:
+def _warnings(tol, events, results) -> tuple:
     """The numerical caveats of a report (see :attr:`RiskReport.warnings`)."""
     out = []
-    used = max(ev.tol for ev, _ in by_level.values())
+    used = events.tol
+    nominal = _nominal(events)
     if tol is not None and used > tol:
         out.append(f"tol: {tol:g} is below what double precision can deliver here; the event probabilities "
                    f"were computed to {used:.3g} (8 ulps of the largest p_t)")
     for name, b in results.items():
-        ev = by_level["triples" if BOUNDS[name].triples is not None else pairs_needed([name])][0]
-        width = abs(b.value - float(BOUNDS[name].func(_nominal(ev))))
+        width = abs(b.value - float(BOUNDS[name].func(nominal)))
         if width > 0.1 * b.value and width > 0:
             out.append(f"{name}: its numerical error ({width:.2g}) exceeds a tenth of its value ({b.value:.3g}); "
                        f"ask for a smaller tol")
@@ -312,17 +307,17 @@ def _nominal(ev: EventProbabilities) -> EventProbabilities:
                                p_pair_err=zero(ev.p_pair_err), triples=tri)
 
 
-def _with_triples(distribution, environment, computed, names):
+def _with_triples(distribution, environment, ev, names):
     """The event probabilities with the triples that the third-order bounds
     among ``names`` read (their union, computed once), and the seconds of
-    the pairs plus the triples. Without dense pairs or in 3D there are none
-    (the bounds then fall back to their safe ends)."""
-    ev, seconds = computed
-    if ev.p_pair is None or distribution.dim != 2 or ev.pairs != "all":
-        return ev, seconds
-    wanted = unique_triples(*[BOUNDS[n].triples(ev) for n in names if BOUNDS[n].triples is not None])
+    the triples. Without dense pairs or in 3D there are none (the bounds
+    then fall back to their safe ends)."""
+    third = [n for n in names if BOUNDS[n].triples is not None]
+    if not third or ev.p_pair is None or distribution.dim != 2 or ev.pairs != "all":
+        return ev, 0.0
+    wanted = unique_triples(*[BOUNDS[n].triples(ev) for n in third])
     tri = triple_probabilities(distribution, environment, ev, wanted)
-    return dataclasses.replace(ev, triples=tri), seconds + tri.seconds
+    return dataclasses.replace(ev, triples=tri), tri.seconds
 
 
 def evaluate(

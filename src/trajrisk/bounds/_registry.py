@@ -141,7 +141,10 @@ def is_certified(name: str, events: "EventProbabilities") -> bool:
     tri = getattr(events, "triples", None)
     if b.triples is not None and tri is not None and not tri.certified:
         return False
-    return bool(events.certified_p and events.certified_pairs)
+    pairs = events.certified_pairs
+    if b.needs == "consecutive" and events.certified_consecutive is not None:
+        pairs = events.certified_consecutive
+    return bool(events.certified_p and pairs)
 
 
 def compute_bounds(events: "EventProbabilities", names: Iterable[str] | None = None) -> dict[str, float]:
