@@ -92,7 +92,13 @@ def test_random_environments_quick_and_resume(tmp_path, monkeypatch):
     table = _csv(full / "random-environments.csv")
     assert list(table[0]) == ["bound", "kind", "mae_pp", "seconds"]
     names = [r["bound"] for r in table]
-    assert names[-1] == "monte_carlo" and len(names) == 9
+    from trajrisk.experiments.random_environments import TABLE_BOUNDS
+
+    assert names[-1] == "monte_carlo" and names[-3:-1] == ["best_upper", "best_lower"]
+    assert names[:-3] == list(TABLE_BOUNDS)
+    data = json.loads((full / "random-environments.json").read_text())
+    best = {r["bound"]: r for r in data["table"]}
+    assert sum(best["best_upper"]["attained_by"].values()) == best["best_upper"]["environments"]
     # A run killed after its first environment was checkpointed (interrupted
     # right after the write: deterministic, no race with a real kill)...
     part = tmp_path / "part"
@@ -120,6 +126,18 @@ def test_random_environments_quick_and_resume(tmp_path, monkeypatch):
     rec_part = json.loads((part / "random-environments.json").read_text())["records"]
     values = lambda recs: [{n: b["value"] for n, b in r["bounds"].items()} for r in recs]  # noqa: E731
     assert values(rec_part) == values(rec_full)
+
+
+def test_noise_scale(capsys):
+    from trajrisk.experiments import random_environments as RE
+
+    cfg = RE.configure(True, 0, 10.0)
+    assert cfg.noise_scale == 10.0
+    assert dict(RE._execution(cfg).model.parameters) == {"Z": 1e-2, "V": 1e-2}
+    with pytest.raises(ValueError, match="noise_scale"):
+        RE.configure(True, 0, -1.0)
+    assert main(["reproduce", "discretization", "--quick", "--noise-scale", "2"]) == 2
+    assert "--noise-scale: only for random-environments" in capsys.readouterr().err
 
 
 def test_unknown_experiment(capsys):
