@@ -13,7 +13,7 @@ the continuous-time Monte Carlo is :mod:`trajrisk.estimators.continuous`.
 
 from .refine import Refined, refine, refined_distribution, require_intra_step
 from .rice import rice_bound
-from .steps import LatticeRule, step_event_probabilities
+from .steps import step_event_probabilities
 
 __all__ = [
     "Refined",
@@ -21,6 +21,5 @@ __all__ = [
     "refined_distribution",
     "require_intra_step",
     "step_event_probabilities",
-    "LatticeRule",
     "rice_bound",
 ]
