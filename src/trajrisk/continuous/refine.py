@@ -30,7 +30,7 @@ import numpy as np
 
 from ..distribution import TrajectoryDistribution
 
-__all__ = ["Refined", "refine", "refined_distribution", "require_intra_step"]
+__all__ = ["Refined", "refine", "refined_distribution", "require_intra_step", "subsample"]
 
 
 def require_intra_step(distribution, path: str | None = None):
@@ -169,3 +169,35 @@ def refine(distribution, points_per_step: int) -> Refined:
 def refined_distribution(distribution, points_per_step: int) -> TrajectoryDistribution:
     """The positions at ``points_per_step`` points per step (:func:`refine`)."""
     return refine(distribution, points_per_step).distribution
+
+
+def subsample(distribution: TrajectoryDistribution, index) -> TrajectoryDistribution:
+    """The positions at increasing ``index`` of a chain, as a chain.
+
+    The transition from index i to j is Abar_{j-1} ... Abar_i and its noise
+    Sigma_j - (that product) Sigma_i (that product)^T, so the joint law of the
+    kept positions is exactly the original one.
+
+    Parameters
+    ----------
+    distribution : TrajectoryDistribution
+    index : array_like of int, shape (k,)
+        Strictly increasing indices into 0..T.
+    """
+    idx = np.asarray(index, dtype=int)
+    if idx.ndim != 1 or idx.size < 1 or np.any(np.diff(idx) <= 0) or idx[0] < 0 or idx[-1] >= distribution.mean.shape[0]:
+        raise ValueError("index: expected strictly increasing step indices within the plan")
+    A = np.asarray(distribution.transition, float)
+    S = np.asarray(distribution.state_cov, float)
+    N = S.shape[1]
+    i0, gap = idx[:-1], np.diff(idx)
+    Ak = np.empty((i0.size, N, N))
+    for g in np.unique(gap):  # vectorized over the kept steps with the same gap
+        sel = np.flatnonzero(gap == g)
+        M = np.broadcast_to(np.eye(N), (sel.size, N, N))
+        for k in range(g):
+            M = A[i0[sel] + k] @ M
+        Ak[sel] = M
+    Wk = S[idx[1:]] - Ak @ S[idx[:-1]] @ np.swapaxes(Ak, 1, 2)
+    Wk = 0.5 * (Wk + np.swapaxes(Wk, 1, 2))
+    return TrajectoryDistribution.from_chain(distribution.mean[idx], Ak, Wk, distribution.position_map, S[idx[0]])

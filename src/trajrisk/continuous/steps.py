@@ -10,22 +10,29 @@ with q_t the probability that the bridge of step t touches the obstacles
 given its ends. Everything below reduces them to half-planes, whose
 expectations are 1D integrals of a closed form (:mod:`.halfplane`).
 
-For one convex polygon O = intersection of its facets' inner half-planes H_k:
+Upper values (:func:`.halfplane.line_crossing`): a bridge touching a
+convex obstacle O touches every half-plane H that contains O, so
+q_t <= c_H (the exact half-plane crossing) and P(S_t) <= min_H E[c_H],
+the minimum over the facets' inner half-planes and, where the facets leave
+more than 1e-6, the supporting half-planes at each vertex (inward normals
+between the two facets' at 1/4, 1/2, 3/4); summed over the obstacles. Each
+E[c_H] is a 1D integral of a closed form. P(S_{t-1} and S_t) from above:
+the smaller of the two upper values.
 
-* **P(S_t) from above**: a bridge touching O touches every half-plane that
-  contains O, so q_t <= c_H and P(S_t) <= min_H E[c_H] over the facets' H_k
-  and the supporting half-planes at each vertex (inward normals
-  interpolated between the two facets' at 1/4, 1/2, 3/4); summed over the
-  obstacles;
-* **P(S_t) from below**: the bridge touches O if it touches H_j and never
-  leaves another H_k, so q_t >= c_{H_j} - sum_{k != j} c_{not H_k} and
-  P(S_t) >= max_j (E[c_{H_j}] - sum_{k != j} E[c_{not H_k}]) (leaving H_k is
-  touching its closed complement); the largest over the obstacles;
-* **P(S_{t-1} and S_t) from below**: both bridges touch O if both touch H_j
-  and neither leaves another H_k, so P >= E[c_{H_j} c'_{H_j}] - sum_{k != j}
-  (E[c_{not H_k}] + E[c'_{not H_k}]) with the first term bounded below by
-  :func:`.halfplane.line_pair_lower`; the largest over j and the obstacles
-  (and 0). From above, the smaller of the two P(S)'s upper values.
+Lower values, from points of the path (the bridge points are jointly
+Gaussian with the instants; :func:`.refine.refine` at 4 points per step,
+:func:`.refine.subsample`), each computed by
+:func:`~trajrisk.events.event_probabilities` with its error bounds:
+
+* P(S_t) >= P(x(t + 1/4) in O or x(t + 3/4) in O) = p_a + p_b - p_ab, and
+  >= P(x_t in O), P(x_{t+1} in O);
+* P(S_{t-1} and S_t) >= P(x_t in O) (both steps contain t) and
+  >= P(x(t - 1/4) in O and x(t + 1/4) in O).
+
+Half-plane lower bounds (touch H_j and leave no other H_k, Bonferroni)
+were tried and never beat these: near a vertex, where the risk of a
+planned path concentrates, the path is outside two facets' half-planes and
+the leaving terms are near 1.
 
 Obstacles whose rigorous screening bound at a step is below ``tol`` (an
 end within R of a facet's half-plane, or a bridge crossing a gap R at both
@@ -35,9 +42,13 @@ the upper value.
 What is proven and what is estimated: the reductions above, the closed
 forms and the screening are proven. With ``error='proven'`` the 1D
 integrals enter through their proven monotone brackets, and the values are
-certified; with ``error='estimated'`` (default: narrower) through the
-Gauss-Kronrod value and its |Kronrod - Gauss| estimate, as for the
-discrete-time pairs (``certified_p`` and ``certified_pairs`` False).
+certified when the grid's event probabilities are; with
+``error='estimated'`` (default: narrower) through the Gauss-Kronrod value
+and its |Kronrod - Gauss| estimate, as for the discrete-time pairs
+(``certified_p`` and ``certified_pairs`` False). The price of half-planes:
+near a vertex the upper value exceeds P(S_t) (the bridge can cross a
+supporting line beside the vertex without touching O), by up to 40% on
+the demo's corner steps.
 """
 
 from __future__ import annotations
@@ -47,13 +58,14 @@ import time
 import numpy as np
 from scipy.special import ndtr
 
-from ..events import EventProbabilities
-from .halfplane import line_crossing, line_pair_lower
-from .refine import require_intra_step
+from ..events import EventProbabilities, event_probabilities
+from .halfplane import line_crossing
+from .refine import refined_distribution, require_intra_step, subsample
 
 __all__ = ["step_event_probabilities"]
 
 _VERTEX_FRACTIONS = (0.25, 0.5, 0.75)
+_VERTEX_FROM = 1e-6  # where the facets' bound is below, the vertices' half-planes are not tried
 
 
 def _directions(ob):
@@ -102,6 +114,54 @@ def _moments(N, h, m, X, C):
     return mean, cov
 
 
+def _grid_lower(distribution, environment, tol, pairs=True):
+    """Certified lower bounds from points of the path (module notes): for P(S_t),
+    (T,), and for P(S_{t-1} and S_t), (T-1,); and whether they are certified."""
+    T = distribution.mean.shape[0] - 1
+    inst = event_probabilities(distribution, environment, pairs="none", tol=tol)
+    q = subsample(refined_distribution(distribution, 4), np.stack([4 * np.arange(T) + 1, 4 * np.arange(T) + 3], 1).ravel())
+    ev = event_probabilities(q, environment, pairs="consecutive" if pairs else "none", tol=tol)
+    pl = np.maximum(inst.p - inst.p_err, 0.0)
+    ql = np.maximum(ev.p - ev.p_err, 0.0).reshape(T, 2)
+    cu = np.minimum(ev.p_consecutive + ev.p_consecutive_err, 1.0)
+    cl = np.maximum(ev.p_consecutive - ev.p_consecutive_err, 0.0)
+    # P(S_t) >= P(x(t + 1/4) or x(t + 3/4) in O) and >= P(x_t in O), P(x_{t+1} in O)
+    union = ql[:, 0] + ql[:, 1] - cu[0::2] if pairs else np.maximum(ql[:, 0], ql[:, 1])
+    single = np.maximum.reduce([union, pl[:-1], pl[1:]])
+    if not pairs:
+        return single, None, bool(inst.certified_p and ev.certified_p)
+    # P(S_{t-1} and S_t) >= P(x_t in O) and >= P(x(t - 1/4) and x(t + 1/4) in O)
+    pair = np.maximum(pl[1:-1], cl[1::2])
+    return single, pair, bool(inst.certified_p and ev.certified_p and ev.certified_pairs)
+
+
+def _upper(m, X, C, W, ob, ts, error):
+    """min over the half-planes containing ob of the upper value of E[c_H] at steps ts, (ts.size,).
+
+    The facets first; the vertices' supporting half-planes only where the
+    facets leave more than ``_VERTEX_FROM``."""
+    out = np.ones(ts.size)
+    if ts.size == 0:
+        return out[:0]
+    N, h = _directions(ob)
+    nf = np.asarray(ob.A).shape[0]
+    todo = np.arange(ts.size)
+    for sel in (slice(0, nf), slice(nf, None)):
+        Ns, hs = N[sel], h[sel]
+        D = Ns.shape[0]
+        tt = np.repeat(ts[todo], D)
+        NN, hh = np.tile(Ns, (todo.size, 1)), np.tile(hs, todo.size)
+        ends = np.stack([tt, tt + 1], axis=1)
+        mean, cov = _moments(NN, hh, m[ends], X[ends], C[tt])
+        s2 = np.einsum("ki,kij,kj->k", NN, W[tt], NN)
+        u = _read(line_crossing(mean, cov, s2), error, "up").reshape(todo.size, D).min(axis=1)
+        out[todo] = np.minimum(out[todo], u)
+        todo = todo[out[todo] > _VERTEX_FROM]
+        if todo.size == 0:
+            break
+    return out
+
+
 def _read(I, error, side):
     """The safe end of an Integral: 'up' or 'lo'."""
     if error == "proven":
@@ -148,85 +208,25 @@ def step_event_probabilities(distribution, environment, pairs: str = "consecutiv
     X = np.asarray(distribution.marginal_cov, float)
     C = np.asarray(distribution.consecutive_cov, float)  # cov(t, t+1)
     T = m.shape[0] - 1
-    obstacles = list(environment.obstacles)
-    L = len(obstacles)
     lam = np.linalg.eigvalsh(X)[:, -1]
     R = 9.0 * (np.sqrt(np.maximum(np.maximum(lam[:-1], lam[1:]), 0.0))
                + np.sqrt(np.maximum(np.linalg.eigvalsh(W)[:, -1], 0.0)))
     up = np.zeros(T)
-    lo = np.zeros(T)
-    active = np.zeros((T, L), bool)
-    leave_up = {}  # obstacle -> (T, facets) upper values of E[leave H_k] (where active)
-    enter_lo = {}
-    for i, ob in enumerate(obstacles):
+    for ob in environment.obstacles:
         bound = _screen(m, X, W, ob, R)
-        active[:, i] = bound > tol
-        up[~active[:, i]] += bound[~active[:, i]]
-        ts = np.flatnonzero(active[:, i])
-        if ts.size == 0:
-            continue
-        N, h = _directions(ob)
-        nf = np.asarray(ob.A).shape[0]
-        D = N.shape[0]
-        # all (step, direction) items, and the facets' complements (leaving)
-        tt = np.repeat(ts, D + nf)
-        NN = np.concatenate([N, N[:nf]])
-        hh = np.concatenate([h, h[:nf]])
-        sign = np.concatenate([np.ones(D), -np.ones(nf)])
-        NN, hh, sign = (np.tile(a, (ts.size,) + (1,) * (a.ndim - 1)) for a in (NN, hh, sign))
-        ends = np.stack([tt, tt + 1], axis=1)
-        mean, cov = _moments(NN, hh, m[ends], X[ends], C[tt])
-        mean *= sign[:, None]
-        s2 = np.einsum("ki,kij,kj->k", NN, W[tt], NN)
-        I = line_crossing(mean, cov, s2)
-        u = _read(I, error, "up").reshape(ts.size, D + nf)
-        lw = _read(I, error, "lo").reshape(ts.size, D + nf)
-        up[ts] += u[:, :D].min(axis=1)
-        leave = u[:, D:]
-        enter = lw[:, :nf]
-        lo[ts] = np.maximum(lo[ts], (enter - (leave.sum(axis=1)[:, None] - leave)).max(axis=1))
-        lu = np.zeros((T, nf))
-        lu[ts] = leave
-        el = np.zeros((T, nf))
-        el[ts] = enter
-        leave_up[i], enter_lo[i] = lu, el
+        active = bound > tol
+        up[~active] += bound[~active]
+        up[active] += _upper(m, X, C, W, ob, np.flatnonzero(active), error)
     up = np.minimum(up, 1.0)
-    lo = np.clip(lo, 0.0, up)
+    single, pair, g_cert = _grid_lower(distribution, environment, tol, pairs != "none" and T >= 2)
+    lo = np.clip(single, 0.0, up)
     p, p_err = 0.5 * (lo + up), 0.5 * (up - lo)
-    certified = error == "proven"
+    certified = error == "proven" and g_cert
     if pairs == "none" or T < 2:
         nan = np.full(max(T - 1, 0), np.nan)
         return EventProbabilities(p, p_err, nan, nan.copy(), seconds=time.perf_counter() - t0, certified_p=certified,
                                   certified_pairs=certified)
-    P = distribution.position_map
-    S = distribution.state_cov
-    Ab = distribution.transition
-    C2 = P @ S[:-2] @ np.swapaxes(Ab[:-1], 1, 2) @ np.swapaxes(Ab[1:], 1, 2) @ P.T  # cov(t-1, t+1)
-    plo = np.zeros(T - 1)
-    for i, ob in enumerate(obstacles):
-        ts = np.flatnonzero(active[:-1, i] & active[1:, i]) + 1  # pair (t-1, t)
-        if ts.size == 0:
-            continue
-        A = np.asarray(ob.A, float)
-        b = np.asarray(ob.b, float)
-        nf = A.shape[0]
-        tt = np.repeat(ts, nf)
-        NN = np.tile(A, (ts.size, 1))
-        hh = np.tile(b, ts.size)
-        idx = np.stack([tt - 1, tt, tt + 1], axis=1)
-        mean = hh[:, None] - np.einsum("ki,kei->ke", NN, m[idx])
-        q = lambda M: np.einsum("ki,kij,kj->k", NN, M, NN)  # noqa: E731
-        v = [q(X[idx[:, e]]) for e in range(3)]
-        c01, c12, c02 = q(C[tt - 1]), q(C[tt]), q(C2[tt - 1])
-        cov = np.stack([np.stack([v[0], c01, c02], -1), np.stack([c01, v[1], c12], -1),
-                        np.stack([c02, c12, v[2]], -1)], -2)
-        sa = np.einsum("ki,kij,kj->k", NN, W[tt - 1], NN)
-        sb = np.einsum("ki,kij,kj->k", NN, W[tt], NN)
-        both = _read(line_pair_lower(mean, cov, sa, sb), error, "lo").reshape(ts.size, nf)
-        lv = leave_up[i][ts - 1] + leave_up[i][ts]  # (n, nf)
-        cand = (both - (lv.sum(axis=1)[:, None] - lv)).max(axis=1)
-        plo[ts - 1] = np.maximum(plo[ts - 1], cand)
     phi = np.minimum(up[:-1], up[1:])
-    plo = np.clip(plo, 0.0, phi)
+    plo = np.clip(pair, 0.0, phi)
     return EventProbabilities(p, p_err, 0.5 * (plo + phi), 0.5 * (phi - plo), seconds=time.perf_counter() - t0,
                               certified_p=certified, certified_pairs=certified)
