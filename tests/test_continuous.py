@@ -113,9 +113,10 @@ def test_refined_double_integrator_velocity_at_the_instants():
     assert np.allclose(ref.velocity_mean[::4], x[:, 2:])
 
 
-def test_step_events_bracket_their_monte_carlo(small):
+@pytest.mark.parametrize("kw", [{}, {"error": "proven"}, {"method": "lattice", "rule": LatticeRule(shifts=4)}])
+def test_step_events_bracket_their_monte_carlo(small, kw):
     dist, env = small
-    ev = step_event_probabilities(dist, env, rule=LatticeRule(shifts=4))
+    ev = step_event_probabilities(dist, env, **kw)
     lo, up = ev.p - ev.p_err, ev.p + ev.p_err
     assert np.all(lo <= up) and ev.steps == dist.T
     # the continuous-time risk from simulated paths (Brownian bridge, refined 5 levels)

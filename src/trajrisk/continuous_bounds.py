@@ -48,7 +48,8 @@ def continuous_bound_names(distribution) -> list[str]:
     return [n for n, (_, p, _) in CONTINUOUS_BOUNDS.items() if p in (None, path)]
 
 
-def continuous_bounds(distribution, environment, names=None, tol: float | None = None, points_per_step: int = 4):
+def continuous_bounds(distribution, environment, names=None, tol: float | None = None, points_per_step: int = 4,
+                      step_method: str = "halfplane"):
     """Evaluate continuous-time bounds.
 
     Parameters
@@ -63,6 +64,8 @@ def continuous_bounds(distribution, environment, names=None, tol: float | None =
         events (default: :data:`trajrisk.events.DEFAULT_TOL`).
     points_per_step : int
         K of the grid lower bounds.
+    step_method : {'halfplane', 'lattice'}
+        How the step events are computed (:func:`trajrisk.continuous.step_event_probabilities`).
 
     Returns
     -------
@@ -86,7 +89,7 @@ def continuous_bounds(distribution, environment, names=None, tol: float | None =
     def steps():
         if "steps" not in cache:
             t0 = time.perf_counter()
-            cache["steps"] = (step_event_probabilities(distribution, environment, tol=tol), time.perf_counter() - t0)
+            cache["steps"] = (step_event_probabilities(distribution, environment, tol=tol, method=step_method), time.perf_counter() - t0)
         return cache["steps"]
 
     def grid(level):

@@ -4,7 +4,8 @@
 * :mod:`.bridge`: Brownian-bridge crossing probabilities and bounds for polygons;
 * :mod:`.steps`: the step events S_t = {touch an obstacle during step t},
   whose union is the continuous-time collision, with P(S_t) and
-  P(S_{t-1} and S_t), so that the registry's bounds apply to them;
+  P(S_{t-1} and S_t), so that the registry's bounds apply to them
+  (half-plane expectations, :mod:`.halfplane`; or :mod:`.lattice`);
 * :mod:`.rice`: Rice's bound for smooth paths.
 
 The continuous-time bounds by name are :mod:`trajrisk.continuous_bounds`;
@@ -13,6 +14,7 @@ the continuous-time Monte Carlo is :mod:`trajrisk.estimators.continuous`.
 
 from .refine import Refined, refine, refined_distribution, require_intra_step
 from .rice import rice_bound
+from .lattice import LatticeRule
 from .steps import step_event_probabilities
 
 __all__ = [
@@ -21,5 +23,6 @@ __all__ = [
     "refined_distribution",
     "require_intra_step",
     "step_event_probabilities",
+    "LatticeRule",
     "rice_bound",
 ]

@@ -60,6 +60,7 @@ from scipy.special import ndtr
 
 from ..events import EventProbabilities, event_probabilities
 from .halfplane import line_crossing
+from .lattice import LatticeRule, lattice_step_event_probabilities
 from .refine import refined_distribution, require_intra_step, subsample
 
 __all__ = ["step_event_probabilities"]
@@ -136,30 +137,47 @@ def _grid_lower(distribution, environment, tol, pairs=True):
 
 
 def _upper(m, X, C, W, ob, ts, error):
-    """min over the half-planes containing ob of the upper value of E[c_H] at steps ts, (ts.size,).
+    """Upper values (ts.size,) of P(the path touches ob during step t) for the steps ts.
 
-    The facets first; the vertices' supporting half-planes only where the
-    facets leave more than ``_VERTEX_FROM``."""
-    out = np.ones(ts.size)
+    The smallest of E[c_H] over the half-planes H containing ob, and of
+    E[c_H] E[c_H'] over the pairs whose products are bounds (module notes);
+    the facets alone where they leave less than ``_VERTEX_FROM``."""
     if ts.size == 0:
-        return out[:0]
+        return np.zeros(0)
     N, h = _directions(ob)
     nf = np.asarray(ob.A).shape[0]
-    todo = np.arange(ts.size)
-    for sel in (slice(0, nf), slice(nf, None)):
-        Ns, hs = N[sel], h[sel]
-        D = Ns.shape[0]
-        tt = np.repeat(ts[todo], D)
-        NN, hh = np.tile(Ns, (todo.size, 1)), np.tile(hs, todo.size)
+
+    def values(rows, sel):
+        D = N[sel].shape[0]
+        tt = np.repeat(ts[rows], D)
+        NN, hh = np.tile(N[sel], (rows.size, 1)), np.tile(h[sel], rows.size)
         ends = np.stack([tt, tt + 1], axis=1)
         mean, cov = _moments(NN, hh, m[ends], X[ends], C[tt])
         s2 = np.einsum("ki,kij,kj->k", NN, W[tt], NN)
-        u = _read(line_crossing(mean, cov, s2), error, "up").reshape(todo.size, D).min(axis=1)
-        out[todo] = np.minimum(out[todo], u)
-        todo = todo[out[todo] > _VERTEX_FROM]
-        if todo.size == 0:
-            break
+        return _read(line_crossing(mean, cov, s2), error, "up").reshape(rows.size, D)
+
+    u = values(np.arange(ts.size), slice(0, nf))
+    out = u.min(axis=1)
+    todo = np.flatnonzero(out > _VERTEX_FROM)
+    if todo.size:
+        u = np.concatenate([u[todo], values(todo, slice(nf, None))], axis=1)
+        t_ = ts[todo]
+        ok = _product_ok(N, W[t_], X[t_], X[t_ + 1], C[t_])
+        prod = np.where(ok, u[:, :, None] * u[:, None, :], np.inf).reshape(todo.size, -1).min(axis=1)
+        out[todo] = np.minimum(u.min(axis=1), prod)
     return out
+
+
+def _product_ok(N, W, X0, X1, C):
+    """(k, D, D): where P(touch H and touch H') <= E[c_H] E[c_H'] (module notes):
+    n^T W n' <= 0 (the bridges' distance processes are negatively
+    correlated), the end distances of H and of H' non-positively correlated
+    with each other and non-negatively within each."""
+    q = lambda M, a, b: np.einsum("di,kij,ej->kde", a, M, b)  # noqa: E731
+    cross = (q(W, N, N) <= 0) & (q(X0, N, N) <= 0) & (q(X1, N, N) <= 0) & (q(C, N, N) <= 0)
+    cross &= np.swapaxes(q(C, N, N) <= 0, 1, 2)
+    within = np.einsum("di,kij,dj->kd", N, C, N) >= 0
+    return cross & within[:, :, None] & within[:, None, :]
 
 
 def _read(I, error, side):
@@ -170,7 +188,7 @@ def _read(I, error, side):
 
 
 def step_event_probabilities(distribution, environment, pairs: str = "consecutive", tol: float = 1e-10,
-                             error: str = "estimated") -> EventProbabilities:
+                             error: str = "estimated", method: str = "halfplane", rule=None, rng=0) -> EventProbabilities:
     """The :class:`~trajrisk.events.EventProbabilities` of the step events S_0 .. S_{T-1} (module notes).
 
     Parameters
@@ -186,6 +204,10 @@ def step_event_probabilities(distribution, environment, pairs: str = "consecutiv
         integrated (the bound is added to the upper value).
     error : {'estimated', 'proven'}
         Which error bound of the 1D integrals the values use (module notes).
+    method : {'halfplane', 'lattice'}
+        'lattice': :func:`.lattice.lattice_step_event_probabilities` instead
+        (tight at vertices, a statistical error estimate, about 100 times the
+        cost); ``rule`` (a :class:`.lattice.LatticeRule`) and ``rng`` are its.
 
     Returns
     -------
@@ -195,6 +217,11 @@ def step_event_probabilities(distribution, environment, pairs: str = "consecutiv
         ``p_consecutive[t-1]`` likewise between the lower value of
         P(S_{t-1} and S_t) and the smaller of the two upper values.
     """
+    if method == "lattice":
+        return lattice_step_event_probabilities(distribution, environment, pairs=pairs, tol=tol,
+                                                rule=LatticeRule() if rule is None else rule, rng=rng)
+    if method != "halfplane":
+        raise ValueError(f"method: expected 'halfplane' or 'lattice', got {method!r}")
     t0 = time.perf_counter()
     if pairs not in ("consecutive", "none"):
         raise ValueError(f"pairs: expected 'consecutive' or 'none' for the step events, got {pairs!r}")

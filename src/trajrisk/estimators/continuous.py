@@ -34,7 +34,7 @@ import numpy as np
 
 from ..continuous.bridge import Polygons, touch_bounds
 from ..continuous.refine import refine, require_intra_step
-from ..continuous.steps import _screen_bound
+from ..continuous.lattice import _screen_bound
 from .collision import Collision
 from .estimate import Estimate, wilson_interval
 
