@@ -1,10 +1,13 @@
 """Cost of the continuous-time bounds of the demo, against the discrete-time chain bound in the same run.
 
-    python benchmarks/bench_continuous.py [--repeat 3]
+    python benchmarks/bench_continuous.py [--repeat 3] [--lattice]
 
 Prints the median wall time of: the discrete-time hunter_chain (baseline),
-step_chain alone (the step events S_t and their consecutive pairs), all the
-step bounds, and the grid lower bounds; and each one's ratio to the baseline.
+step_chain alone (the step events S_t and their consecutive pairs by
+half-plane integrals, estimated and proven error), all the step bounds, the
+grid lower bounds, and with ``--lattice`` step_chain by the randomized
+lattice rule (the previous method, about 100 times slower); and each one's
+ratio to the baseline. The target is step_chain under 0.2 s.
 """
 
 from __future__ import annotations
@@ -14,6 +17,8 @@ import statistics
 import sys
 import time
 
+from trajrisk.bounds import BOUNDS
+from trajrisk.continuous import step_event_probabilities
 from trajrisk.report import evaluate_distribution
 from trajrisk.scenario import bundled_scenario
 
@@ -30,17 +35,22 @@ def median_time(f, repeat):
 def main(argv=None):
     ap = argparse.ArgumentParser()
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--lattice", action="store_true")
     args = ap.parse_args(argv)
     s = bundled_scenario("demo")
     dist, env = s.distribution(), s.environment
     work = {
         "discrete hunter_chain (baseline)": lambda: evaluate_distribution(dist, env, bounds=["hunter_chain"]),
         "step_chain": lambda: evaluate_distribution(dist, env, bounds=["step_chain"], time="continuous"),
+        "step_chain, proven error": lambda: BOUNDS["hunter_chain"].func(step_event_probabilities(dist, env, error="proven")),
         "step_boole, step_chain, step_frechet": lambda: evaluate_distribution(
             dist, env, bounds=["step_boole", "step_chain", "step_frechet"], time="continuous"),
         "grid lower bounds (K = 4)": lambda: evaluate_distribution(
             dist, env, bounds=["grid_frechet", "grid_dawson_sankoff", "grid_kuai_alajaji_takahara"], time="continuous"),
     }
+    if args.lattice:
+        work["step_chain by the lattice rule"] = lambda: BOUNDS["hunter_chain"].func(
+            step_event_probabilities(dist, env, method="lattice"))
     base = None
     for name, f in work.items():
         t = median_time(f, args.repeat)

@@ -6,7 +6,12 @@ environments. For each: every continuous-time bound, the continuous-time
 Monte Carlo (1e5 paths) at every refinement depth, and the instants-only
 Monte Carlo. Writes docs/continuous-validation.json and .md.
 
-    python benchmarks/continuous_check.py [--samples N] [--quick] [--out docs]
+    python benchmarks/continuous_check.py [--samples N] [--quick] [--out docs] [--reuse-mc docs/continuous-validation.json]
+
+``--reuse-mc`` recomputes the bounds only and takes the Monte Carlo of each
+case from a stored run, after checking that the case is the same
+distribution (its certified ``grid_frechet`` agrees to 1e-9): for a change
+of the bounds' method, the estimates do not change.
 """
 
 from __future__ import annotations
@@ -50,11 +55,17 @@ def cases(quick: bool):
         yield f"random {i}", res.distribution, renv
 
 
-def check(name, dist, env, samples, seed):
+def check(name, dist, env, samples, seed, stored=None):
     t0 = time.perf_counter()
     rep = evaluate_distribution(dist, env, time="continuous")
     bounds = {b.name: {"kind": b.kind, "value": b.value, "seconds": b.seconds, "certified": b.certified}
               for b in rep.bounds.values()}
+    if stored is not None:
+        same = abs(stored["bounds"]["grid_frechet"]["value"] - bounds["grid_frechet"]["value"]) <= 1e-9
+        if same:
+            out = dict(stored, bounds=bounds, mc_reused=True, seconds=time.perf_counter() - t0)
+            return rejudge([out])[0]
+        print(f"{name}: not the stored distribution; running the Monte Carlo", file=sys.stderr)
     tab = continuous_monte_carlo(dist, env, samples=samples, rng=seed)
     inst = monte_carlo(dist, env, samples=samples, rng=seed + 1)
     mc, se = tab.value(), tab.std_error()
@@ -108,11 +119,13 @@ def main(argv=None):
     ap.add_argument("--samples", type=int, default=100_000)
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--out", default=str(ROOT / "docs"))
+    ap.add_argument("--reuse-mc", default=None)
     args = ap.parse_args(argv)
+    stored = {r["case"]: r for r in json.loads(Path(args.reuse_mc).read_text())} if args.reuse_mc else {}
     records = []
     out = Path(args.out)
     for k, (name, dist, env) in enumerate(cases(args.quick)):
-        r = check(name, dist, env, args.samples, seed=1000 + k)
+        r = check(name, dist, env, args.samples, seed=1000 + k, stored=stored.get(name))
         records.append(r)
         print(json.dumps({"case": name, "mc": r["mc"]["value"], "se": r["mc"]["std_error"],
                           "bounds": {n: b["value"] for n, b in r["bounds"].items()}, "violations": r["violations"],

@@ -129,10 +129,10 @@ def _integrate(y, half, m, s, h, cell_up, cell_lo, tail_up, base):
     """
     K = y.shape[0]
     f = _density(y, m, s) * h
-    kron = (half[..., 0] * (f * _WK).sum(axis=-1)).sum(axis=1)
-    gauss = (half[..., 0] * (f * _WG15).sum(axis=-1)).sum(axis=1)
-    value = base + kron
-    err = np.abs(kron - gauss) + _outside(m, s) + ROUNDING
+    kron = half[..., 0] * (f * _WK).sum(axis=-1)  # (K, P)
+    gauss = half[..., 0] * (f * _WG15).sum(axis=-1)
+    value = base + kron.sum(axis=1)
+    err = np.abs(kron - gauss).sum(axis=1) + _outside(m, s) + ROUNDING  # panel by panel: no cancellation
     yy = np.concatenate([np.zeros((K, 1)), y.reshape(K, -1)], axis=1)
     sf = ndtr((m[:, None] - yy) / np.maximum(s, _TINY)[:, None])  # P(Y > node)
     sf = np.where(s[:, None] > 0, sf, (m[:, None] > yy).astype(float))
