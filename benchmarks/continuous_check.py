@@ -4,7 +4,8 @@ Cases: the demo, the bundled examples (corridor, rare, the continuous-time
 double integrator), the four safety-level plans and five random
 environments. For each: every continuous-time bound, the continuous-time
 Monte Carlo (1e5 paths) at every refinement depth, and the instants-only
-Monte Carlo. Writes docs/continuous-validation.json and .md.
+Monte Carlo; for Brownian paths also step_boole and step_chain with the step
+events by ``method='hybrid'`` (``*_hybrid``). Writes docs/continuous-validation.json and .md.
 
     python benchmarks/continuous_check.py [--samples N] [--quick] [--out docs] [--reuse-mc docs/continuous-validation.json]
 
@@ -23,6 +24,8 @@ import time
 from pathlib import Path
 
 
+from trajrisk.bounds import BOUNDS
+from trajrisk.continuous import step_event_probabilities
 from trajrisk.estimators import continuous_monte_carlo, monte_carlo
 from trajrisk.report import evaluate_distribution
 from trajrisk.scenario import bundled_scenario, load_scenario
@@ -60,6 +63,12 @@ def check(name, dist, env, samples, seed, stored=None):
     rep = evaluate_distribution(dist, env, time="continuous")
     bounds = {b.name: {"kind": b.kind, "value": b.value, "seconds": b.seconds, "certified": b.certified}
               for b in rep.bounds.values()}
+    if dist.intra_step.law.path == "brownian":  # the step events by method='hybrid' too
+        t1 = time.perf_counter()
+        ev = step_event_probabilities(dist, env, method="hybrid")
+        sec = time.perf_counter() - t1
+        for n, base in (("step_boole_hybrid", "boole"), ("step_chain_hybrid", "hunter_chain")):
+            bounds[n] = {"kind": "upper", "value": float(BOUNDS[base].func(ev)), "seconds": sec, "certified": False}
     if stored is not None:
         same = abs(stored["bounds"]["grid_frechet"]["value"] - bounds["grid_frechet"]["value"]) <= 1e-9
         if same:

@@ -113,7 +113,8 @@ def test_refined_double_integrator_velocity_at_the_instants():
     assert np.allclose(ref.velocity_mean[::4], x[:, 2:])
 
 
-@pytest.mark.parametrize("kw", [{}, {"error": "proven"}, {"method": "lattice", "rule": LatticeRule(shifts=4)}])
+@pytest.mark.parametrize("kw", [{}, {"error": "proven"}, {"method": "lattice", "rule": LatticeRule(shifts=4)},
+                                {"method": "hybrid", "rule": LatticeRule(shifts=4)}])
 def test_step_events_bracket_their_monte_carlo(small, kw):
     dist, env = small
     ev = step_event_probabilities(dist, env, **kw)

@@ -217,3 +217,65 @@ def lattice_step_event_probabilities(distribution, environment, pairs: str = "co
     plo = np.minimum(plo, phi)
     return EventProbabilities(p, p_err, 0.5 * (plo + phi), 0.5 * (phi - plo), seconds=time.perf_counter() - t0,
                               certified_p=False, certified_pairs=False)
+
+
+def lattice_upper(mean, marginal_cov, consecutive_cov, bridge_cov, obstacle, steps, rule: LatticeRule = LatticeRule(), rng=0):
+    """Upper values of P(the path touches ``obstacle`` during step t) for the given steps:
+    the lattice mean of the pointwise upper bound of q plus ``rule.z`` standard errors.
+
+    For ``method='hybrid'`` of :func:`.steps.step_event_probabilities` (the
+    steps where half-planes leave much); one step at a time, as each has its
+    own bridge covariance.
+
+    Parameters
+    ----------
+    mean, marginal_cov, consecutive_cov : ndarray
+        (T+1, 2), (T+1, 2, 2), (T, 2, 2) of the instants.
+    bridge_cov : ndarray, shape (T, 2, 2)
+    obstacle : Polytope
+    steps : ndarray of int, shape (k,)
+
+    Returns
+    -------
+    ndarray, shape (k,)
+    """
+    rng = np.random.default_rng(rng)
+    Z4 = _lattice(4, rule.shifts, rng, rule.points)
+    out = np.ones(len(steps))
+    for i, t in enumerate(steps):  # a few steps near vertices
+        J = np.block([[marginal_cov[t], consecutive_cov[t]], [consecutive_cov[t].T, marginal_cov[t + 1]]])
+        L = psd_factor(J)
+        Y = np.concatenate([mean[t], mean[t + 1]]) + Z4[..., : L.shape[1]] @ L.T
+        _, qu = touch_bounds(Y[..., :2].reshape(-1, 2), Y[..., 2:].reshape(-1, 2), Polygons([obstacle], bridge_cov[t]))
+        mu, se = _mean_se(qu.reshape(rule.shifts, -1))
+        out[i] = min(mu + rule.z * se, 1.0)
+    return out
+
+
+def lattice_pair_lower(distribution, bridge_cov, obstacle, steps, rule: LatticeRule = LatticeRule(), rng=0):
+    """Lower values of P(the path touches ``obstacle`` during steps t-1 and t) for the given t:
+    the lattice mean of the product of the two bridges' pointwise lower bounds of q,
+    minus ``rule.z`` standard errors (for ``method='hybrid'``).
+
+    Returns
+    -------
+    ndarray, shape (k,)
+    """
+    rng = np.random.default_rng(rng)
+    Z6 = _lattice(6, rule.shifts, rng, rule.points)
+    m = np.asarray(distribution.mean, float)
+    X = np.asarray(distribution.marginal_cov, float)
+    C = np.asarray(distribution.consecutive_cov, float)
+    P, S, Ab = distribution.position_map, distribution.state_cov, distribution.transition
+    out = np.zeros(len(steps))
+    for i, t in enumerate(steps):  # a few pairs of steps near vertices
+        C2 = P @ S[t - 1] @ Ab[t - 1].T @ Ab[t].T @ P.T  # cov(t-1, t+1)
+        J = np.block([[X[t - 1], C[t - 1], C2], [C[t - 1].T, X[t], C[t]], [C2.T, C[t].T, X[t + 1]]])
+        L = psd_factor(J)
+        Y = np.concatenate([m[t - 1], m[t], m[t + 1]]) + Z6[..., : L.shape[1]] @ L.T
+        x0, x1, x2 = (Y[..., 2 * k : 2 * k + 2].reshape(-1, 2) for k in range(3))
+        qa, _ = touch_bounds(x0, x1, Polygons([obstacle], bridge_cov[t - 1]))
+        qb, _ = touch_bounds(x1, x2, Polygons([obstacle], bridge_cov[t]))
+        mu, se = _mean_se((qa * qb).reshape(rule.shifts, -1))
+        out[i] = max(mu - rule.z * se, 0.0)
+    return out

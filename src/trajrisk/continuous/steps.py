@@ -60,13 +60,14 @@ from scipy.special import ndtr
 
 from ..events import EventProbabilities, event_probabilities
 from .halfplane import line_crossing
-from .lattice import LatticeRule, lattice_step_event_probabilities
+from .lattice import LatticeRule, lattice_pair_lower, lattice_step_event_probabilities, lattice_upper
 from .refine import refined_distribution, require_intra_step, subsample
 
 __all__ = ["step_event_probabilities"]
 
 _VERTEX_FRACTIONS = (0.25, 0.5, 0.75)
 _VERTEX_FROM = 1e-6  # where the facets' bound is below, the vertices' half-planes are not tried
+_LATTICE_FROM = 1e-3  # method='hybrid': where the half-planes leave more, the lattice is tried
 
 
 def _directions(ob):
@@ -204,10 +205,14 @@ def step_event_probabilities(distribution, environment, pairs: str = "consecutiv
         integrated (the bound is added to the upper value).
     error : {'estimated', 'proven'}
         Which error bound of the 1D integrals the values use (module notes).
-    method : {'halfplane', 'lattice'}
+    method : {'halfplane', 'hybrid', 'lattice'}
         'lattice': :func:`.lattice.lattice_step_event_probabilities` instead
         (tight at vertices, a statistical error estimate, about 100 times the
-        cost); ``rule`` (a :class:`.lattice.LatticeRule`) and ``rng`` are its.
+        cost); 'hybrid': half-planes, and where an obstacle's upper value at
+        a step exceeds 1e-3 also the lattice's (:func:`.lattice.lattice_upper`,
+        the smaller is kept), and for pairs of such steps the lattice's lower
+        value of the pair (the larger kept): a statistical error there. ``rule`` (a
+        :class:`.lattice.LatticeRule`) and ``rng`` are the lattice's.
 
     Returns
     -------
@@ -220,8 +225,8 @@ def step_event_probabilities(distribution, environment, pairs: str = "consecutiv
     if method == "lattice":
         return lattice_step_event_probabilities(distribution, environment, pairs=pairs, tol=tol,
                                                 rule=LatticeRule() if rule is None else rule, rng=rng)
-    if method != "halfplane":
-        raise ValueError(f"method: expected 'halfplane' or 'lattice', got {method!r}")
+    if method not in ("halfplane", "hybrid"):
+        raise ValueError(f"method: expected 'halfplane', 'hybrid' or 'lattice', got {method!r}")
     t0 = time.perf_counter()
     if pairs not in ("consecutive", "none"):
         raise ValueError(f"pairs: expected 'consecutive' or 'none' for the step events, got {pairs!r}")
@@ -239,11 +244,24 @@ def step_event_probabilities(distribution, environment, pairs: str = "consecutiv
     R = 9.0 * (np.sqrt(np.maximum(np.maximum(lam[:-1], lam[1:]), 0.0))
                + np.sqrt(np.maximum(np.linalg.eigvalsh(W)[:, -1], 0.0)))
     up = np.zeros(T)
+    rule = LatticeRule() if rule is None else rule
+    hybrid_pairs = np.zeros(max(T - 1, 0))
     for ob in environment.obstacles:
         bound = _screen(m, X, W, ob, R)
         active = bound > tol
         up[~active] += bound[~active]
-        up[active] += _upper(m, X, C, W, ob, np.flatnonzero(active), error)
+        ts = np.flatnonzero(active)
+        u = _upper(m, X, C, W, ob, ts, error)
+        if method == "hybrid":
+            big = np.flatnonzero(u > _LATTICE_FROM)
+            if big.size:
+                u[big] = np.minimum(u[big], lattice_upper(m, X, C, W, ob, ts[big], rule, rng))
+                both = np.intersect1d(ts[big], ts[big] + 1)
+                both = both[(both >= 1) & (both < T)]
+                if both.size and pairs != "none":
+                    lp = lattice_pair_lower(distribution, W, ob, both, rule, rng)
+                    hybrid_pairs[both - 1] = np.maximum(hybrid_pairs[both - 1], lp)
+        up[ts] += u
     up = np.minimum(up, 1.0)
     single, pair, g_cert = _grid_lower(distribution, environment, tol, pairs != "none" and T >= 2)
     lo = np.clip(single, 0.0, up)
@@ -254,6 +272,6 @@ def step_event_probabilities(distribution, environment, pairs: str = "consecutiv
         return EventProbabilities(p, p_err, nan, nan.copy(), seconds=time.perf_counter() - t0, certified_p=certified,
                                   certified_pairs=certified)
     phi = np.minimum(up[:-1], up[1:])
-    plo = np.clip(pair, 0.0, phi)
+    plo = np.clip(np.maximum(pair, hybrid_pairs), 0.0, phi)
     return EventProbabilities(p, p_err, 0.5 * (plo + phi), 0.5 * (phi - plo), seconds=time.perf_counter() - t0,
                               certified_p=certified, certified_pairs=certified)
