@@ -59,7 +59,7 @@ import numpy as np
 from scipy.special import ndtr
 
 from ..events import EventProbabilities, event_probabilities
-from .halfplane import line_crossing
+from .halfplane import line_crossing, line_pair_lower
 from .lattice import LatticeRule, lattice_pair_lower, lattice_step_event_probabilities, lattice_upper
 from .refine import refined_distribution, require_intra_step, subsample
 
@@ -67,6 +67,7 @@ __all__ = ["step_event_probabilities"]
 
 _VERTEX_FRACTIONS = (0.25, 0.5, 0.75)
 _VERTEX_FROM = 1e-6  # where the facets' bound is below, the vertices' half-planes are not tried
+_FACET_FROM = 1e-5  # the facets' lower values are computed where the upper value exceeds this
 _LATTICE_FROM = 1e-3  # method='hybrid': where the half-planes leave more, the lattice is tried
 
 
@@ -169,6 +170,47 @@ def _upper(m, X, C, W, ob, ts, error):
     return out
 
 
+def _facet_lower(m, X, C, C2, W, ob, ts, error, want_pairs):
+    """Facet (Bonferroni) lower values (module notes): of P(the path touches ob
+    during step t) for the steps ts, (ts.size,), and of the pairs (t-1, t)
+    with both steps in ts: (their t, values)."""
+    A = np.asarray(ob.A, float)
+    b = np.asarray(ob.b, float)
+    nf = A.shape[0]
+    tt = np.repeat(ts, 2 * nf)
+    NN = np.tile(np.concatenate([A, A]), (ts.size, 1))
+    hh = np.tile(np.concatenate([b, b]), ts.size)
+    sign = np.tile(np.concatenate([np.ones(nf), -np.ones(nf)]), ts.size)
+    ends = np.stack([tt, tt + 1], axis=1)
+    mean, cov = _moments(NN, hh, m[ends], X[ends], C[tt])
+    s2 = np.einsum("ki,kij,kj->k", NN, W[tt], NN)
+    I = line_crossing(mean * sign[:, None], cov, s2)  # the complements: distances negated
+    enter = _read(I, error, "lo").reshape(ts.size, 2 * nf)[:, :nf]
+    leave = _read(I, error, "up").reshape(ts.size, 2 * nf)[:, nf:]
+    single = (enter - (leave.sum(axis=1)[:, None] - leave)).max(axis=1)
+    if not want_pairs:
+        return single, np.zeros(0, int), np.zeros(0)
+    k = np.flatnonzero(np.isin(ts - 1, ts))  # pairs (t-1, t), both in ts
+    if k.size == 0:
+        return single, np.zeros(0, int), np.zeros(0)
+    tp = ts[k]
+    prev = np.searchsorted(ts, tp - 1)
+    t3 = np.repeat(tp, nf)
+    NA, hb = np.tile(A, (tp.size, 1)), np.tile(b, tp.size)
+    idx = np.stack([t3 - 1, t3, t3 + 1], axis=1)
+    mean3 = hb[:, None] - np.einsum("ki,kei->ke", NA, m[idx])
+    q = lambda M: np.einsum("ki,kij,kj->k", NA, M, NA)  # noqa: E731
+    v = [q(X[idx[:, e]]) for e in range(3)]
+    c01, c12, c02 = q(C[t3 - 1]), q(C[t3]), q(C2[t3 - 1])
+    cov3 = np.stack([np.stack([v[0], c01, c02], -1), np.stack([c01, v[1], c12], -1),
+                     np.stack([c02, c12, v[2]], -1)], -2)
+    sa = np.einsum("ki,kij,kj->k", NA, W[t3 - 1], NA)
+    sb = np.einsum("ki,kij,kj->k", NA, W[t3], NA)
+    both = _read(line_pair_lower(mean3, cov3, sa, sb), error, "lo").reshape(tp.size, nf)
+    lv = leave[prev] + leave[k]
+    return single, tp, (both - (lv.sum(axis=1)[:, None] - lv)).max(axis=1)
+
+
 def _product_ok(N, W, X0, X1, C):
     """(k, D, D): where P(touch H and touch H') <= E[c_H] E[c_H'] (module notes):
     n^T W n' <= 0 (the bridges' distance processes are negatively
@@ -246,6 +288,13 @@ def step_event_probabilities(distribution, environment, pairs: str = "consecutiv
     up = np.zeros(T)
     rule = LatticeRule() if rule is None else rule
     hybrid_pairs = np.zeros(max(T - 1, 0))
+    facet_single = np.zeros(T)
+    want_pairs = pairs != "none" and T >= 2
+    if want_pairs:
+        P, S, Ab = distribution.position_map, distribution.state_cov, distribution.transition
+        C2 = P @ S[:-2] @ np.swapaxes(Ab[:-1], 1, 2) @ np.swapaxes(Ab[1:], 1, 2) @ P.T  # cov(t-1, t+1)
+    else:
+        C2 = None
     for ob in environment.obstacles:
         bound = _screen(m, X, W, ob, R)
         active = bound > tol
@@ -262,9 +311,14 @@ def step_event_probabilities(distribution, environment, pairs: str = "consecutiv
                     lp = lattice_pair_lower(distribution, W, ob, both, rule, rng)
                     hybrid_pairs[both - 1] = np.maximum(hybrid_pairs[both - 1], lp)
         up[ts] += u
+        f = ts[u > _FACET_FROM]
+        if f.size:
+            fs, tp, fp = _facet_lower(m, X, C, C2, W, ob, f, error, want_pairs)
+            facet_single[f] = np.maximum(facet_single[f], fs)
+            hybrid_pairs[tp - 1] = np.maximum(hybrid_pairs[tp - 1], fp)
     up = np.minimum(up, 1.0)
-    single, pair, g_cert = _grid_lower(distribution, environment, tol, pairs != "none" and T >= 2)
-    lo = np.clip(single, 0.0, up)
+    single, pair, g_cert = _grid_lower(distribution, environment, tol, want_pairs)
+    lo = np.clip(np.maximum(single, facet_single), 0.0, up)
     p, p_err = 0.5 * (lo + up), 0.5 * (up - lo)
     certified = error == "proven" and g_cert
     if pairs == "none" or T < 2:
