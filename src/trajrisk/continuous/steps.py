@@ -19,9 +19,9 @@ between the two facets' at 1/4, 1/2, 3/4); summed over the obstacles. Each
 E[c_H] is a 1D integral of a closed form. P(S_{t-1} and S_t) from above:
 the smaller of the two upper values.
 
-Lower values, from points of the path (the bridge points are jointly
-Gaussian with the instants; :func:`.refine.refine` at 4 points per step,
-:func:`.refine.subsample`), each computed by
+Lower values, the larger of two kinds. From points of the path (the
+bridge points are jointly Gaussian with the instants; :func:`.refine.refine`
+at 4 points per step, :func:`.refine.subsample`), each computed by
 :func:`~trajrisk.events.event_probabilities` with its error bounds:
 
 * P(S_t) >= P(x(t + 1/4) in O or x(t + 3/4) in O) = p_a + p_b - p_ab, and
@@ -29,10 +29,15 @@ Gaussian with the instants; :func:`.refine.refine` at 4 points per step,
 * P(S_{t-1} and S_t) >= P(x_t in O) (both steps contain t) and
   >= P(x(t - 1/4) in O and x(t + 1/4) in O).
 
-Half-plane lower bounds (touch H_j and leave no other H_k, Bonferroni)
-were tried and never beat these: near a vertex, where the risk of a
-planned path concentrates, the path is outside two facets' half-planes and
-the leaving terms are near 1.
+From the facets, where the upper value exceeds 1e-5 (Bonferroni): the
+bridge touches O if it touches H_j and never leaves another H_k, so
+P(S_t) >= max_j (E[c_{H_j}] - sum_{k != j} E[c_{not H_k}]) (leaving H_k is
+touching its closed complement); both bridges touch O if both touch H_j and
+neither leaves another H_k, so P(S_{t-1} and S_t) >= E[c_{H_j} c'_{H_j}] -
+the leaving terms of both steps, the first term bounded below by
+:func:`.halfplane.line_pair_lower`. The facets win along walls; near a
+vertex, where the path is outside two facets and the leaving terms are near
+1, the points win.
 
 Obstacles whose rigorous screening bound at a step is below ``tol`` (an
 end within R of a facet's half-plane, or a bridge crossing a gap R at both
@@ -139,13 +144,14 @@ def _grid_lower(distribution, environment, tol, pairs=True):
 
 
 def _upper(m, X, C, W, ob, ts, error):
-    """Upper values (ts.size,) of P(the path touches ob during step t) for the steps ts.
+    """Upper values (ts.size,) of P(the path touches ob during step t) for the steps ts,
+    and the facets' upper values of E[c_H] (ts.size, facets).
 
     The smallest of E[c_H] over the half-planes H containing ob, and of
     E[c_H] E[c_H'] over the pairs whose products are bounds (module notes);
     the facets alone where they leave less than ``_VERTEX_FROM``."""
     if ts.size == 0:
-        return np.zeros(0)
+        return np.zeros(0), np.zeros((0, np.asarray(ob.A).shape[0]))
     N, h = _directions(ob)
     nf = np.asarray(ob.A).shape[0]
 
@@ -159,6 +165,7 @@ def _upper(m, X, C, W, ob, ts, error):
         return _read(line_crossing(mean, cov, s2), error, "up").reshape(rows.size, D)
 
     u = values(np.arange(ts.size), slice(0, nf))
+    facets = u
     out = u.min(axis=1)
     todo = np.flatnonzero(out > _VERTEX_FROM)
     if todo.size:
@@ -167,7 +174,7 @@ def _upper(m, X, C, W, ob, ts, error):
         ok = _product_ok(N, W[t_], X[t_], X[t_ + 1], C[t_])
         prod = np.where(ok, u[:, :, None] * u[:, None, :], np.inf).reshape(todo.size, -1).min(axis=1)
         out[todo] = np.minimum(u.min(axis=1), prod)
-    return out
+    return out, facets
 
 
 def _facet_lower(m, X, C, C2, W, ob, ts, error, want_pairs):
@@ -211,6 +218,28 @@ def _facet_lower(m, X, C, C2, W, ob, ts, error, want_pairs):
     return single, tp, (both - (lv.sum(axis=1)[:, None] - lv)).max(axis=1)
 
 
+def _union_lower(low1, low2, whole, fac, obstacles, W, X, C):
+    """Lower values over all obstacles from the per-obstacle ones (Bonferroni):
+    sum_i L_i - sum_{i<j} (bound on touching both i and j in the step), the
+    bound the smallest product of two facets' upper values where the product
+    is one (:func:`_product_ok`; opposite walls), else the smaller upper value;
+    and never below the largest L_i. Returns (T,) and (T-1,)."""
+    L, T = low1.shape
+    s1, s2 = low1.sum(axis=0), low2.sum(axis=0)
+    for i in range(L):  # pairs of obstacles: few
+        Ai = np.asarray(obstacles[i].A, float)
+        for j in range(i + 1, L):
+            Aj = np.asarray(obstacles[j].A, float)
+            both = np.minimum(whole[i], whole[j])  # (T,)
+            N = np.concatenate([Ai, Aj])
+            ok = _product_ok(N, W, X[:-1], X[1:], C)[:, : Ai.shape[0], Ai.shape[0] :]
+            prod = np.where(ok, fac[i][:, :, None] * fac[j][:, None, :], np.inf).reshape(T, -1).min(axis=1)
+            both = np.minimum(both, prod)
+            s1 = s1 - both
+            s2 = s2 - np.minimum(both[:-1], both[1:])
+    return np.maximum(s1, low1.max(axis=0)), np.maximum(s2, low2.max(axis=0) if L else 0.0)
+
+
 def _product_ok(N, W, X0, X1, C):
     """(k, D, D): where P(touch H and touch H') <= E[c_H] E[c_H'] (module notes):
     n^T W n' <= 0 (the bridges' distance processes are negatively
@@ -251,7 +280,8 @@ def step_event_probabilities(distribution, environment, pairs: str = "consecutiv
         'lattice': :func:`.lattice.lattice_step_event_probabilities` instead
         (tight at vertices, a statistical error estimate, about 100 times the
         cost); 'hybrid': half-planes, and where an obstacle's upper value at
-        a step exceeds 1e-3 also the lattice's (:func:`.lattice.lattice_upper`,
+        a step exceeds 1e-3 and its facets' lower value by more than 10%
+        (near vertices) also the lattice's (:func:`.lattice.lattice_upper`,
         the smaller is kept), and for pairs of such steps the lattice's lower
         value of the pair (the larger kept): a statistical error there. ``rule`` (a
         :class:`.lattice.LatticeRule`) and ``rng`` are the lattice's.
@@ -288,34 +318,46 @@ def step_event_probabilities(distribution, environment, pairs: str = "consecutiv
     up = np.zeros(T)
     rule = LatticeRule() if rule is None else rule
     hybrid_pairs = np.zeros(max(T - 1, 0))
-    facet_single = np.zeros(T)
+    L = len(environment.obstacles)
+    low1 = np.zeros((L, T))  # per obstacle: facets' lower value of P(touch it in step t)
+    low2 = np.zeros((L, max(T - 1, 0)))  # ... in steps t-1 and t
+    fac = []  # per obstacle: (T, facets) facet upper values (1 where not computed)
+    whole = np.zeros((L, T))  # per obstacle: upper value of P(touch it in step t)
     want_pairs = pairs != "none" and T >= 2
     if want_pairs:
         P, S, Ab = distribution.position_map, distribution.state_cov, distribution.transition
         C2 = P @ S[:-2] @ np.swapaxes(Ab[:-1], 1, 2) @ np.swapaxes(Ab[1:], 1, 2) @ P.T  # cov(t-1, t+1)
     else:
         C2 = None
-    for ob in environment.obstacles:
+    for i, ob in enumerate(environment.obstacles):
         bound = _screen(m, X, W, ob, R)
         active = bound > tol
         up[~active] += bound[~active]
         ts = np.flatnonzero(active)
-        u = _upper(m, X, C, W, ob, ts, error)
-        if method == "hybrid":
-            big = np.flatnonzero(u > _LATTICE_FROM)
+        u, uf = _upper(m, X, C, W, ob, ts, error)
+        fu = np.ones((T, np.asarray(ob.A).shape[0]))
+        fu[ts] = uf
+        fac.append(fu)
+        fl = np.zeros(ts.size)
+        f = np.flatnonzero(u > _FACET_FROM)
+        if f.size:
+            fl[f], tp, fp = _facet_lower(m, X, C, C2, W, ob, ts[f], error, want_pairs)
+            low1[i, ts] = np.maximum(fl, 0.0)
+            low2[i, tp - 1] = np.maximum(fp, 0.0)
+        if method == "hybrid":  # the lattice where the half-planes leave a gap: near vertices
+            big = np.flatnonzero((u > _LATTICE_FROM) & (u - fl > 0.1 * u))
             if big.size:
                 u[big] = np.minimum(u[big], lattice_upper(m, X, C, W, ob, ts[big], rule, rng))
                 both = np.intersect1d(ts[big], ts[big] + 1)
                 both = both[(both >= 1) & (both < T)]
-                if both.size and pairs != "none":
+                if both.size and want_pairs:
                     lp = lattice_pair_lower(distribution, W, ob, both, rule, rng)
                     hybrid_pairs[both - 1] = np.maximum(hybrid_pairs[both - 1], lp)
         up[ts] += u
-        f = ts[u > _FACET_FROM]
-        if f.size:
-            fs, tp, fp = _facet_lower(m, X, C, C2, W, ob, f, error, want_pairs)
-            facet_single[f] = np.maximum(facet_single[f], fs)
-            hybrid_pairs[tp - 1] = np.maximum(hybrid_pairs[tp - 1], fp)
+        whole[i] = np.where(active, 0.0, bound)
+        whole[i, ts] = u
+    facet_single, facet_pairs = _union_lower(low1, low2, whole, fac, environment.obstacles, W, X, C)
+    hybrid_pairs = np.maximum(hybrid_pairs, facet_pairs)
     up = np.minimum(up, 1.0)
     single, pair, g_cert = _grid_lower(distribution, environment, tol, want_pairs)
     lo = np.clip(np.maximum(single, facet_single), 0.0, up)
