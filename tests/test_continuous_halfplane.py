@@ -128,3 +128,33 @@ def test_step_events_clean_errors(corner):
         step_event_probabilities(dist, env, error="loose")
     with pytest.raises(ValueError, match="^method:"):
         step_event_probabilities(dist, env, method="dice")
+
+
+def _walls():
+    plan = Plan.from_waypoints([[0.1, 0.5], [0.9, 0.5]], step=0.04)
+    walls = (Polytope.box([0.2, 0.535], [0.8, 0.7]), Polytope.box([0.2, 0.3], [0.8, 0.465]))
+    env = Environment(Polytope.box([0, 0], [1, 1]), walls)
+    return closed_loop_distribution(ground_robot(plan, Z=2e-3, V=1e-3), plan), env
+
+
+def test_two_walls_lower_values_add_up():
+    # a corridor: the lower values sum over the walls minus the overlaps (opposite facets' products)
+    dist, env = _walls()
+    ev = step_event_probabilities(dist, env)
+    one = step_event_probabilities(dist, Environment(env.workspace, env.obstacles[:1]))
+    lo, lo1 = ev.p - ev.p_err, one.p - one.p_err
+    assert np.all(lo >= lo1 - 1e-12) and lo.max() > 1.5 * lo1.max()
+    assert np.all(ev.p + ev.p_err >= lo)
+
+
+@pytest.mark.slow
+def test_two_walls_bracket_the_continuous_monte_carlo():
+    from trajrisk.bounds import BOUNDS
+    from trajrisk.estimators import continuous_monte_carlo
+
+    dist, env = _walls()
+    ev = step_event_probabilities(dist, env)
+    tab = continuous_monte_carlo(dist, env, samples=3000, depth=5, rng=4)
+    risk, se = tab.value(), max(tab.std_error(), 1 / 3000)
+    assert BOUNDS["hunter_chain"].func(ev) >= risk - 4 * se
+    assert BOUNDS["frechet"].func(ev) <= risk + 4 * se
