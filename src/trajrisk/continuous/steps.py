@@ -225,6 +225,8 @@ def _union_lower(low1, low2, whole, fac, obstacles, W, X, C):
     is one (:func:`_product_ok`; opposite walls), else the smaller upper value;
     and never below the largest L_i. Returns (T,) and (T-1,)."""
     L, T = low1.shape
+    if L == 0:
+        return np.zeros(T), np.zeros(low2.shape[1])
     s1, s2 = low1.sum(axis=0), low2.sum(axis=0)
     for i in range(L):  # pairs of obstacles: few
         Ai = np.asarray(obstacles[i].A, float)
@@ -237,7 +239,7 @@ def _union_lower(low1, low2, whole, fac, obstacles, W, X, C):
             both = np.minimum(both, prod)
             s1 = s1 - both
             s2 = s2 - np.minimum(both[:-1], both[1:])
-    return np.maximum(s1, low1.max(axis=0)), np.maximum(s2, low2.max(axis=0) if L else 0.0)
+    return np.maximum(s1, low1.max(axis=0)), np.maximum(s2, low2.max(axis=0))
 
 
 def _product_ok(N, W, X0, X1, C):
