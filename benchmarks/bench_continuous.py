@@ -4,7 +4,8 @@
 
 Prints the median wall time of: the discrete-time hunter_chain (baseline),
 step_chain alone (the step events S_t and their consecutive pairs by
-half-plane integrals, estimated and proven error), all the step bounds, the
+half-plane integrals, estimated and proven error; and by ``method='hybrid'``),
+all the step bounds, the
 grid lower bounds, and with ``--lattice`` step_chain by the randomized
 lattice rule (the previous method, about 100 times slower); and each one's
 ratio to the baseline. The target is step_chain under 0.2 s.
@@ -43,6 +44,8 @@ def main(argv=None):
         "discrete hunter_chain (baseline)": lambda: evaluate_distribution(dist, env, bounds=["hunter_chain"]),
         "step_chain": lambda: evaluate_distribution(dist, env, bounds=["step_chain"], time="continuous"),
         "step_chain, proven error": lambda: BOUNDS["hunter_chain"].func(step_event_probabilities(dist, env, error="proven")),
+        "step_chain, method='hybrid'": lambda: BOUNDS["hunter_chain"].func(
+            step_event_probabilities(dist, env, method="hybrid")),
         "step_boole, step_chain, step_frechet": lambda: evaluate_distribution(
             dist, env, bounds=["step_boole", "step_chain", "step_frechet"], time="continuous"),
         "grid lower bounds (K = 4)": lambda: evaluate_distribution(
