@@ -5,7 +5,7 @@ from Cython.Build import cythonize
 from setuptools import Extension, setup
 
 _DIRECTIVES = {"language_level": 3, "boundscheck": False, "wraparound": False, "cdivision": True, "initializedcheck": False}
-_MODULES = ["_ck._pair2d", "_ck._events2d", "_ck3._special", "_ck3._mass3", "_ck3._mehler3", "_ck3._plackett3"]
+_MODULES = ["_ck._bvn2d", "_ck._pair2d", "_ck._events2d", "_ck3._special", "_ck3._mass3", "_ck3._mehler3", "_ck3._plackett3"]
 
 setup(
     ext_modules=cythonize(
