@@ -90,6 +90,6 @@ def test_random_environments_quick_and_resume(tmp_path, monkeypatch):
 def test_unknown_experiment(capsys):
     assert main(["reproduce", "nope", "--quick"]) == 2
     assert "unknown name 'nope'" in capsys.readouterr().err
-    assert set(EXPERIMENTS) == {"safety-levels", "random-environments", "discretization"}
+    assert set(EXPERIMENTS) == {"safety-levels", "random-environments", "discretization", "risk-bounded"}
     with pytest.raises(ValueError):
         experiment("x")

@@ -139,6 +139,9 @@ def _cmd_plan(args) -> int:
     from .planning import PlanningError, plan_nominal, plan_safe, random_environment, scenario_dict
     from .scenario import load_scenario, save_scenario
 
+    if args.risk is not None and (args.safety is not None or args.nominal):
+        return _fail(f"argument --risk: not allowed with argument {'--nominal' if args.nominal else '--safety'}")
+    safety = 0.99 if args.safety is None else args.safety
     execution = None
     if args.scenario:
         base = load_scenario(args.scenario)
@@ -149,17 +152,39 @@ def _cmd_plan(args) -> int:
     start = np.asarray(args.start if args.start is not None else start, dtype=float)
     goal = np.asarray(args.goal if args.goal is not None else goal, dtype=float)
     try:
+        if args.risk is not None:
+            return _plan_risk(args, env, start, goal, execution)
+        iterations = 2000 if args.iterations is None else args.iterations
         if args.nominal:
-            result = plan_nominal(env, start, goal, step=args.step, seed=args.seed, execution=execution, iterations=args.iterations)
+            result = plan_nominal(env, start, goal, step=args.step, seed=args.seed, execution=execution, iterations=iterations)
         else:
-            result = plan_safe(env, start, goal, args.safety, step=args.step, execution=execution, seed=args.seed,
-                               iterations=args.iterations)
+            result = plan_safe(env, start, goal, safety, step=args.step, execution=execution, seed=args.seed,
+                               iterations=iterations)
     except PlanningError as e:
         return _fail(f"planning failed: {e}")
     data = scenario_dict(env, result, execution=execution, monte_carlo={"samples": 100_000, "seed": args.seed})
     path = save_scenario(data, args.out)
-    kind = "nominally safe" if args.nominal else f"safe at level {args.safety:g}"
+    kind = "nominally safe" if args.nominal else f"safe at level {safety:g}"
     print(f"wrote {path}: a plan of {result.plan.T} steps, {kind}")
+    return 0
+
+
+def _plan_risk(args, env, start, goal, execution) -> int:
+    """``trajrisk plan --risk``: the risk-bounded planner; the plan is written as its states."""
+    from .planning import plan_risk_bounded, scenario_dict
+    from .scenario import save_scenario
+
+    progress = Progress("planning")
+    try:
+        kw = {} if args.iterations is None else {"samples": args.iterations}
+        result = plan_risk_bounded(env, start, goal, args.risk, bound=args.bound, step=args.step, execution=execution,
+                                   seed=args.seed, progress=progress, **kw)
+    finally:
+        progress.close()
+    data = scenario_dict(env, result.plan, execution=execution, monte_carlo={"samples": 100_000, "seed": args.seed})
+    path = save_scenario(data, args.out)
+    print(f"wrote {path}: a plan of {result.plan.T} steps, length {result.length:.4f}, "
+          f"{result.bound} {result.certified:.4g} <= {result.risk:g} (certified), planned in {result.seconds:.2f} s")
     return 0
 
 
@@ -208,7 +233,7 @@ def _cmd_reproduce(args) -> int:
     out.mkdir(parents=True, exist_ok=True)
     progress = Progress(args.name)
     try:
-        if args.name == "random-environments":
+        if args.name in ("random-environments", "risk-bounded"):
             store = CheckpointStore(out, args.name, dict(config.__dict__))
             done = store.load()
             if done:
@@ -287,18 +312,23 @@ def _parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("plan", help="plan in a random environment and write a scenario file")
     p.add_argument("--seed", type=_nonneg_int, default=0, help="seed of the environment and the planner (default 0)")
-    p.add_argument("--safety", type=_level, default=0.99, help="instantaneous safety level in (0, 1) (default 0.99)")
+    p.add_argument("--safety", type=_level, help="instantaneous safety level in (0, 1) (default 0.99)")
     p.add_argument("--nominal", action="store_true", help="only the planned positions collision-free (ignores --safety)")
+    p.add_argument("--risk", type=_level, metavar="BUDGET",
+                   help="the shortest plan whose end-to-end collision probability is certified at most BUDGET, in (0, 1)")
+    p.add_argument("--bound", choices=["hunter_chain", "hunter", "boole"], default="hunter_chain",
+                   help="with --risk: the bound that certifies the plan (default hunter_chain)")
     p.add_argument("--step", type=_positive_float, default=0.02, help="step length (default 0.02)")
     p.add_argument("--scenario", help="plan in this scenario's environment, from its plan's start to its goal")
     p.add_argument("--start", type=_point, metavar="X,Y", help="start position (default: random, or the scenario's)")
     p.add_argument("--goal", type=_point, metavar="X,Y", help="goal position (default: random, or the scenario's)")
-    p.add_argument("--iterations", type=_nonneg_int, default=2000, help="RRT* iterations per planner run (default 2000)")
+    p.add_argument("--iterations", type=_nonneg_int,
+                   help="RRT* iterations per planner run (default 2000); with --risk, roadmap samples (default 1500)")
     p.add_argument("--out", required=True, help="scenario file to write")
     p.set_defaults(func=_cmd_plan)
 
     p = sub.add_parser("reproduce", help="reproduce an experiment of the paper")
-    p.add_argument("name", help="safety-levels, random-environments or discretization")
+    p.add_argument("name", help="safety-levels, random-environments, discretization or risk-bounded")
     p.add_argument("--out", default="out", help="output directory (default out/)")
     p.add_argument("--quick", action="store_true", help="a small version, for tests")
     p.add_argument("--seed", type=_nonneg_int, default=0, help="seed of all randomness (default 0)")

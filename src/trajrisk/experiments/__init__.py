@@ -17,6 +17,7 @@ EXPERIMENTS = {
     "safety-levels": "safety_levels",
     "random-environments": "random_environments",
     "discretization": "discretization",
+    "risk-bounded": "risk_bounded",
 }
 
 

@@ -4,6 +4,8 @@
 - :func:`safety_margins`, :func:`is_safe`: the exact instantaneous safety
   check (Pedram et al. 2021, used by Patil and Tanaka, Sec. IV).
 - :func:`plan_safe`, :func:`plan_nominal`: plans for the paper's ground robot.
+- :func:`plan_risk_bounded`: the shortest plan whose end-to-end risk is
+  certified below a budget (the chain bound inside the search).
 - :func:`random_environment`: seeded random environments.
 - :func:`scenario_dict`: a plan and its environment as a scenario-file dict;
   writing it is the CLI's job.
@@ -40,11 +42,29 @@ __all__ = [
     "PlanResult",
     "plan_safe",
     "plan_nominal",
+    "plan_risk_bounded",
+    "RiskBoundedPlan",
+    "PLANNING_BOUNDS",
     "random_environment",
     "grid_path_exists",
     "polygon_distance",
     "scenario_dict",
 ]
+
+
+# loaded on first use: the risk-bounded planner imports the bounds and
+# kernels, which the RRT* child processes (that import this package) never need
+_LAZY = {"plan_risk_bounded": "risk_bounded", "RiskBoundedPlan": "risk_bounded", "PLANNING_BOUNDS": "risk_bounded"}
+
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        import importlib
+
+        value = getattr(importlib.import_module(f".{_LAZY[name]}", __name__), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def _plain(x):
