@@ -170,29 +170,15 @@ class PathEvaluator:
         return out, adopt
 
 
-def _candidates(w: np.ndarray, environment: Environment, rng: np.random.Generator, shortcuts: int,
-                pulls: tuple = (0.5,)) -> list:
-    """Vertex removals, vertex pulls (a fraction of the way to the chord of its
-    neighbours) and random partial shortcuts of the polyline ``w`` whose new
-    segments miss the obstacles: a list of (new waypoints, kept vertex)."""
+def _candidates(w: np.ndarray, environment: Environment, rng: np.random.Generator, shortcuts: int) -> list:
+    """Vertex removals and random partial shortcuts of the polyline ``w`` whose
+    new segment misses the obstacles: a list of (new waypoints, kept vertex)."""
     out = []
     m = len(w) - 1
     if m >= 2:
         i = np.arange(1, m)
         free = environment.segments_free(w[i - 1], w[i + 1])
         out += [(np.delete(w, k, axis=0), k - 1) for k, ok in zip(i.tolist(), free.tolist()) if ok]
-        a, b = w[i - 1], w[i + 1]
-        ab = b - a
-        s = np.clip(np.einsum("ij,ij->i", w[i] - a, ab) / np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-300), 0.0, 1.0)
-        foot = a + s[:, None] * ab
-        for lam in pulls:
-            q = w[i] + lam * (foot - w[i])
-            free = environment.segments_free(a, q) & environment.segments_free(q, b)
-            for k, ok in zip(i.tolist(), free.tolist()):
-                if ok:
-                    new = w.copy()
-                    new[k] = q[k - 1]
-                    out.append((new, k - 1))
     seg = np.linalg.norm(np.diff(w, axis=0), axis=1)
     cum = np.concatenate([[0.0], np.cumsum(seg)])
     if m >= 2 and shortcuts:
@@ -217,7 +203,6 @@ def smooth(
     rng=None,
     rounds: int = 12,
     shortcuts: int = 8,
-    pulls: tuple = (0.5,),
 ) -> tuple[np.ndarray, list]:
     """Shortcut a path while its bound stays at most ``budget``.
 
@@ -233,8 +218,6 @@ def smooth(
         At most this many shortcuts are taken.
     shortcuts : int
         Random partial shortcuts tried per round, besides every vertex removal.
-    pulls : tuple of float
-        Fractions of the way to its neighbours' chord that each vertex is moved by, as candidates.
 
     Returns
     -------
@@ -249,7 +232,7 @@ def smooth(
     rec = evaluator.record(w)
     history = [w]
     for _ in range(rounds):
-        cands = _candidates(w, evaluator.environment, rng, shortcuts, pulls)
+        cands = _candidates(w, evaluator.environment, rng, shortcuts)
         if not cands:
             break
         risk, adopt = evaluator.bounds(rec, cands)
