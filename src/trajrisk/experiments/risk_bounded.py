@@ -83,7 +83,7 @@ class Config:
     samples: int = 100_000
     step: float = 0.02
     seed: int = 0
-    roadmap: int = 1500
+    roadmap: int = 1000
     iterations: int = 2000
     bisections: int = 5
     mcmp_samples: int = 10_000

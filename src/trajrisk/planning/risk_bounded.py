@@ -4,7 +4,10 @@
 probability of collision, start to goal, is at most ``risk``, with a proof":
 
 1. **Roadmap** (:mod:`trajrisk.planning.roadmap`): ``samples`` uniform
-   samples of the free space, joined within the PRM* radius.
+   samples of the free space, joined within the PRM* radius, and corner
+   samples off every obstacle vertex at clearances from 0.4 to 4.8 times
+   the loop's steady-state standard deviation, joined by free segments up to
+   0.35 of the workspace long.
 2. **Search with the risk inside** (:mod:`trajrisk.planning.search`): A* on
    length over labels (path, belief, bound); each edge's new steps add the
    chain bound's terms p_t - p_{t-1,t} under the causal loop of
@@ -51,16 +54,34 @@ from ..distribution import TrajectoryDistribution
 from ..geometry import Environment
 from ..plans import Plan
 from ..report import RiskReport, evaluate_distribution
-from .belief import Obstacles, causal_loop
+from .belief import Obstacles, causal_loop, extend
 from .roadmap import build_roadmap, path_length, path_plan
 from .rrt_star import ClearanceChecker, PlanningError, check_endpoints
 from .search import label_search
 from .smoothing import PathEvaluator, smooth
 
-__all__ = ["PLANNING_BOUNDS", "RiskBoundedPlan", "plan_risk_bounded"]
+__all__ = ["PLANNING_BOUNDS", "RiskBoundedPlan", "plan_risk_bounded", "steady_sigma"]
 
 #: The bounds a plan can be certified by.
 PLANNING_BOUNDS = ("hunter_chain", "hunter", "boole")
+
+#: Clearances of the roadmap's corner samples, in steady-state standard deviations.
+CORNER_SIGMAS = np.array([0.4, 0.8, 1.3, 1.9, 2.7, 3.7, 4.8])
+
+
+def steady_sigma(loop, step: float, steps: int = 200) -> float:
+    """The steady-state standard deviation of the position under the causal
+    loop: sqrt of the largest eigenvalue of X_t after ``steps`` straight steps
+    of length ``step`` (the loop forgets its start within a few tens)."""
+    n, d = loop.n, loop.position.shape[0]
+    states = (np.arange(steps + 1)[:, None] * step * np.eye(d)[0])[None]
+    from .belief import StepMasses
+
+    none = StepMasses(np.zeros((1, 0)), np.zeros((1, 0)), np.zeros((1, 0)))
+    ext = extend(loop, Obstacles(np.zeros((0, 3, 2))), np.zeros((1, 2 * n, 2 * n)), np.zeros((1, n, n)), none,
+                 states, np.array([steps]), np.zeros((1, 0)), pairs=False)
+    X = loop.position @ ext.sigma[0][:n, :n] @ loop.position.T
+    return float(np.sqrt(np.linalg.eigvalsh(X)[-1]))
 
 
 @dataclass(frozen=True, eq=False)
@@ -152,7 +173,7 @@ def plan_risk_bounded(
     step: float = 0.02,
     execution: Execution | None = None,
     seed: int = 0,
-    samples: int = 1500,
+    samples: int = 1000,
     radius: float | None = None,
     rounds: int = 3,
     smoothing: int = 12,
@@ -179,7 +200,8 @@ def plan_risk_bounded(
     seed : int
         Seed of the roadmap samples and the shortcuts.
     samples : int
-        Roadmap samples (the search's size, as RRT*'s iterations).
+        Uniform roadmap samples (the search's size, as RRT*'s iterations),
+        besides the corner samples.
     radius : float, optional
         Connection radius of the roadmap (PRM*'s by default).
     rounds : int
@@ -221,7 +243,10 @@ def plan_risk_bounded(
     kw = _screening(risk, T_est, obstacles.L)
     stats: dict = {}
     t0 = time.perf_counter()
-    roadmap = build_roadmap(environment, start, goal, samples, step, radius=radius, rng=np.random.default_rng(seed))
+    size = float(np.max(np.ptp(environment.workspace.vertices, axis=0)))
+    sigma = steady_sigma(loop, step)
+    roadmap = build_roadmap(environment, start, goal, samples, step, radius=radius, rng=np.random.default_rng(seed),
+                            corners=sigma * CORNER_SIGMAS, visibility=0.35 * size)
     stats.update(vertices=roadmap.n, edges=roadmap.edges, radius=roadmap.radius, roadmap_seconds=time.perf_counter() - t0)
     check_name = "hunter_chain" if bound == "hunter" else bound  # the search's certificate: the bound it adds up
 

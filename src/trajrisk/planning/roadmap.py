@@ -5,10 +5,20 @@ random geometric graph (PRM*, Karaman and Frazzoli, "Sampling-based
 algorithms for optimal motion planning", IJRR 2011): uniform samples of the
 free space plus the start and the goal, joined by every straight segment
 shorter than the connection radius that misses the obstacles (tested exactly,
-:meth:`trajrisk.geometry.Environment.segments_free`). Each directed edge
-carries its length, its step count and its Euclidean distance to every
-obstacle, which the search uses to skip Gaussian masses that cannot matter
-(:mod:`trajrisk.planning.belief`).
+:meth:`trajrisk.geometry.Environment.segments_free`).
+
+Shortest paths bend only at obstacle corners; a path within a risk budget
+bends near them, at a distance that the budget sets corner by corner. So the
+roadmap also has *corner samples* (:func:`corner_points`): on each obstacle
+vertex's exterior bisector, at each of a few clearances, joined to each
+other, to the start and to the goal by every free segment up to
+``visibility`` long (a visibility graph of offset corners, as in the
+classical shortest paths among polygons, Lozano-Perez and Wesley 1979, at
+several clearances at once).
+
+Each directed edge carries its length, its step count and its Euclidean
+distance to every obstacle, which the search uses to skip Gaussian masses
+that cannot matter (:mod:`trajrisk.planning.belief`).
 
 Discretization (:func:`segment_states`, :func:`path_plan`): each segment of
 a path is cut into ``ceil(length / step)`` equal steps, so the plan's states
@@ -27,7 +37,7 @@ from ..geometry import Environment
 from ..plans import Plan
 from .rrt_star import ClearanceChecker
 
-__all__ = ["Roadmap", "build_roadmap", "segment_steps", "segment_states", "path_states", "path_plan",
+__all__ = ["Roadmap", "build_roadmap", "corner_points", "segment_steps", "segment_states", "path_states", "path_plan",
            "segment_obstacle_distances", "path_length"]
 
 _CHUNK = 4096  # segments per vectorized distance call (bounded work arrays)
@@ -250,6 +260,35 @@ def _pairs_within(pts: np.ndarray, radius: float) -> tuple[np.ndarray, np.ndarra
     return lo, hi
 
 
+def corner_points(environment: Environment, clearances) -> np.ndarray:
+    """Points off each obstacle corner, one per clearance: shape (k, 2).
+
+    For each vertex v of each obstacle and each clearance c, the point
+    v + c / cos(phi) b on the exterior bisector b, phi half the turning angle
+    at v (capped at cos(phi) >= 0.3): the corner of the polygon offset by c.
+    Points inside an obstacle or outside the workspace are dropped.
+    """
+    pts = []
+    for ob in environment.obstacles:
+        v = ob.vertices
+        e_prev = v - np.roll(v, 1, axis=0)
+        e_next = np.roll(v, -1, axis=0) - v
+        n_prev = np.stack([e_prev[:, 1], -e_prev[:, 0]], axis=1)  # outward normals (ccw polygon)
+        n_next = np.stack([e_next[:, 1], -e_next[:, 0]], axis=1)
+        n_prev /= np.linalg.norm(n_prev, axis=1)[:, None]
+        n_next /= np.linalg.norm(n_next, axis=1)[:, None]
+        b = n_prev + n_next
+        b /= np.linalg.norm(b, axis=1)[:, None]
+        cos_half = np.maximum(np.einsum("ij,ij->i", b, n_next), 0.3)
+        for c in clearances:
+            pts.append(v + (float(c) / cos_half)[:, None] * b)
+    if not pts:
+        return np.zeros((0, 2))
+    p = np.concatenate(pts)
+    checker = ClearanceChecker(environment, 0.0)
+    return p[~checker.inside(p) & environment.in_workspace(p)]
+
+
 def prm_radius(n: int, free_area: float) -> float:
     """The PRM* connection radius gamma (log n / n)^(1/2), gamma = 2 (1 + 1/2)^(1/2)
     (free_area / pi)^(1/2) (Karaman and Frazzoli 2011, Thm. 34), times 1.1."""
@@ -266,6 +305,8 @@ def build_roadmap(
     step: float,
     radius: float | None = None,
     rng=None,
+    corners=(),
+    visibility: float = 0.0,
 ) -> Roadmap:
     """Sample the free space and join the samples within ``radius``.
 
@@ -284,23 +325,37 @@ def build_roadmap(
         at least 2.5 steps. The straight start-goal segment is always an
         edge when it is free.
     rng : None, int or numpy.random.Generator
+    corners : sequence of float
+        Clearances of the corner samples (:func:`corner_points`); none by default.
+    visibility : float
+        Corner samples, the start and the goal are also joined by every free
+        segment up to this long.
 
     Returns
     -------
     Roadmap
+        Vertices: the start, the goal, the uniform samples, the corner samples.
     """
     rng = np.random.default_rng(rng)
     checker = ClearanceChecker(environment, 0.0)
     x, free_fraction = _sample_free(checker, int(samples), rng)
-    pts = np.concatenate([np.asarray(start, dtype=float)[None], np.asarray(goal, dtype=float)[None], x])
-    n = len(pts)
+    n_uniform = len(x) + 2
     box_area = float(np.prod(checker._hi - checker._lo))
     if radius is None:
-        radius = max(prm_radius(n, free_fraction * box_area), 2.5 * step)
+        radius = max(prm_radius(n_uniform, free_fraction * box_area), 2.5 * step)
     radius = float(radius)
+    pts = np.concatenate([np.asarray(start, dtype=float)[None], np.asarray(goal, dtype=float)[None], x,
+                          corner_points(environment, corners)])
+    n = len(pts)
     i, j = _pairs_within(pts, radius)
-    if np.linalg.norm(pts[1] - pts[0]) > radius:  # the direct segment, always a candidate
-        i, j = np.concatenate([i, [0]]), np.concatenate([j, [1]])
+    special = np.concatenate([[0, 1], np.arange(n_uniform, n)])  # start, goal and the corner samples
+    a, b = np.triu_indices(len(special), 1)
+    a, b = special[a], special[b]
+    near = np.linalg.norm(pts[a] - pts[b], axis=1) <= max(visibility, radius)
+    near[(a == 0) & (b == 1)] = True  # the direct segment, always a candidate
+    i, j = np.concatenate([i, a[near]]), np.concatenate([j, b[near]])
+    key = np.unique(np.stack([np.minimum(i, j), np.maximum(i, j)], axis=1), axis=0)
+    i, j = key[:, 0], key[:, 1]
     free = environment.segments_free(pts[i], pts[j]) if environment.obstacles else np.ones(len(i), dtype=bool)
     i, j = i[free], j[free]
     # both directions, sorted by source then target (deterministic order)

@@ -3,12 +3,15 @@
 A roadmap path zigzags between samples. :func:`smooth` pulls it taut by
 shortcuts (Geraerts and Overmars, "Creating high-quality paths for motion
 planning", IJRR 2007): removing a vertex, or replacing the part between two
-points of different segments by the straight segment between them. A
-shortcut is taken only if the segment misses the obstacles and the path's
-chain bound under the loop of ``evaluate`` (finite-horizon LQR gains, the
-horizon of the new path) stays within the budget; each round evaluates every
-candidate in one vectorized call and takes the one that shortens the path
-most.
+points of different segments by the straight segment between them; and it
+moves the vertices (a pattern search: each vertex by delta along the
+descent direction of the length and 60 degrees either side, delta halved when
+nothing is found), since the shortest path
+within a budget need not lie inside the roadmap path's corners. A change is
+taken only if its segments miss the obstacles and the path's chain bound
+under the loop of ``evaluate`` (finite-horizon LQR gains, the horizon of the
+new path) stays within the budget; each round evaluates every candidate in
+one vectorized call and takes the one that shortens the path most.
 
 A candidate keeps the start of the path up to the vertex where it departs,
 and so the beliefs and bound of those steps (:class:`PathEvaluator`): only
@@ -170,15 +173,35 @@ class PathEvaluator:
         return out, adopt
 
 
-def _candidates(w: np.ndarray, environment: Environment, rng: np.random.Generator, shortcuts: int) -> list:
-    """Vertex removals and random partial shortcuts of the polyline ``w`` whose
-    new segment misses the obstacles: a list of (new waypoints, kept vertex)."""
+_TURNS = np.array([[[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]] for a in (0.0, np.pi / 3, -np.pi / 3)])
+
+
+def _candidates(w: np.ndarray, environment: Environment, rng: np.random.Generator, shortcuts: int, delta: float) -> list:
+    """Vertex removals, vertex moves by ``delta`` that shorten the path (along
+    minus the gradient of its length at the vertex, and 60 degrees either side),
+    and random partial shortcuts of the polyline ``w`` whose new segments miss
+    the obstacles and stay in the workspace: a list of (new waypoints, kept vertex)."""
     out = []
     m = len(w) - 1
     if m >= 2:
         i = np.arange(1, m)
         free = environment.segments_free(w[i - 1], w[i + 1])
         out += [(np.delete(w, k, axis=0), k - 1) for k, ok in zip(i.tolist(), free.tolist()) if ok]
+        if delta > 0:
+            # d length / d w_i = (w_i - w_{i-1}) / |.| - (w_{i+1} - w_i) / |.|
+            u0 = w[i] - w[i - 1]
+            u1 = w[i + 1] - w[i]
+            grad = u0 / np.linalg.norm(u0, axis=1)[:, None] - u1 / np.linalg.norm(u1, axis=1)[:, None]
+            gn = np.linalg.norm(grad, axis=1)
+            i, grad = i[gn > 1e-12], -grad[gn > 1e-12] / gn[gn > 1e-12, None]
+            k = np.repeat(i, len(_TURNS))
+            q = w[k] + delta * np.einsum("tab,nb->nta", _TURNS, grad).reshape(-1, 2)
+            ok = (environment.in_workspace(q) & ~environment.in_collision(q)
+                  & environment.segments_free(w[k - 1], q) & environment.segments_free(q, w[k + 1]))
+            for kk, qq in zip(k[ok].tolist(), q[ok]):
+                new = w.copy()
+                new[kk] = qq
+                out.append((new, kk - 1))
     seg = np.linalg.norm(np.diff(w, axis=0), axis=1)
     cum = np.concatenate([[0.0], np.cumsum(seg)])
     if m >= 2 and shortcuts:
@@ -202,7 +225,9 @@ def smooth(
     budget: float,
     rng=None,
     rounds: int = 12,
-    shortcuts: int = 8,
+    shortcuts: int = 4,
+    delta: float = 0.01,
+    min_delta: float = 0.0025,
 ) -> tuple[np.ndarray, list]:
     """Shortcut a path while its bound stays at most ``budget``.
 
@@ -218,6 +243,10 @@ def smooth(
         At most this many shortcuts are taken.
     shortcuts : int
         Random partial shortcuts tried per round, besides every vertex removal.
+    delta, min_delta : float
+        Each round also tries every interior vertex moved by ``delta`` in three
+        directions that shorten the path (a pattern search); ``delta`` halves
+        after a round that finds nothing, and the search stops below ``min_delta``.
 
     Returns
     -------
@@ -231,17 +260,21 @@ def smooth(
     w = np.asarray(waypoints, dtype=float)
     rec = evaluator.record(w)
     history = [w]
-    for _ in range(rounds):
-        cands = _candidates(w, evaluator.environment, rng, shortcuts)
-        if not cands:
-            break
-        risk, adopt = evaluator.bounds(rec, cands)
-        gain = path_length(w) - np.array([path_length(c) for c, _ in cands])
-        ok = (risk <= budget) & (gain > 1e-9)
-        if not ok.any():
-            break
-        best = int(np.flatnonzero(ok)[np.argmax(gain[ok])])
+    taken = 0
+    while taken < rounds and delta >= min_delta:
+        cands = _candidates(w, evaluator.environment, rng, shortcuts, delta)
+        best = None
+        if cands:
+            risk, adopt = evaluator.bounds(rec, cands)
+            gain = path_length(w) - np.array([path_length(c) for c, _ in cands])
+            ok = (risk <= budget) & (gain > 1e-9)
+            if ok.any():
+                best = int(np.flatnonzero(ok)[np.argmax(gain[ok])])
+        if best is None:
+            delta *= 0.5
+            continue
         w = cands[best][0]
         rec = adopt(best)
         history.append(w)
+        taken += 1
     return w, history
