@@ -7,7 +7,7 @@ import json
 import pytest
 
 from trajrisk.cli import CheckpointStore, main
-from trajrisk.experiments import EXPERIMENTS, discretization, experiment, safety_levels
+from trajrisk.experiments import EXPERIMENTS, discretization, experiment, risk_bounded, safety_levels
 
 
 def _csv(path):
@@ -85,6 +85,35 @@ def test_random_environments_quick_and_resume(tmp_path, monkeypatch):
     rec_part = json.loads((part / "random-environments.json").read_text())["records"]
     values = lambda recs: [{n: b["value"] for n, b in r["bounds"].items()} for r in recs]  # noqa: E731
     assert values(rec_part) == values(rec_full)
+
+
+def test_risk_bounded_quick_interrupted_and_resumed(tmp_path, monkeypatch):
+    out = tmp_path / "rb"
+    original = CheckpointStore.append
+
+    def append_then_die(self, record):
+        original(self, record)
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(CheckpointStore, "append", append_then_die)
+    assert main(["reproduce", "risk-bounded", "--quick", "--out", str(out)]) == 130
+    monkeypatch.setattr(CheckpointStore, "append", original)
+    (ck,) = out.glob(".risk-bounded-*.checkpoint.jsonl")
+    first = json.loads(ck.read_text().splitlines()[0])
+    assert main(["reproduce", "risk-bounded", "--quick", "--out", str(out)]) == 0
+    for name in ("risk-bounded.csv", "risk-bounded.md", "risk-bounded-records.csv", "risk-bounded.json"):
+        assert (out / name).stat().st_size > 0
+    data = json.loads((out / "risk-bounded.json").read_text())
+    assert [r["index"] for r in data["records"]] == [0, 1] and data["records"][0] == first
+    rows = _csv(out / "risk-bounded.csv")
+    assert [r["method"] for r in rows] == list(risk_bounded.METHODS)
+    for r in rows:
+        assert int(r["environments"]) == 2
+        if r["method"] != "mcmp":  # the certified methods: every plan they return is within its budget
+            assert r["certified_ok"] == r["success"]
+    ours = rows[0]
+    assert int(ours["success"]) == 2 and int(ours["mc_ok"]) == 2
+    assert "risk-bounded" in (out / "risk-bounded.md").read_text()
 
 
 def test_unknown_experiment(capsys):

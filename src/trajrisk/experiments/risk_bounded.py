@@ -96,8 +96,8 @@ class Config:
 
     @classmethod
     def quick(cls, seed: int = 0) -> "Config":
-        return cls(seed=seed, environments=2, budgets=(0.1,), samples=2_000, step=0.04, roadmap=250, iterations=250,
-                   bisections=1, mcmp_samples=1_000, tol=1e-7, demo=False)
+        return cls(seed=seed, environments=2, budgets=(0.1,), samples=1_000, step=0.05, roadmap=150, iterations=150,
+                   bisections=1, mcmp_samples=500, tol=1e-7, demo=False)
 
 
 def configure(quick: bool, seed: int) -> Config:
