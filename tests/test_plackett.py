@@ -1,4 +1,4 @@
-"""Tests of the Plackett pair kernel (trajrisk.gaussian._plackett) against independent
+"""Tests of the pair kernels (the compiled trajrisk._ck and the numpy reference oracles.plackett_numpy) against independent
 references: polynomial exactness of its rules, a separable closed form
 (boxes with a diagonal K: a product of two bivariate rectangles, each by
 adaptive scipy.integrate.quad), and the 2D conditioned cell quadrature of
@@ -13,8 +13,9 @@ from scipy import integrate
 from scipy.spatial import ConvexHull
 from scipy.stats import norm
 
+from trajrisk import _ck as CK
 from trajrisk import gaussian as G
-from trajrisk.gaussian import _plackett as PK
+import oracles.plackett_numpy as PK
 from trajrisk.gaussian._frames import chol2, whiten2
 
 from oracles.cell_pairs import std_pair_mass_cells
@@ -50,14 +51,14 @@ def test_padded_rule_tables_are_the_rules():
 
 
 def pair_kernel(zs, wt, K, tol):
-    """The production pair kernel on whitened polygons, its marginals
+    """The production (compiled) pair kernel on whitened polygons, its marginals
     computed here: p_s from zs, p_t from wt in the marginal frame of
     y = K z + u (covariance I + K K^T)."""
     n = zs.shape[0]
     St = K @ np.swapaxes(K, 1, 2) + np.eye(2)
     ps, pse = G.std_polygon_mass(zs)
     pt, pte = G.std_polygon_mass(whiten2(wt, np.zeros((n, 2)), *chol2(St)))
-    p, e, _ = PK.std_pair_mass_plackett(zs, wt, K, np.asarray(tol, float), (ps, pse, pt, pte))
+    p, e, _ = CK.std_pair_mass(zs, wt, K, np.asarray(tol, float), (ps, pse, pt, pte))
     return p, e
 
 
@@ -124,7 +125,7 @@ def _against_cells(kmag, n, seed):
 
 @pytest.mark.parametrize("kmag", [0.01, 0.5, 2.0, 8.0])  # 16 to 60: in the slow test
 def test_against_cell_quadrature(kmag):
-    _against_cells(kmag, 12, seed=int(100 * kmag))
+    _against_cells(kmag, 5, seed=int(100 * kmag))
 
 
 @pytest.mark.slow

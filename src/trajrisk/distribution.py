@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import cached_property
+from typing import Any
 
 import numpy as np
 
@@ -44,6 +45,10 @@ class TrajectoryDistribution:
         Sigma_t = Cov(xbar_t).
     position_map : ndarray, shape (d, N)
         Position deviation = position_map @ xbar_t.
+    intra_step : IntraStepLoop or None
+        The closed loop between the instants
+        (:class:`trajrisk.closed_loop.IntraStepLoop`), when the model defines
+        it: what continuous-time risk needs.
     """
 
     mean: np.ndarray
@@ -51,10 +56,11 @@ class TrajectoryDistribution:
     noise_cov: np.ndarray
     state_cov: np.ndarray
     position_map: np.ndarray
+    intra_step: Any = None
 
     # ----------------------------------------------------------- constructors
     @classmethod
-    def from_chain(cls, mean, transition, noise_cov, position_map, initial_cov=None) -> "TrajectoryDistribution":
+    def from_chain(cls, mean, transition, noise_cov, position_map, initial_cov=None, intra_step=None) -> "TrajectoryDistribution":
         """Propagate Sigma_{t+1} = Abar_t Sigma_t Abar_t^T + Wbar_t from Sigma_0.
 
         Parameters
@@ -65,6 +71,8 @@ class TrajectoryDistribution:
         position_map : array_like, shape (d, N)
         initial_cov : array_like, shape (N, N), optional
             Sigma_0; zero by default (the robot starts on the plan).
+        intra_step : IntraStepLoop, optional
+            The closed loop between the instants (kept as given).
         """
         mean = as_array(mean, "mean", ndim=2)
         A = as_array(transition, "transition", ndim=3)
@@ -91,7 +99,7 @@ class TrajectoryDistribution:
         for t in range(T):
             St = A[t] @ S[t] @ A[t].T + W[t]
             S[t + 1] = 0.5 * (St + St.T)
-        return cls(mean=mean, transition=A, noise_cov=W, state_cov=S, position_map=P)
+        return cls(mean=mean, transition=A, noise_cov=W, state_cov=S, position_map=P, intra_step=intra_step)
 
     @classmethod
     def from_dense(cls, mean, cov) -> "TrajectoryDistribution":
@@ -185,6 +193,34 @@ class TrajectoryDistribution:
             s = idx[: T1 - k]
             out[s + k, s] = lagged
             out[s, s + k] = np.swapaxes(lagged, 1, 2)
+        return out
+
+    def cov_rows(self, s0: int, s1: int) -> np.ndarray:
+        """cov(s, t) for the rows s0 <= s < s1 and every later step t > s.
+
+        The blocks of :attr:`pair_cov` above its diagonal, computed lag by
+        lag from the block's own state covariances (T batched products of
+        s1 - s0 matrices), so that all pairs of a long plan can be visited
+        in blocks without the (T+1)^2 d^2 array.
+
+        Returns
+        -------
+        ndarray, shape (s1 - s0, T+1, d, d)
+            ``[i, t]`` = E[(x_{s0+i} - m)(x_t - m)^T] for t > s0 + i; zero
+            for t <= s0 + i.
+        """
+        T1, d = self.steps, self.dim
+        if not (0 <= s0 <= s1 <= T1):
+            raise ValueError(f"s0, s1: expected 0 <= s0 <= s1 <= {T1}, got {s0}, {s1}")
+        P = self.position_map
+        n = s1 - s0
+        out = np.zeros((n, T1, d, d))
+        R = self.state_cov[s0:s1] @ P.T  # (n, N, d): lag 0
+        rows = np.arange(n)
+        for k in range(1, T1 - s0):
+            m = min(n, T1 - s0 - k)  # rows with s + k <= T
+            R = self.transition[s0 + k - 1 : s0 + k - 1 + m] @ R[:m]
+            out[rows[:m], s0 + rows[:m] + k] = np.swapaxes(P @ R, 1, 2)
         return out
 
     def cov(self, s: int, t: int) -> np.ndarray:

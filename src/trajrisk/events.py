@@ -15,14 +15,18 @@ from typing import Callable, Literal
 
 import numpy as np
 
+from ._ck import std_pair_mass
+from ._ck._events2d import whiten_pairs
+from ._linalg import RANK_TOL
 from ._validate import as_array
 from .gaussian._pair2d import _polygon_pair_mass
-from .gaussian._pair3d import _polytope_pair_mass_3d
+from .gaussian._pair3d import pair_masses_3d
 from .gaussian._polygon import _polygon_mass, polygon_mass_bound
 from .gaussian._polytope3d import _polytope_mass_3d
+from .pair_summary import PairAccumulator, PairSummary
 from .screening import FLOOR, screen_pairs
 
-__all__ = ["EventProbabilities", "event_probabilities", "obstacle_masses", "Pairs"]
+__all__ = ["EventProbabilities", "event_probabilities", "obstacle_masses", "resolve_tol", "Pairs", "DEFAULT_TOL"]
 
 Pairs = Literal["none", "consecutive", "all"]
 
@@ -62,6 +66,13 @@ class EventProbabilities:
         Whether every error bound of ``p`` is proven (not estimated).
     certified_pairs : bool
         The same for the pair probabilities.
+    tol : float or None
+        The absolute tolerance the values were computed to (None when not
+        computed by :func:`event_probabilities`).
+    pair_summary : PairSummary or None
+        For long plans, what the all-pairs bounds read from every p_st
+        (sums, per-step sums, a spanning tree's weight) in place of the
+        (T+1, T+1) matrices, which are then None.
     """
 
     p: np.ndarray
@@ -75,6 +86,8 @@ class EventProbabilities:
     p_obstacle_err: np.ndarray | None = None
     certified_p: bool = True
     certified_pairs: bool = True
+    tol: float | None = None
+    pair_summary: PairSummary | None = None
 
     def __post_init__(self):
         # The bounds read both triangles of p_pair and trust the error bars:
@@ -115,7 +128,7 @@ class EventProbabilities:
     @property
     def pairs(self) -> Pairs:
         """Which pairs are available: 'all', 'consecutive' or 'none'."""
-        if self.p_pair is not None:
+        if self.p_pair is not None or self.pair_summary is not None:
             return "all"
         if self.p.shape[0] == 1 or np.all(np.isfinite(self.p_consecutive)):
             return "consecutive"
@@ -134,6 +147,8 @@ class EventProbabilities:
             errs.append(self.p_consecutive_err.max(initial=0.0))
         if self.p_pair_err is not None:
             errs.append(self.p_pair_err.max(initial=0.0))
+        if self.pair_summary is not None:
+            errs.append(self.pair_summary.max_error)
         return float(max(errs))
 
 
@@ -226,12 +241,41 @@ def _obstacle_masses(mean, cov, environment, floor):
     p = np.empty((T1, L))
     e = np.empty((T1, L))
     for j, ob in enumerate(environment.obstacles):
-        p[:, j], e[:, j] = _polytope_mass_3d(mean, cov, ob)
+        # pieces of the fan below floor / 64 (at most 48 of them count for a box) are bounded, not integrated
+        p[:, j], e[:, j] = _polytope_mass_3d(mean, cov, ob, skip=floor / 64)
     return p, e, False
 
 
+#: Default absolute tolerance of each event probability, and its share of the
+#: risk for rare collisions: tol = min(DEFAULT_TOL, RELATIVE_TOL * S1).
+DEFAULT_TOL = 1e-10
+RELATIVE_TOL = 1e-3
+#: No value can be computed to better than a few ulps of the largest p_t.
+_TOL_FLOOR_ULPS = 8.0
+
+
+def resolve_tol(tol: float | None, p_hi: np.ndarray) -> float:
+    """The absolute tolerance used for the event probabilities.
+
+    ``None`` means min(DEFAULT_TOL, RELATIVE_TOL * S1) with S1 Boole's sum
+    (relative accuracy for rare collisions); any tolerance is raised to
+    what double precision can deliver, 8 ulps of the largest p_t.
+
+    Parameters
+    ----------
+    tol : float or None
+    p_hi : ndarray, shape (T+1,)
+        Upper ends of the p_t.
+    """
+    S1 = float(np.sum(p_hi))
+    if tol is None:
+        tol = min(DEFAULT_TOL, RELATIVE_TOL * S1) if S1 > 0 else DEFAULT_TOL
+    floor = _TOL_FLOOR_ULPS * np.finfo(float).eps * float(np.max(p_hi, initial=0.0))
+    return max(float(tol), floor, np.finfo(float).tiny)
+
+
 def event_probabilities(
-    distribution, environment, pairs: Pairs = "all", tol: float = 1e-10, progress: Callable[[int, int], None] | None = None
+    distribution, environment, pairs: Pairs = "all", tol: float | None = None, progress: Callable[[int, int], None] | None = None
 ) -> EventProbabilities:
     """p_t and p_st of the collision events E_t = {x_t in some obstacle}.
 
@@ -250,11 +294,16 @@ def event_probabilities(
         ``pair_cov`` for ``pairs='all'``.
     environment : Environment
     pairs : {'all', 'consecutive', 'none'}
-    tol : float
-        Target absolute error of each value.
+    tol : float, optional
+        Target absolute error of each value; by default min(1e-10, 1e-3 x
+        Boole's bound), so that rare risks keep relative accuracy. A
+        tolerance below what double precision can deliver (8 ulps of the
+        largest p_t) is raised to it (:func:`resolve_tol`; the value used
+        is ``EventProbabilities.tol``).
     progress : callable(done, total), optional
-        Called as the 3D pair probabilities go, after each chunk of step
-        pairs of one obstacle pair (2D takes milliseconds and does not call it).
+        Called as the pair probabilities go: in 2D after each batch of
+        obstacle pairs when there is more than one (long plans), in 3D after
+        each chunk of step pairs of one obstacle pair.
 
     Returns
     -------
@@ -264,22 +313,36 @@ def event_probabilities(
     if pairs not in ("all", "consecutive", "none"):
         raise ValueError(f"pairs: expected 'all', 'consecutive' or 'none', got {pairs!r}")
     mean, cov = _check_inputs(distribution, environment)
-    try:
-        tol = float(tol)
-    except (TypeError, ValueError):
-        raise ValueError(f"tol: must be a positive number, got {tol!r}") from None
-    if not (tol > 0 and np.isfinite(tol)):
-        raise ValueError(f"tol: must be a positive number, got {tol}")
+    if tol is not None:
+        try:
+            tol = float(tol)
+        except (TypeError, ValueError):
+            raise ValueError(f"tol: must be a positive number, got {tol!r}") from None
+        if not (tol > 0 and np.isfinite(tol)):
+            raise ValueError(f"tol: must be a positive number, got {tol}")
     T1 = mean.shape[0]
     T = T1 - 1
-    pl, el, cert_p = _obstacle_masses(mean, cov, environment, FLOOR * tol)
+    # masses provably below FLOOR x tol are bounded, not integrated; a
+    # default tol follows the risk, so it is known only after p: again if
+    # it came out below the one assumed for the floor (rare collisions)
+    assumed = DEFAULT_TOL if tol is None else tol
+    pl, el, cert_p = _obstacle_masses(mean, cov, environment, FLOOR * assumed)
+    resolved = resolve_tol(tol, np.minimum(pl.sum(axis=1) + el.sum(axis=1), 1.0))
+    if resolved < assumed:
+        pl, el, cert_p = _obstacle_masses(mean, cov, environment, FLOOR * resolved)
+    tol = resolved
     p = np.clip(pl.sum(axis=1), 0.0, 1.0)
     p_err = el.sum(axis=1)
-    common = dict(p_obstacle=pl, p_obstacle_err=el, certified_p=cert_p)
+    common = dict(p_obstacle=pl, p_obstacle_err=el, certified_p=cert_p, tol=tol)
     if pairs == "none":
         nan = np.full(T, np.nan)
         return EventProbabilities(p, p_err, nan, nan.copy(), seconds=time.perf_counter() - t0, **common)
 
+    seconds = lambda: time.perf_counter() - t0  # noqa: E731
+    if pairs == "all" and T1 > DENSE_STEPS:
+        val, err, cert_pairs, summary = _streamed_pairs(distribution, mean, cov, environment, pl, el, p, p_err, tol, progress)
+        return EventProbabilities(p, p_err, val, err, seconds=seconds(), pair_summary=summary, certified_pairs=cert_pairs,
+                                  **common)
     if pairs == "consecutive":
         s_idx = np.arange(T)
         t_idx = s_idx + 1
@@ -289,7 +352,6 @@ def event_probabilities(
         cross = lambda s, t: np.asarray(distribution.pair_cov, dtype=float)[s, t]  # noqa: E731
     val, err, cert_pairs = _pair_values(mean, cov, cross, environment, pl, el, p, p_err, s_idx, t_idx, tol, progress)
     common["certified_pairs"] = cert_pairs
-    seconds = lambda: time.perf_counter() - t0  # noqa: E731
     if pairs == "consecutive":
         return EventProbabilities(p, p_err, val, err, seconds=seconds(), **common)
     P = np.zeros((T1, T1))
@@ -305,8 +367,35 @@ def event_probabilities(
     return EventProbabilities(p, p_err, P[k, k + 1].copy(), E[k, k + 1].copy(), P, E, seconds=seconds(), **common)
 
 
-_PAIR_CHUNK = 2048  # obstacle pairs per 2D kernel call (its work arrays grow with the batch)
-_STEP_CHUNK_3D = 8  # step pairs per 3D kernel call (the unit of progress)
+_PAIR_CHUNK = 4096  # obstacle pairs per 2D kernel call (the unit of progress)
+#: Plans with more positions than this get their all-pairs bounds from a
+#: PairSummary, the pairs visited in blocks of _ROW_BLOCK rows (memory like T)
+#: instead of the dense (T+1, T+1) matrices.
+DENSE_STEPS = 2000
+_ROW_BLOCK = 128
+
+
+def _streamed_pairs(distribution, mean, cov, environment, pl, el, p, p_err, tol, progress):
+    """Every pair of steps in blocks of rows, kept as a PairSummary, and the
+    consecutive pairs. Returns (p_consecutive, err, certified, summary)."""
+    T1 = mean.shape[0]
+    acc = PairAccumulator(np.minimum(p + p_err, 1.0))
+    cons, cons_err = np.zeros(T1 - 1), np.zeros(T1 - 1)
+    certified = True
+    blocks = range(0, T1 - 1, _ROW_BLOCK)
+    for i, s0 in enumerate(blocks):
+        s1 = min(s0 + _ROW_BLOCK, T1 - 1)
+        rows = distribution.cov_rows(s0, s1)
+        r, t_idx = np.nonzero(np.arange(T1)[None, :] > np.arange(s0, s1)[:, None])
+        s_idx = r + s0
+        val, err, cert = _pair_values(mean, cov, lambda s, t: rows[s - s0, t], environment, pl, el, p, p_err, s_idx, t_idx, tol)
+        acc.add(s_idx, t_idx, val, err, (s0, s1))
+        chain = t_idx == s_idx + 1
+        cons[s_idx[chain]], cons_err[s_idx[chain]] = val[chain], err[chain]
+        certified &= cert
+        if progress is not None:
+            progress(i + 1, len(blocks))
+    return cons, cons_err, certified, acc.summary()
 
 
 def _pair_values(mean, cov, cross_of, environment, pl, el, p, p_err, s_idx, t_idx, tol, progress=None):
@@ -329,28 +418,25 @@ def _pair_values(mean, cov, cross_of, environment, pl, el, p, p_err, s_idx, t_id
     c = np.empty(pair.size, dtype=bool)
     if mean.shape[1] == 2:
         verts = _padded_vertices(environment)
-        for a in range(0, pair.size, _PAIR_CHUNK):
-            k = slice(a, a + _PAIR_CHUNK)
-            v[k], e[k], c[k] = _polygon_pair_mass(
-                mean[s[k]], cov[s[k]], verts[ll[k]], mean[t[k]], cov[t[k]], verts[mm[k]], cross[k], ktol[k],
-                (pl[s[k], ll[k]], el[s[k], ll[k]], pl[t[k], mm[k]], el[t[k], mm[k]]),
-            )
+        marg = (pl[s, ll], el[s, ll], pl[t, mm], el[t, mm])
+        # the generic pairs (nonsingular marginal and conditional covariances)
+        # whitened in one compiled pass (one factor per step, one whitened
+        # polygon per step and obstacle), then the compiled kernel in chunks;
+        # the others by the driver, which handles every degenerate case
+        zs, wt, K, generic = whiten_pairs(mean, cov, verts, s, t, ll, mm, cross, RANK_TOL)
+        g = np.flatnonzero(generic)
+        chunks = range(0, g.size, _PAIR_CHUNK)
+        for i, a in enumerate(chunks):
+            k = g[a : a + _PAIR_CHUNK]
+            v[k], e[k], c[k] = std_pair_mass(zs[k], wt[k], K[k], ktol[k], tuple(x[k] for x in marg))
+            if progress is not None and len(chunks) > 1:
+                progress(i + 1, len(chunks))
+        k = np.flatnonzero(~generic)
+        if k.size:
+            v[k], e[k], c[k] = _polygon_pair_mass(mean[s[k]], cov[s[k]], verts[ll[k]], mean[t[k]], cov[t[k]], verts[mm[k]],
+                                                  cross[k], ktol[k], tuple(x[k] for x in marg))
     else:
-        obs = environment.obstacles
-        L = len(obs)
-        jobs = []
-        for a in range(L):
-            for b in range(L):
-                sel = np.flatnonzero((ll == a) & (mm == b))
-                jobs += [(a, b, sel[k : k + _STEP_CHUNK_3D]) for k in range(0, sel.size, _STEP_CHUNK_3D)]
-        for done, (a, b, sel) in enumerate(jobs):
-            ss, tt = s[sel], t[sel]
-            v[sel], e[sel], c[sel] = _polytope_pair_mass_3d(
-                mean[ss], cov[ss], obs[a], mean[tt], cov[tt], obs[b], cross[sel], ktol[sel],
-                (pl[ss, a], el[ss, a], pl[tt, b], el[tt, b]),
-            )
-            if progress is not None:
-                progress(done + 1, len(jobs))
+        v, e, c = pair_masses_3d(mean, cov, environment.obstacles, s, t, ll, mm, cross, ktol, pl, el, progress)
     np.add.at(val, pair, v)
     np.add.at(err, pair, e)
     # the joint mass is at most min(p_s, p_t): clip without losing validity

@@ -8,7 +8,8 @@
 
 from __future__ import annotations
 
-import time
+import dataclasses
+import time as _time
 from dataclasses import dataclass, field
 from typing import Any, Callable, Iterable
 
@@ -61,6 +62,14 @@ class RiskReport:
         The most complete event probabilities computed.
     bounds : dict of str to BoundResult
     estimates : dict of str to Estimate
+    warnings : tuple of str
+        What the user should know about the numbers (one line each): a
+        bound whose numerical error exceeds a tenth of its value, a
+        tolerance raised to what double precision can deliver.
+    time : {'discrete', 'continuous'}
+        Collision at the sampling instants (events E_t) or at any time
+        (bounds of :mod:`trajrisk.continuous`; ``events`` are then the step
+        events S_t, or the refined grid's for smooth paths).
     """
 
     steps: int
@@ -68,11 +77,14 @@ class RiskReport:
     events: EventProbabilities
     bounds: dict = field(default_factory=dict)
     estimates: dict = field(default_factory=dict)
+    warnings: tuple = ()
+    time: str = "discrete"
 
     def to_dict(self) -> dict[str, Any]:
         """The JSON object of ``trajrisk evaluate --json`` (plain Python types)."""
         return {
             "steps": self.steps,
+            "time": self.time,
             "seconds": round(self.seconds, 6),
             "event_probabilities": {
                 "p": [float(x) for x in self.events.p],
@@ -84,6 +96,7 @@ class RiskReport:
                 for b in self.bounds.values()
             },
             "estimates": {name: e.to_dict() for name, e in self.estimates.items()},
+            "warnings": list(self.warnings),
         }
 
     def table(self) -> str:
@@ -97,16 +110,19 @@ class RiskReport:
         for name, e in self.estimates.items():
             ci = f"[{_fmt(e.ci95[0])}, {_fmt(e.ci95[1])}]"
             rows.append(f"{name:<24}{'estimate':<8}{_fmt(e.value):>14}{e.seconds:>11.4f}  95% CI {ci}, {e.samples} samples")
+        T = self.steps - 1
         rows.append(
-            f"{self.steps} positions ({self.steps - 1} steps); event probabilities within {self.events.max_abs_error:.1e}; "
-            f"bounds in {self.seconds:.3f} s"
+            f"{self.steps} positions ({T} step{'s' if T != 1 else ''}); event probabilities within "
+            f"{self.events.max_abs_error:.1e}; bounds in {self.seconds:.3f} s"
         )
+        rows.append("time: continuous (collision at any time in [0, T])" if self.time == "continuous"
+                    else "time: discrete (collision at the sampling instants)")
         estimated = [b.name for b in self.bounds.values() if not b.certified]
         if not estimated:
             rows.append("certified: every error bound is proven")
         else:
             rows.append(f"certified: {'no' if len(estimated) == len(self.bounds) else 'partly'}; the error bounds of "
-                        f"{', '.join(estimated)} include a-posteriori quadrature estimates")
+                        f"{', '.join(estimated)} include a-posteriori or statistical error estimates")
         return "\n".join(rows)
 
 
@@ -120,10 +136,12 @@ def evaluate_distribution(
     bounds: Iterable[str] | None = None,
     samples: int = 0,
     rng=None,
-    tol: float = 1e-10,
+    tol: float | None = None,
     progress: Callable[[int, int], None] | None = None,
     setup_seconds: float = 0.0,
     importance: int = 0,
+    time: str = "discrete",
+    points_per_step: int = 4,
 ) -> RiskReport:
     """Bounds (and optionally Monte Carlo) for a trajectory distribution.
 
@@ -138,18 +156,38 @@ def evaluate_distribution(
         Monte Carlo samples; 0 skips Monte Carlo.
     rng : None, int or numpy.random.Generator
         Seed of the Monte Carlo estimate.
-    tol : float
-        Requested absolute accuracy of each event probability.
+    tol : float, optional
+        Requested absolute accuracy of each event probability; by default
+        min(1e-10, 1e-3 x Boole's bound) (:func:`trajrisk.events.resolve_tol`).
     progress : callable(done, total), optional
-        Called by the 3D pair probabilities and by Monte Carlo as they go.
+        Called by the pair probabilities of long plans and by the
+        estimators as they go.
     setup_seconds : float
         Time already spent building the distribution, added to ``seconds``.
     importance : int
         Samples of the mixture importance sampler for rare collisions (Owen,
         Maximov and Chertkov 2019); 0 skips it. Seeded from ``rng`` too.
+    time : {'discrete', 'continuous'}
+        'continuous': the bounds of :data:`trajrisk.continuous_bounds.CONTINUOUS_BOUNDS`
+        (all that apply by default) and the continuous-time Monte Carlo
+        (``estimates['continuous_monte_carlo']``); needs a model with an
+        intra-step law.
+    points_per_step : int
+        Grid of the continuous-time lower bounds.
+
+    Examples
+    --------
+    >>> s = trajrisk.bundled_scenario("demo")                                  # doctest: +SKIP
+    >>> r = evaluate_distribution(s.distribution(), s.environment, time="continuous", samples=20_000)  # doctest: +SKIP
+    >>> r.bounds["step_chain"].value, r.estimates["continuous_monte_carlo"].value  # doctest: +SKIP
     """
+    if time not in ("discrete", "continuous"):
+        raise ValueError(f"time: expected 'discrete' or 'continuous', got {time!r}")
     if isinstance(bounds, str):
         bounds = [bounds]
+    if time == "continuous":
+        return _evaluate_continuous(distribution, environment, bounds, samples, rng, tol, progress, setup_seconds,
+                                    importance, points_per_step)
     names = list(BOUNDS) if bounds is None else list(dict.fromkeys(bounds))
     unknown = [n for n in names if n not in BOUNDS]
     if unknown:
@@ -163,23 +201,23 @@ def evaluate_distribution(
         gen = np.random.default_rng(rng)
     except (TypeError, ValueError):
         raise ValueError(f"rng: expected None, a non-negative integer or a numpy Generator, got {rng!r}") from None
-    t_start = time.perf_counter()
+    t_start = _time.perf_counter()
     by_level: dict[str, tuple[EventProbabilities, float]] = {}
     results: dict[str, BoundResult] = {}
     for name in names:
         bound = BOUNDS[name]
         level = pairs_needed([name])
         if level not in by_level:
-            t0 = time.perf_counter()
+            t0 = _time.perf_counter()
             ev = event_probabilities(distribution, environment, pairs=level, tol=tol, progress=progress)
-            by_level[level] = (ev, time.perf_counter() - t0)
+            by_level[level] = (ev, _time.perf_counter() - t0)
         ev, ev_seconds = by_level[level]
-        t0 = time.perf_counter()
+        t0 = _time.perf_counter()
         value = float(bound.func(ev))
-        results[name] = BoundResult(name, bound.kind, value, ev_seconds + time.perf_counter() - t0, is_certified(name, ev))
+        results[name] = BoundResult(name, bound.kind, value, ev_seconds + _time.perf_counter() - t0, is_certified(name, ev))
     if not by_level:  # no bound asked: still report p
         by_level["none"] = (event_probabilities(distribution, environment, pairs="none", tol=tol), 0.0)
-    seconds = setup_seconds + time.perf_counter() - t_start
+    seconds = setup_seconds + _time.perf_counter() - t_start
     richest = max(by_level, key=lambda lv: {"none": 0, "consecutive": 1, "all": 2}[lv])
     events = by_level[richest][0]
     estimates: dict[str, Estimate] = {}
@@ -190,7 +228,58 @@ def evaluate_distribution(
     for name, n in (("monte_carlo", samples), ("importance_sampling", importance)):
         if n:
             estimates[name] = ESTIMATORS[name](distribution, environment, n, rng=streams[name], progress=progress, events=events)
-    return RiskReport(steps=distribution.steps, seconds=seconds, events=events, bounds=results, estimates=estimates)
+    warnings = _warnings(tol, by_level, results)
+    return RiskReport(steps=distribution.steps, seconds=seconds, events=events, bounds=results, estimates=estimates,
+                      warnings=warnings)
+
+
+def _evaluate_continuous(distribution, environment, bounds, samples, rng, tol, progress, setup_seconds, importance,
+                         points_per_step) -> RiskReport:
+    """:func:`evaluate_distribution` with ``time='continuous'``."""
+    from .continuous_bounds import continuous_bounds
+
+    if isinstance(samples, bool) or not isinstance(samples, (int, np.integer)) or samples < 0:
+        raise ValueError(f"samples: expected a non-negative integer, got {samples!r}")
+    if importance:
+        raise ValueError("importance: the importance sampler checks the instants only; not with time: continuous")
+    try:
+        gen = np.random.default_rng(rng)
+    except (TypeError, ValueError):
+        raise ValueError(f"rng: expected None, a non-negative integer or a numpy Generator, got {rng!r}") from None
+    t0 = _time.perf_counter()
+    found, events = continuous_bounds(distribution, environment, bounds, tol=tol, points_per_step=points_per_step)
+    results = {n: BoundResult(n, k, v, s, c) for n, (k, v, s, c) in found.items()}
+    seconds = setup_seconds + _time.perf_counter() - t0
+    estimates = {}
+    if samples:
+        estimates["continuous_monte_carlo"] = ESTIMATORS["continuous_monte_carlo"](distribution, environment, samples,
+                                                                                  rng=gen, progress=progress)
+    return RiskReport(steps=distribution.steps, seconds=seconds, events=events, bounds=results, estimates=estimates,
+                      time="continuous")
+
+
+def _warnings(tol, by_level, results) -> tuple:
+    """The numerical caveats of a report (see :attr:`RiskReport.warnings`)."""
+    out = []
+    used = max(ev.tol for ev, _ in by_level.values())
+    if tol is not None and used > tol:
+        out.append(f"tol: {tol:g} is below what double precision can deliver here; the event probabilities "
+                   f"were computed to {used:.3g} (8 ulps of the largest p_t)")
+    for name, b in results.items():
+        ev = by_level[pairs_needed([name])][0]
+        width = abs(b.value - float(BOUNDS[name].func(_nominal(ev))))
+        if width > 0.1 * b.value and width > 0:
+            out.append(f"{name}: its numerical error ({width:.2g}) exceeds a tenth of its value ({b.value:.3g}); "
+                       f"ask for a smaller tol")
+    return tuple(out)
+
+
+def _nominal(ev: EventProbabilities) -> EventProbabilities:
+    """The same values with every error bound zero (what a bound would be
+    without its widening)."""
+    zero = lambda a: None if a is None else np.where(np.isnan(a), np.nan, 0.0)  # noqa: E731  (NaN: not computed)
+    return dataclasses.replace(ev, p_err=zero(ev.p_err), p_consecutive_err=zero(ev.p_consecutive_err),
+                               p_pair_err=zero(ev.p_pair_err))
 
 
 def evaluate(
@@ -198,9 +287,10 @@ def evaluate(
     bounds: Iterable[str] | None = None,
     samples: int | None = None,
     rng=None,
-    tol: float = 1e-10,
+    tol: float | None = None,
     progress: Callable[[int, int], None] | None = None,
     importance: int = 0,
+    time: str | None = None,
 ) -> RiskReport:
     """Evaluate a :class:`~trajrisk.scenario.Scenario`: every bound, and Monte Carlo.
 
@@ -215,12 +305,15 @@ def evaluate(
         0 skips Monte Carlo.
     rng : None, int or numpy.random.Generator
         Monte Carlo seed; the scenario's ``monte_carlo.seed`` by default.
-    tol : float
-        Requested accuracy of each event probability.
+    tol : float, optional
+        Requested absolute accuracy of each event probability (default:
+        min(1e-10, 1e-3 x Boole's bound)).
     progress : callable(done, total), optional
         Called by the 3D pair probabilities and by Monte Carlo as they go.
     importance : int
         Importance-sampling samples (0 skips it).
+    time : {'discrete', 'continuous'}, optional
+        The scenario's ``time`` by default.
     """
     if not (hasattr(scenario, "distribution") and hasattr(scenario, "environment") and hasattr(scenario, "monte_carlo")):
         raise ValueError(
@@ -230,7 +323,9 @@ def evaluate(
         samples = scenario.monte_carlo.samples
     if rng is None:
         rng = scenario.monte_carlo.seed
-    t0 = time.perf_counter()
+    if time is None:
+        time = getattr(scenario, "time", "discrete")
+    t0 = _time.perf_counter()
     distribution = scenario.distribution()
     return evaluate_distribution(
         distribution,
@@ -240,6 +335,7 @@ def evaluate(
         rng=rng,
         tol=tol,
         progress=progress,
-        setup_seconds=time.perf_counter() - t0,
+        setup_seconds=_time.perf_counter() - t0,
         importance=importance,
+        time=time,
     )

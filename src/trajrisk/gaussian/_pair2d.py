@@ -1,7 +1,8 @@
 """The joint Gaussian mass of two polygons at two correlated steps: the driver.
 
 Whitening and the degenerate cases are handled here; the general case goes
-to the Plackett kernel (:mod:`._plackett`).
+to the compiled kernel (:mod:`trajrisk._ck`: Mehler's series for weak
+correlation, Plackett's identity otherwise).
 """
 
 from __future__ import annotations
@@ -11,7 +12,7 @@ import numpy as np
 from .._linalg import RANK_TOL
 from .._validate import as_array, check_batch
 from ._frames import chol2, clip_halfplane, cov_rank2, eig2_values, inside_closed, unit_halfplanes, whiten2
-from ._plackett import std_pair_mass_plackett
+from .._ck import std_pair_mass
 from ._polygon import _polygon_mass, std_polygon_mass
 
 __all__ = ["polygon_pair_mass"]
@@ -27,7 +28,7 @@ def polygon_pair_mass(mean_s, cov_s, verts_s, mean_t, cov_t, verts_t, cross, tol
     K z + u, K = L_c^-1 B, u ~ N(0, I)) and the kernel computes
     P(z in P_s', K z + u in P_t').
 
-    Kernel (:mod:`trajrisk._plackett`): Plackett's identity turns the 4D
+    Kernel (:mod:`trajrisk._ck`): Plackett's identity turns the 4D
     integral into p_s p_t plus a 1D integral over the correlation, whose
     integrand is a sum over edge pairs of a bivariate density times a
     bivariate rectangle probability (both closed form). Gauss-Kronrod on a
@@ -50,10 +51,11 @@ def polygon_pair_mass(mean_s, cov_s, verts_s, mean_t, cov_t, verts_t, cross, tol
     Degenerate cases exactly: a zero covariance at either step factorizes
     (indicator times the other mass); a zero conditional covariance makes
     x_t an affine function of z, and p the exact mass of the polygon
-    {z in P_s', m_t + B z in P_t} (clipping). Rank-one covariances (marginal
-    or conditional) are not integrated: they get the free interval
-    [max(0, p_s + p_t - 1), min(p_s, p_t)] as value (midpoint) and error
-    (half-width), which is valid but loose.
+    {z in P_s', m_t + B z in P_t} (clipping). Any other singular joint law
+    (a rank-one marginal: a robot on rails, or a coordinate without noise;
+    or a rank-one conditional covariance) has rank at most 3, and the event
+    is a polytope of the space that carries the mass: an interval, a polygon
+    or a 3D polytope, each exact (:mod:`._degenerate`).
 
     Parameters
     ----------
@@ -158,7 +160,7 @@ def _polygon_pair_mass(mean_s, cov_s, verts_s, mean_t, cov_t, verts_t, cross, to
             k2 = (Bg[:, 1, :] - c21[:, None] * k1) / c22[:, None]
             K = np.stack([k1, k2], axis=1)
             sel = idx[g2]
-            v2, e2, c2 = std_pair_mass_plackett(zs[g2], wt, K, tol[sel], tuple(m[sel] for m in marginals))
+            v2, e2, c2 = std_pair_mass(zs[g2], wt, K, tol[sel], tuple(m[sel] for m in marginals))
             p[sel], err[sel], certified[sel] = v2, e2, c2
             done[idx[g2]] = True
         g0 = crank == 0
@@ -175,11 +177,55 @@ def _polygon_pair_mass(mean_s, cov_s, verts_s, mean_t, cov_t, verts_t, cross, to
                 Q, _ = clip_halfplane(Q, nz, cz)
             p[idx[g0]], err[idx[g0]] = std_polygon_mass(Q)
             done[idx[g0]] = True
-    rest = ~done
-    if rest.any():
-        ps, pse, pt, pte = (m[rest] for m in marginals)
-        lo_b = np.maximum(0.0, ps + pt - 1.0)
-        hi_b = np.minimum(ps, pt)
-        p[rest] = 0.5 * (lo_b + hi_b)
-        err[rest] = 0.5 * (hi_b - lo_b) + pse + pte
+    rest = np.flatnonzero(~done)
+    if rest.size:
+        # a singular joint law (a rank-one marginal, or x_t a function of x_s
+        # plus noise along one line): the event is a polytope of the space that
+        # carries the mass
+        joint = np.block([[cov_s[rest], cross[rest]], [np.swapaxes(cross[rest], 1, 2), cov_t[rest]]])
+        p[rest], err[rest] = joint_polytope_mass(
+            np.concatenate([mean_s[rest], mean_t[rest]], axis=1), joint, [(verts_s[rest], slice(0, 2)), (verts_t[rest], slice(2, 4))]
+        )
     return np.clip(p, 0.0, 1.0), err, certified
+
+
+def polygon_constraints(verts, cols: slice, k: int):
+    """Rows (N, V, k) and offsets (N, V) of {x : a.x[cols] >= c} for ccw
+    polygons verts (N, V, 2) acting on the coordinates ``cols`` of x in R^k
+    (zero-length edges give an empty row, always satisfied)."""
+    nrm, off = unit_halfplanes(verts)
+    A = np.zeros(verts.shape[:2] + (k,))
+    A[..., cols] = np.where(np.isfinite(off)[..., None], nrm, 0.0)
+    return A, np.where(np.isfinite(off), off, -1.0)
+
+
+def joint_polytope_mass(mean, cov, parts):
+    """P(x in the product of polygons) for x ~ N(mean, cov) with a singular cov
+    of rank at most 3 (:func:`._degenerate.degenerate_mass`); rank 4 and more
+    gets the free interval of its two marginals instead.
+
+    Parameters
+    ----------
+    mean : ndarray, shape (N, k)
+    cov : ndarray, shape (N, k, k)
+    parts : list of (vertices (N, V, 2), slice)
+        Each polygon and the coordinates of x it constrains.
+    """
+    from .._linalg import psd_eig
+    from ._degenerate import degenerate_mass
+
+    k = mean.shape[1]
+    rows = [polygon_constraints(v, c, k) for v, c in parts]
+    A = np.concatenate([r[0] for r in rows], axis=1)
+    b = np.concatenate([r[1] for r in rows], axis=1)
+    lam, U = psd_eig(cov)
+    rank = np.count_nonzero(lam > 0, axis=1)
+    p = np.zeros(mean.shape[0])
+    err = np.zeros(mean.shape[0])
+    for r in np.unique(rank):
+        i = np.flatnonzero(rank == r)
+        if r > 3:
+            raise ValueError(f"cov: joint rank {r} is not degenerate (at most 3 here)")
+        L = U[i][:, :, k - r:] * np.sqrt(lam[i][:, None, k - r:])
+        p[i], err[i] = degenerate_mass(mean[i], L, A[i], b[i])
+    return p, err
