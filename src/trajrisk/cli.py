@@ -380,7 +380,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--start", type=_point, metavar="X,Y", help="start position (default: random, or the scenario's)")
     p.add_argument("--goal", type=_point, metavar="X,Y", help="goal position (default: random, or the scenario's)")
     p.add_argument("--iterations", type=_nonneg_int,
-                   help="RRT* iterations per planner run (default 2000); with --risk, roadmap samples (default 1500)")
+                   help="RRT* iterations per planner run (default 2000); with --risk, uniform roadmap samples (default 1000)")
     p.add_argument("--out", required=True, help="scenario file to write")
     p.set_defaults(func=_cmd_plan)
 
