@@ -19,8 +19,10 @@ evaluates them): the belief propagation alone (no obstacles), with the
 per-step masses (Boole's sum), and with the pair masses (the chain bound);
 and, from the searches themselves, search time per edge evaluated.
 
-This machine is shared: times are medians, and every ratio is against a
-baseline measured in the same run.
+This machine is shared: times are medians, wall and CPU (this process and
+its children; on a loaded machine the wall time counts the other
+processes' turns too), and every ratio is against a baseline measured in
+the same run.
 """
 
 from __future__ import annotations
@@ -48,6 +50,18 @@ from trajrisk.planning.roadmap import build_roadmap, segment_states  # noqa: E40
 def _cpu() -> float:
     self_, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
     return self_.ru_utime + self_.ru_stime + kids.ru_utime + kids.ru_stime
+
+
+def median_cpu(fn, repeats: int) -> float:
+    """Median CPU time of ``fn()`` over ``repeats`` calls after one warm-up: on
+    a loaded machine the wall time measures the other processes too."""
+    fn()
+    ts = []
+    for _ in range(repeats):
+        t = time.process_time()
+        fn()
+        ts.append(time.process_time() - t)
+    return float(np.median(ts))
 
 
 def workloads(quick: bool):
@@ -78,7 +92,8 @@ def plans(quick: bool) -> None:
               flush=True)
     wall, cpu, bwall, bcpu, per_edge = (np.array(c) for c in zip(*rows))
     print(f"\nmedian planning time over {len(rows)} plans: {np.median(wall):.2f} s wall, {np.median(cpu):.2f} s cpu "
-          f"(target <= 10 s: {'met' if np.median(wall) <= 10 else 'NOT MET'}); "
+          f"(target <= 10 s: wall {'met' if np.median(wall) <= 10 else 'NOT MET'}, cpu "
+          f"{'met' if np.median(cpu) <= 10 else 'NOT MET'}; on a loaded machine the wall time is the other processes' too); "
           f"baseline plan_safe: {np.median(bwall):.2f} s wall, {np.median(bcpu):.2f} s cpu; "
           f"ratio {np.median(wall) / np.median(bwall):.2f}x (wall)")
     print(f"search time per edge evaluated (everything the search does, its certificates included): "
@@ -115,15 +130,19 @@ def per_edge(quick: bool) -> None:
     empty = Obstacles(np.zeros((0, 3, 2)))
     m_none = StepMasses(np.zeros((48, 0)), np.zeros((48, 0)), np.zeros((48, 0)))
     reps = 5 if quick else 20
-    t_prop = median_time(lambda: extend(loop, empty, S, P, m_none, states, cnt, np.zeros((48, 0)), pairs=False), reps)
-    t_boole = median_time(lambda: extend(loop, obs, S, P, m_obs, states, cnt, rm.clearance[edges], pairs=False, **kw), reps)
-    t_chain = median_time(lambda: extend(loop, obs, S, P, m_obs, states, cnt, rm.clearance[edges], **kw), reps)
+    runs = {
+        "belief propagation alone  ": lambda: extend(loop, empty, S, P, m_none, states, cnt, np.zeros((48, 0)), pairs=False),
+        "+ per-step masses (Boole) ": lambda: extend(loop, obs, S, P, m_obs, states, cnt, rm.clearance[edges], pairs=False,
+                                                     **kw),
+        "+ pair masses (chain)     ": lambda: extend(loop, obs, S, P, m_obs, states, cnt, rm.clearance[edges], **kw),
+    }
+    times = {k: (median_time(f, reps), median_cpu(f, reps)) for k, f in runs.items()}
     ext = extend(loop, obs, S, P, m_obs, states, cnt, rm.clearance[edges], **kw)
     print(f"\nper-edge cost of the bookkeeping (48 demo edges within 3 sigma of an obstacle, {cnt.mean():.1f} steps each; "
           f"{ext.kernel_masses} masses and {ext.kernel_pairs} pair masses integrated per batch):")
-    print(f"  belief propagation alone   {1e6 * t_prop / 48:8.0f} us/edge")
-    print(f"  + per-step masses (Boole)  {1e6 * t_boole / 48:8.0f} us/edge  ({t_boole / t_prop:.1f}x)")
-    print(f"  + pair masses (chain)      {1e6 * t_chain / 48:8.0f} us/edge  ({t_chain / t_prop:.1f}x)")
+    (w0, c0), = [v for k, v in times.items() if k.startswith("belief")]
+    for k, (w, c) in times.items():
+        print(f"  {k} {1e6 * w / 48:8.0f} us/edge wall, {1e6 * c / 48:8.0f} us/edge cpu  ({c / c0:.1f}x cpu)")
 
 
 def main(argv=None) -> int:
