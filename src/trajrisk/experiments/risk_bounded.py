@@ -38,10 +38,11 @@ __all__ = ["Config", "configure", "run", "run_one", "summarize", "render", "METH
 
 METHODS = ("risk_bounded", "safety_bisection", "boole_budget", "mcmp")
 LABELS = {
-    "risk_bounded": "risk-bounded (chain bound in the search)",
-    "safety_bisection": "(a) instantaneous criterion, level bisected",
-    "boole_budget": "(b) same search, Boole's bound",
-    "mcmp": "(c) MCMP: inflation bisected, Monte Carlo",
+    "risk_bounded": "the chain bound summed inside the search, the plan certified by evaluate",
+    "safety_bisection": "the instantaneous criterion (RRT*), its level bisected until evaluate's chain bound certifies",
+    "boole_budget": "the same search as risk-bounded, budgeted and certified with Boole's bound (as CC-RRT)",
+    "mcmp": "a uniform obstacle inflation (RRT*) bisected until a 1e4-sample Monte Carlo meets the "
+            "budget; certifies nothing",
 }
 SHORT = {"risk_bounded": "risk-bounded", "safety_bisection": "(a) safety bisection",
          "boole_budget": "(b) Boole budget", "mcmp": "(c) MCMP"}
@@ -291,7 +292,10 @@ def markdown_table(data: dict) -> str:
             f"| {_f(row['median_seconds'], '.2f')} | {_f(row['mean_seconds'], '.2f')} | {row['certified_ok']}/{row['success']} "
             f"| {row['mc_ok']}/{row['success']} | {row['mc_over']} |"
         )
-    lines += ["", "Methods:"] + [f"- {SHORT[m]}: {LABELS[m]}." for m in METHODS]
+    lines += ["", "Certified: the method's own certificate (Boole's bound for (b), the chain bound of evaluate "
+              "otherwise; for (c), which certifies nothing, the chain bound of its plan for comparison). MC: the "
+              "Monte Carlo estimate of the exact loop, its standard error from at least one hit.",
+              "", "Methods:"] + [f"- {SHORT[m]}: {LABELS[m]}." for m in METHODS]
     return "\n".join(lines) + "\n"
 
 
@@ -332,7 +336,7 @@ def render(data: dict, out_dir) -> list[Path]:
                    "y": [float(np.mean([r["methods"][m][str(b)]["length"] for r in common])) for b in budgets]}
                   for m in METHODS]
         fig = plotting.lines_figure(list(budgets), series,
-                                    f"Mean path length over the {len(common)} environments where every method planned",
+                                    f"Mean path length ({len(common)} environments where every method planned)",
                                     "risk budget", "mean path length", xticks=list(budgets))
         p_len = out_dir / "risk-bounded-lengths.png"
         plotting.save_figure(fig, p_len)
