@@ -21,7 +21,7 @@ LAYERS = [
     ("event probabilities", ["geometry", "_ck", "_ck3", "gaussian", "screening", "pair_summary", "events", "continuous"]),
     ("bounds and estimators", ["bounds", "estimators", "continuous_bounds"]),
     ("reports", ["report"]),
-    ("top", ["planning", "experiments", "scenario", "_scenario_fields", "plotting", "cli", "__init__", "__main__"]),
+    ("top", ["planning", "experiments", "parallel", "scenario", "_scenario_fields", "plotting", "cli", "__init__", "__main__"]),
 ]
 LAYER = {name: i for i, (_, names) in enumerate(LAYERS) for name in names}
 IO_MODULES = {"plotting", "scenario", "cli"}  # (and _scenario_fields, which reads no file)

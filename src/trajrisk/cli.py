@@ -17,8 +17,9 @@ class Progress:
     """A progress bar on stderr for long work (tqdm): drawn only on a terminal
     and only once the work has taken more than ``delay`` seconds.
 
-    Call it as ``progress(done, total)``; a new ``total`` starts a new bar
-    (the next phase of the work); ``close()`` ends it.
+    Call it as ``progress(done, total)``, or ``progress(done, total,
+    failed=k)`` over a batch (the failures are shown beside the count); a new
+    ``total`` starts a new bar (the next phase of the work); ``close()`` ends it.
     """
 
     def __init__(self, label: str, stream=None, delay: float = 1.0):
@@ -26,8 +27,9 @@ class Progress:
         self.stream = stream if stream is not None else sys.stderr
         self.delay = delay
         self.bar = None
+        self.failed = 0
 
-    def __call__(self, done: int, total: int) -> None:
+    def __call__(self, done: int, total: int, failed: int = 0) -> None:
         from tqdm import tqdm
 
         if self.bar is not None and self.bar.total != total:
@@ -35,6 +37,10 @@ class Progress:
         if self.bar is None:
             self.bar = tqdm(total=total, desc=self.label, file=self.stream, delay=self.delay, leave=True,
                             disable=None, dynamic_ncols=True)
+            self.failed = 0
+        if failed != self.failed:
+            self.failed = failed
+            self.bar.set_postfix_str(f"{failed} failed", refresh=False)
         self.bar.update(done - self.bar.n)
 
     def close(self) -> None:
@@ -125,10 +131,13 @@ def _print_report(report, args, extra: dict | None = None) -> None:
 def _cmd_evaluate(args) -> int:
     from .scenario import load_scenario
 
+    if _is_batch(args):
+        return _cmd_evaluate_batch(args)
+    (path,) = args.scenario
     out = None if args.out is None else _output(args.out)
     csv = None if args.csv is None else _output(args.csv, "--csv")
-    scenario = load_scenario(args.scenario)
-    report = _report(scenario, args, "stdin" if args.scenario == "-" else Path(args.scenario).name)
+    scenario = load_scenario(path)
+    report = _report(scenario, args, "stdin" if path == "-" else Path(path).name)
     extra = {}
     if out is not None:
         _write_figure(scenario, report, out, f"{scenario.name or 'scenario'}: {report.steps - 1} steps, 2-sigma ellipses")
@@ -137,6 +146,142 @@ def _cmd_evaluate(args) -> int:
         _write_csv(report, csv)
         extra["csv"] = str(csv)
     _print_report(report, args, extra)
+    return 0
+
+
+# ------------------------------------------------------------------ batches
+def _is_batch(args) -> bool:
+    """Several scenarios, a folder, or a batch option: one JSON line per scenario."""
+    return (len(args.scenario) > 1 or args.jobs is not None or args.scheduler is not None or args.ordered
+            or any(a != "-" and Path(a).is_dir() for a in args.scenario))
+
+
+def _open_executor(args):
+    """The executor that ``--jobs``/``--scheduler`` ask for, entered on an
+    ExitStack (closing it shuts the workers down); Dask's absence or an
+    unreachable scheduler is a usage error naming the option."""
+    from contextlib import ExitStack
+
+    from .parallel import DaskUnavailable, executor
+
+    stack = ExitStack()
+    try:
+        ex = stack.enter_context(executor(args.jobs or 1, args.scheduler))
+    except DaskUnavailable as e:
+        flag = f"--scheduler {args.scheduler}" if args.scheduler is not None else f"--jobs {args.jobs}"
+        raise ValueError(f"{flag}: {e}") from None
+    return stack, ex
+
+
+def _scenario_files(names: list[str]) -> list[str]:
+    """The scenarios of a batch in the order given, a folder standing for its
+    .yaml and .yml files by name."""
+    files = []
+    for name in names:
+        p = Path(name)
+        if name != "-" and p.is_dir():
+            found = sorted(str(q) for q in p.iterdir() if q.suffix in (".yaml", ".yml") and q.is_file())
+            if not found:
+                raise ValueError(f"{name}: no .yaml or .yml files in this directory")
+            files += found
+        else:
+            files.append(name)
+    return files
+
+
+def _line(e: BaseException) -> str:
+    text = str(e).strip().splitlines()
+    return text[0] if text else e.__class__.__name__
+
+
+def _evaluate_unit(options: dict, item: tuple) -> dict:
+    """One scenario of a batch (run on a worker): the ``--json`` object with
+    ``file`` first and the scenario's warnings before the report's, or
+    ``{"file", "error"}`` with its one-line error."""
+    name, text, source, error = item
+    if error is None:
+        from .report import evaluate
+        from .scenario import read_scenario
+
+        try:
+            scenario = read_scenario(text, source=source)
+            d = evaluate(scenario, **options).to_dict()
+            return {"file": name, **d, "warnings": [*scenario.warnings, *d["warnings"]]}
+        except (ValueError, OSError) as e:
+            error = _line(e)
+        except Exception as e:  # noqa: BLE001 - one file's bug must not stop the batch; its record says what
+            error = f"internal error: {e.__class__.__name__}: {_line(e)}"
+    return {"file": name, "error": error}
+
+
+class _JsonLines:
+    """JSON lines, each written whole by one write and flushed as it comes:
+    a reader (or a killed run) sees whole lines and at most one truncated
+    last line. To a file (created or truncated, 0666 minus the umask), or to
+    standard output."""
+
+    def __init__(self, path: Path | None):
+        import os
+
+        self.fd = None if path is None else os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC | os.O_APPEND, 0o666)
+
+    def write(self, record: dict) -> None:
+        import os
+
+        line = json.dumps(record) + "\n"
+        if self.fd is None:
+            sys.stdout.write(line)
+            sys.stdout.flush()
+            return
+        data = line.encode()
+        while data:
+            data = data[os.write(self.fd, data):]
+
+    def close(self) -> None:
+        import os
+
+        if self.fd is not None:
+            os.close(self.fd)
+            self.fd = None
+
+
+def _cmd_evaluate_batch(args) -> int:
+    from functools import partial
+
+    from .parallel import TaskFailed
+    from .scenario import scenario_text
+
+    if args.csv is not None:
+        return _fail("--csv: only with a single scenario (a batch writes one JSON line per scenario)")
+    out = None if args.out is None else _output(args.out)
+    files = _scenario_files(args.scenario)
+    items = []
+    for name in files:  # read here: the workers need no access to the files
+        try:
+            items.append((name, *scenario_text(name), None))
+        except ValueError as e:
+            items.append((name, None, None, _line(e)))
+    options = {"bounds": _bound_names(args.bounds), "samples": args.samples, "rng": args.seed, "tol": args.tol,
+               "importance": args.importance, "time": args.time}
+    stack, ex = _open_executor(args)
+    sink = _JsonLines(out)
+    progress = Progress("evaluate")
+    done = failed = 0
+    try:
+        with stack:
+            for k, rec in ex.imap(partial(_evaluate_unit, options), items, ordered=args.ordered, failures="return"):
+                if isinstance(rec, TaskFailed):  # a worker died or the result could not come back
+                    rec = {"file": items[k][0], "error": f"internal error: {rec.message}"}
+                done += 1
+                failed += "error" in rec
+                sink.write(rec)
+                progress(done, len(items), failed=failed)
+    finally:
+        progress.close()
+        sink.close()
+    if failed:
+        where = f" in {out}" if out is not None else ""
+        return _fail(f"{failed} of {len(items)} scenarios failed (the error is in each one's record{where})")
     return 0
 
 
@@ -249,16 +394,20 @@ def _cmd_reproduce(args) -> int:
     config = mod.configure(args.quick, args.seed)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
+    stack, ex = _open_executor(args)
     progress = Progress(args.name)
     try:
-        if args.name == "random-environments":
-            store = CheckpointStore(out, args.name, dict(config.__dict__))
-            done = store.load()
-            if done:
-                print(f"resuming: {len(done)} of {config.environments} environments already done ({store.path})", file=sys.stderr)
-            data = mod.run(config, progress=progress, done=done, on_result=store.append)
-        else:
-            data = mod.run(config, progress=progress)
+        with stack:
+            if args.name == "random-environments":
+                # the records are written here, in this process, once each, as their environments finish
+                store = CheckpointStore(out, args.name, dict(config.__dict__))
+                done = store.load()
+                if done:
+                    print(f"resuming: {len(done)} of {config.environments} environments already done ({store.path})",
+                          file=sys.stderr)
+                data = mod.run(config, progress=progress, done=done, on_result=store.append, executor=ex)
+            else:
+                data = mod.run(config, progress=progress, executor=ex)
     finally:
         progress.close()
     written = mod.render(data, out)
@@ -278,6 +427,16 @@ def _nonneg_int(text: str) -> int:
     if v < 0 or not float(v).is_integer() or v > 2**62:
         raise argparse.ArgumentTypeError(f"expected a non-negative integer, got {text!r}")
     return int(v)
+
+
+def _positive_int(text: str) -> int:
+    try:
+        v = _nonneg_int(text)
+    except argparse.ArgumentTypeError:
+        v = 0
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
+    return v
 
 
 def _positive_float(text: str) -> float:
@@ -327,11 +486,25 @@ def _parser() -> argparse.ArgumentParser:
                        help="collision at the sampling instants (the paper's) or at any time (default: the scenario's time, "
                             "else discrete)")
 
-    p = sub.add_parser("evaluate", help="bounds and Monte Carlo for a scenario file")
-    p.add_argument("scenario", help="scenario YAML file, '-' for standard input, or a bundled scenario's name (demo --list)")
+    def parallel_options(p, unit):
+        g = p.add_mutually_exclusive_group()
+        g.add_argument("--jobs", type=_positive_int, default=None, metavar="N",
+                       help=f"{unit} on N worker processes of this machine (default 1: in this process; "
+                            "N > 1 needs Dask: pip install 'trajrisk[dask]')")
+        g.add_argument("--scheduler", metavar="ADDRESS",
+                       help=f"{unit} on the workers of a running Dask scheduler (tcp://HOST:PORT; see the README)")
+
+    p = sub.add_parser("evaluate", help="bounds and Monte Carlo for a scenario file, or a batch of them")
+    p.add_argument("scenario", nargs="+",
+                   help="scenario YAML file, '-' for standard input, or a bundled scenario's name (demo --list); several, "
+                        "or a folder (its .yaml files), make a batch: one JSON line per scenario, as each finishes")
     eval_options(p, "default: the scenario's monte_carlo.samples")
-    p.add_argument("--out", metavar="PNG", help="also draw the plan with its ellipses and the bounds")
-    p.add_argument("--csv", metavar="FILE", help="also write the bounds and estimates as CSV")
+    p.add_argument("--out", metavar="FILE",
+                   help="one scenario: also draw the plan with its ellipses and the bounds (PNG); a batch: write the "
+                        "JSON lines to FILE (default: standard output)")
+    p.add_argument("--csv", metavar="FILE", help="also write the bounds and estimates as CSV (one scenario)")
+    parallel_options(p, "evaluate the batch")
+    p.add_argument("--ordered", action="store_true", help="a batch's lines in the order given (default: as they finish)")
     p.set_defaults(func=_cmd_evaluate)
 
     p = sub.add_parser("demo", help="evaluate the bundled example and draw it")
@@ -357,6 +530,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="out", help="output directory (default out/)")
     p.add_argument("--quick", action="store_true", help="a small version, for tests")
     p.add_argument("--seed", type=_nonneg_int, default=0, help="seed of all randomness (default 0)")
+    parallel_options(p, "run the environments (the levels, the step counts)")
     p.set_defaults(func=_cmd_reproduce)
     return ap
 

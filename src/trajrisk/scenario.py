@@ -56,6 +56,7 @@ __all__ = [
     "Scenario",
     "ScenarioError",
     "load_scenario",
+    "scenario_text",
     "parse_scenario",
     "save_scenario",
     "bundled_scenario",
@@ -444,10 +445,33 @@ def load_scenario(path) -> Scenario:
     ScenarioError
         For an unreadable or malformed file and for any invalid key, naming it.
     """
+    return read_scenario(*scenario_text(path))
+
+
+def scenario_text(path) -> tuple[str, str]:
+    """The text of a scenario (what :func:`load_scenario` reads) and its
+    source name, without parsing it: what a batch ships to its workers,
+    which then need no access to the files.
+
+    Parameters
+    ----------
+    path : str or Path
+        As for :func:`load_scenario`.
+
+    Returns
+    -------
+    (text, source) : tuple of str
+        ``source`` is ``"stdin"`` or the file's path.
+
+    Raises
+    ------
+    ScenarioError
+        For a missing, unreadable or undecodable file, naming it.
+    """
     if str(path) == "-":
         import sys
 
-        return read_scenario(sys.stdin.read(), source="stdin")
+        return sys.stdin.read(), "stdin"
     p = Path(path)
     if not p.exists() and str(path) in bundled_scenarios():
         p = bundled_path(str(path))
@@ -459,7 +483,7 @@ def load_scenario(path) -> Scenario:
         raise ScenarioError(f"{p}: is a directory, not a scenario file") from None
     except (OSError, UnicodeDecodeError) as e:
         raise ScenarioError(f"{p}: cannot read ({e.__class__.__name__})") from None
-    return read_scenario(text, source=str(p))
+    return text, str(p)
 
 
 _DATA = Path(__file__).resolve().parent / "data"

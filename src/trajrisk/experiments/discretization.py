@@ -39,11 +39,13 @@ the reference.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 
 import numpy as np
 
 from .. import plotting
+from ..parallel import SerialExecutor
 from ..closed_loop import closed_loop_distribution
 from ..models import ground_robot
 from ..plans import Plan
@@ -114,36 +116,49 @@ def refined_distribution(waypoints, T: int, step_ref: float, Z=1e-3, V=1e-3, Q=1
     return closed_loop_distribution(ground_robot(plan, Z=Z, V=V * ratio), plan, Q=Q / ratio, R=R * ratio)
 
 
-def run(config: Config, progress=None, plans: list | None = None) -> dict:
+def _unit(config: Config, item: tuple):
+    """One unit of :func:`run`: ``("steps", i, T, waypoints)`` (the bounds at T
+    steps, and Monte Carlo at the finest) or ``("refined", i, distribution)``
+    (:func:`run_refined_check`). Seeds from ``config`` and ``i`` alone."""
+    env, _, _ = paper_environment()
+    if item[0] == "refined":
+        _, i, distribution = item
+        return run_refined_check(distribution, env, config, seed=config.plans.seed + 3000 + i)
+    _, i, T, waypoints = item
+    dist = refined_distribution(waypoints, T, config.plans.step, config.Z, config.V, config.Q, config.R)
+    samples = config.samples if T == max(config.steps) else 0
+    rows = evaluate_rows(dist, env, bounds=BOUNDS, samples=samples, seed=config.plans.seed + 2000 + i, tol=config.plans.tol)
+    return {"bounds": {n: rows["bounds"][n]["value"] for n in BOUNDS}, "monte_carlo": rows["monte_carlo"] if samples else None}
+
+
+def run(config: Config, progress=None, plans: list | None = None, executor=None) -> dict:
     """Bounds at every step count and Monte Carlo at the finest, per level.
 
     ``plans``, when given, are ``safety_levels.safe_plans(config.plans)``
-    computed already.
+    computed already. ``executor`` (a :mod:`trajrisk.parallel` executor;
+    default: here, one after another) runs the plans, then each (level, step
+    count) and each level's refined check as a unit; the values do not
+    depend on it.
     """
-    plans = safety_levels.safe_plans(config.plans) if plans is None else plans
-    env, _, _ = paper_environment()
-    finest = max(config.steps)
-    levels = []
-    total = len(plans) * len(config.steps)
-    k = 0
-    for i, (alpha, res) in enumerate(zip(config.plans.levels, plans)):
-        per_steps = {}
-        mc = None
-        for T in config.steps:
-            dist = refined_distribution(res.waypoints, T, config.plans.step, config.Z, config.V, config.Q, config.R)
-            samples = config.samples if T == finest else 0
-            rows = evaluate_rows(dist, env, bounds=BOUNDS, samples=samples, seed=config.plans.seed + 2000 + i, tol=config.plans.tol)
-            per_steps[str(T)] = {n: rows["bounds"][n]["value"] for n in BOUNDS}
-            if samples:
-                mc = rows["monte_carlo"]
-            k += 1
-            if progress:
-                progress(k, total)
-        refined = None
+    plans = safety_levels.safe_plans(config.plans, executor=executor) if plans is None else plans
+    ex = executor if executor is not None else SerialExecutor()
+    items = []
+    for i, res in enumerate(plans):
+        items += [("steps", i, T, res.waypoints) for T in config.steps]
         if config.refined_levels is None or i in config.refined_levels:
-            refined = run_refined_check(res.distribution, env, config, seed=config.plans.seed + 3000 + i)
-        levels.append({"alpha": float(alpha), "waypoints": as_list(res.waypoints), "bounds": per_steps, "monte_carlo": mc,
-                       "refined": refined})
+            items.append(("refined", i, res.distribution))
+    results = {}
+    for k, value in ex.imap(partial(_unit, config), items):
+        results[k] = value
+        if progress:
+            progress(len(results), len(items))
+    by_item = {item[:3] if item[0] == "steps" else item[:2]: results[k] for k, item in enumerate(items)}
+    levels = []
+    for i, (alpha, res) in enumerate(zip(config.plans.levels, plans)):
+        per_steps = {str(T): by_item["steps", i, T]["bounds"] for T in config.steps}
+        levels.append({"alpha": float(alpha), "waypoints": as_list(res.waypoints), "bounds": per_steps,
+                       "monte_carlo": by_item["steps", i, max(config.steps)]["monte_carlo"],
+                       "refined": by_item.get(("refined", i))})
     return {"config": {"steps": list(config.steps), "samples": config.samples, "levels": list(config.plans.levels),
                        "points": list(config.points)}, "levels": levels}
 

@@ -16,11 +16,13 @@ seed alone, so a resumed run gives the same values as an uninterrupted one.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 
 import numpy as np
 
 from .. import plotting
+from ..parallel import SerialExecutor
 from ..planning import PlanningError, plan_nominal, random_environment
 from .common import PAPER_BOUNDS, evaluate_rows, label
 
@@ -94,17 +96,23 @@ def run_one(config: Config, i: int) -> dict:
     }
 
 
-def run(config: Config, progress=None, done: dict | None = None, on_result=None) -> dict:
+def run(config: Config, progress=None, done: dict | None = None, on_result=None, executor=None) -> dict:
     """All environments, skipping those in ``done``.
 
     Parameters
     ----------
     config : Config
-    progress : callable(done, total), optional
+    progress : callable(done, total, failed=0), optional
+        Called as environments finish (``failed``: those without a plan).
     done : dict of int to dict, optional
         Results already computed (from a checkpoint), by environment index.
     on_result : callable(record), optional
-        Called with each new record as soon as it is finished (to checkpoint it).
+        Called in this process with each new record, once, as soon as its
+        environment is finished (to checkpoint it), in the order they finish.
+    executor : trajrisk.parallel executor, optional
+        Where the environments run (default: here, one after another). The
+        values do not depend on it: environment ``i`` is seeded from
+        ``config.seed`` and ``i`` alone.
 
     Returns
     -------
@@ -112,19 +120,23 @@ def run(config: Config, progress=None, done: dict | None = None, on_result=None)
         ``records`` (one per environment, in order), ``table`` (see
         :func:`summarize`) and ``config``.
     """
-    done = dict(done or {})
-    records = []
-    for i in range(config.environments):
-        if i in done:
-            rec = done[i]
-        else:
-            rec = run_one(config, i)
-            if on_result is not None:
-                on_result(rec)
-        records.append(rec)
+    records = {i: rec for i, rec in (done or {}).items() if 0 <= i < config.environments}
+    todo = [i for i in range(config.environments) if i not in records]
+    ex = executor if executor is not None else SerialExecutor()
+
+    def tick():
         if progress:
-            progress(i + 1, config.environments)
-    return {"config": dict(config.__dict__), "records": records, "table": summarize(records)}
+            progress(len(records), config.environments, failed=sum("error" in r for r in records.values()))
+
+    if records:
+        tick()
+    for k, rec in ex.imap(partial(run_one, config), todo):
+        records[todo[k]] = rec
+        if on_result is not None:
+            on_result(rec)
+        tick()
+    ordered = [records[i] for i in range(config.environments)]
+    return {"config": dict(config.__dict__), "records": ordered, "table": summarize(ordered)}
 
 
 def summarize(records: list[dict]) -> list[dict]:

@@ -9,15 +9,17 @@ Monte Carlo (1e5 samples) for each plan.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 
 import numpy as np
 
 from .. import plotting
+from ..parallel import SerialExecutor
 from ..planning import confidence_radius, plan_safe
 from .common import RARE, as_list, evaluate_rows, label, paper_environment
 
-__all__ = ["Config", "configure", "run", "render", "safe_plans"]
+__all__ = ["Config", "configure", "run", "render", "safe_plans", "plan_level", "evaluate_level"]
 
 
 @dataclass(frozen=True)
@@ -57,24 +59,59 @@ class Config:
         return cls(seed=seed, samples=4_000, iterations=800, step=0.03, tol=1e-7)
 
 
-def safe_plans(config: Config, progress=None) -> list:
-    """The plans at each level: list of PlanResult (from :func:`plan_safe`)."""
+def plan_level(config: Config, i: int):
+    """The plan at level ``config.levels[i]`` (planner seed ``config.seed + i``,
+    in a fresh process: the same plan wherever and whenever it runs)."""
     env, start, goal = paper_environment()
-    out = []
-    for i, alpha in enumerate(config.levels):
-        out.append(
-            plan_safe(env, start, goal, alpha, step=config.step, seed=config.seed + i, iterations=config.iterations, fresh_process=True)
-        )
+    return plan_safe(env, start, goal, config.levels[i], step=config.step, seed=config.seed + i, iterations=config.iterations,
+                     fresh_process=True)
+
+
+def safe_plans(config: Config, progress=None, executor=None) -> list:
+    """The plans at each level: list of PlanResult (from :func:`plan_safe`),
+    planned on ``executor`` (a :mod:`trajrisk.parallel` executor; default:
+    here, one after another)."""
+    ex = executor if executor is not None else SerialExecutor()
+    out: dict[int, object] = {}
+    for k, res in ex.imap(partial(plan_level, config), range(len(config.levels))):
+        out[k] = res
         if progress:
-            progress(i + 1, 2 * len(config.levels))
-    return out
+            progress(len(out), len(config.levels))
+    return [out[k] for k in range(len(config.levels))]
 
 
-def run(config: Config, progress=None, plans: list | None = None) -> dict:
+def evaluate_level(config: Config, i: int, plan=None) -> dict:
+    """Level ``i``'s record: its plan (:func:`plan_level` unless given), every
+    bound, Monte Carlo (seed ``config.seed + 1000 + i``) and, where the risk
+    is rare, importance sampling."""
+    alpha = config.levels[i]
+    res = plan_level(config, i) if plan is None else plan
+    env, _, _ = paper_environment()
+    dist = res.distribution
+    rows = evaluate_rows(dist, env, samples=config.samples, seed=config.seed + 1000 + i, tol=config.tol, rare_reference=True)
+    return {
+        "alpha": float(alpha),
+        "steps": int(dist.T),  # T, as in Plan.from_waypoints(steps=T)
+        "waypoints": as_list(res.waypoints),
+        "mean": as_list(dist.mean),
+        "covs": as_list(dist.marginal_cov),
+        "min_margin": float(np.min(res.margins)),
+        **rows,
+    }
+
+
+def _evaluate_item(config: Config, item: tuple) -> dict:
+    i, plan = item
+    return evaluate_level(config, i, plan)
+
+
+def run(config: Config, progress=None, plans: list | None = None, executor=None) -> dict:
     """Plan at each level, then bound and simulate each plan.
 
     ``plans``, when given, are :func:`safe_plans` of ``config`` computed
     already (they depend on the configuration and the seed only).
+    ``executor`` (a :mod:`trajrisk.parallel` executor; default: here, one
+    after another) runs one level per unit; the values do not depend on it.
 
     Returns
     -------
@@ -85,26 +122,15 @@ def run(config: Config, progress=None, plans: list | None = None) -> dict:
         :func:`evaluate_rows`: the reference is importance sampling where
         the risk is below 1e-2); ``config``.
     """
-    plans = safe_plans(config, progress) if plans is None else plans
-    env, _, _ = paper_environment()
-    records = []
-    for i, (alpha, res) in enumerate(zip(config.levels, plans)):
-        dist = res.distribution
-        rows = evaluate_rows(dist, env, samples=config.samples, seed=config.seed + 1000 + i, tol=config.tol, rare_reference=True)
-        records.append(
-            {
-                "alpha": float(alpha),
-                "steps": int(dist.T),  # T, as in Plan.from_waypoints(steps=T)
-                "waypoints": as_list(res.waypoints),
-                "mean": as_list(dist.mean),
-                "covs": as_list(dist.marginal_cov),
-                "min_margin": float(np.min(res.margins)),
-                **rows,
-            }
-        )
+    ex = executor if executor is not None else SerialExecutor()
+    n = len(config.levels)
+    items = [(i, None if plans is None else plans[i]) for i in range(n)]
+    records: dict[int, dict] = {}
+    for k, rec in ex.imap(partial(_evaluate_item, config), items):
+        records[k] = rec
         if progress:
-            progress(len(config.levels) + i + 1, 2 * len(config.levels))
-    return {"config": config.__dict__ | {"levels": list(config.levels)}, "levels": records}
+            progress(len(records), n)
+    return {"config": config.__dict__ | {"levels": list(config.levels)}, "levels": [records[i] for i in range(n)]}
 
 
 def render(data: dict, out_dir) -> list[Path]:
