@@ -73,6 +73,8 @@ def test_the_serial_path_imports_no_dask(tmp_path):
         "import sys; from trajrisk.cli import main; "
         f"code = main(['evaluate', {str(d)!r}, '--out', {str(tmp_path / 'r.jsonl')!r}, '--jobs', '1', "
         "'--samples', '0', '--bounds', 'boole']); "
+        "from trajrisk.experiments import discretization, random_environments, safety_levels; "
+        "from trajrisk.parallel import executor; ex = executor(1).__enter__(); "
         "print(code, [m for m in ('dask', 'distributed') if m in sys.modules])"
     )
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
@@ -91,6 +93,30 @@ def test_without_dask_a_parallel_run_is_a_one_line_error(monkeypatch, capsys, tm
 
 
 # ------------------------------------------------------------------- batches
+def test_the_progress_bar_counts_failures():
+    from trajrisk.cli import Progress
+
+    class Tty:
+        text = ""
+
+        def isatty(self):
+            return True
+
+        def write(self, s):
+            self.text += s
+
+        def flush(self):
+            pass
+
+    tty = Tty()
+    bar = Progress("evaluate", stream=tty, delay=0.0)
+    bar(1, 3)
+    bar(2, 3, failed=1)
+    bar(3, 3, failed=1)
+    bar.close()
+    assert "3/3" in tty.text and "1 failed" in tty.text
+
+
 def test_a_bad_file_among_good_ones(tmp_path, capsys):
     d = _batch(tmp_path)
     out = tmp_path / "results.jsonl"
@@ -218,3 +244,22 @@ def test_a_parallel_experiment_killed_midway_resumes_to_the_serial_table(serial_
     data = json.loads((out / "random-environments.json").read_text())
     assert _timeless(data["records"]) == _timeless(serial_experiment["records"])
     assert _timeless(data["table"]) == _timeless(serial_experiment["table"])
+
+
+@pytest.mark.slow
+def test_the_levels_and_step_counts_through_a_scheduler_give_the_serial_results(scheduler, demo_safe_plans):
+    from dataclasses import replace
+
+    from trajrisk.experiments import discretization, safety_levels
+
+    config = safety_levels.Config.quick(0)
+    disc = replace(discretization.Config.quick(0), refined_levels=())
+    serial = safety_levels.run(config, plans=demo_safe_plans), discretization.run(disc, plans=demo_safe_plans)
+    with executor(scheduler=scheduler) as ex:
+        # the plans shipped to the workers, and planned there
+        assert [p.waypoints.tolist() for p in safety_levels.safe_plans(config, executor=ex)] == [
+            p.waypoints.tolist() for p in demo_safe_plans]
+        dist = safety_levels.run(config, plans=demo_safe_plans, executor=ex), discretization.run(disc, plans=demo_safe_plans,
+                                                                                                  executor=ex)
+    assert _timeless(dist[0]) == _timeless(serial[0])
+    assert _timeless(dist[1]) == _timeless(serial[1])

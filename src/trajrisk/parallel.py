@@ -162,11 +162,11 @@ class DaskExecutor:
                 self.client.cancel(left)
 
 
-def _distributed(what: str):
+def _distributed():
     try:
         import distributed
     except ImportError:
-        raise DaskUnavailable(f"{what} needs Dask, which is not installed (pip install 'trajrisk[dask]')") from None
+        raise DaskUnavailable("needs Dask, which is not installed (pip install 'trajrisk[dask]')") from None
     return distributed
 
 
@@ -199,11 +199,11 @@ def executor(jobs: int = 1, scheduler: str | None = None):
         yield SerialExecutor()
         return
     if scheduler is not None:
-        distributed = _distributed(f"scheduler {scheduler}")
+        distributed = _distributed()
         with _connect(distributed, scheduler) as client:
             yield DaskExecutor(client)
         return
-    distributed = _distributed(f"jobs={jobs}")
+    distributed = _distributed()
     import logging
 
     # single-threaded worker processes: the kernels hold the GIL, and Dask's
@@ -221,13 +221,14 @@ def _connect(distributed, address: str):
     try:
         client = distributed.Client(address, timeout=CONNECT_TIMEOUT)
     except (OSError, TimeoutError, ValueError) as e:
-        raise DaskUnavailable(f"cannot connect to the scheduler {address} ({_one_line(e)})") from None
+        detail = (str(e).strip().splitlines() or [e.__class__.__name__])[0]
+        raise DaskUnavailable(f"cannot connect to the scheduler ({detail})") from None
     try:
         try:
             client.wait_for_workers(1, timeout=CONNECT_TIMEOUT)
         except (OSError, TimeoutError) as e:
-            raise DaskUnavailable(f"the scheduler {address} has no worker after {CONNECT_TIMEOUT:g} s "
-                                  f"(start some with: dask worker {address})") from e
+            raise DaskUnavailable(f"the scheduler has no worker after {CONNECT_TIMEOUT:g} s "
+                                  f"(start some with: dask worker {address})") from None
         yield client
     finally:
         client.close()

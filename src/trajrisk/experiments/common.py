@@ -8,7 +8,7 @@ from ..estimators import ESTIMATORS
 from ..report import evaluate_distribution
 from ..scenario import bundled_scenario
 
-__all__ = ["paper_environment", "evaluate_rows", "PAPER_BOUNDS", "LABELS", "label"]
+__all__ = ["paper_environment", "evaluate_rows", "PAPER_BOUNDS", "LABELS", "label", "PLANNER_TIME_LIMIT"]
 
 # The eight bounds of the paper's Table I, in its order (upper, then lower).
 PAPER_BOUNDS = ("boole", "kwerel", "kounias", "hunter", "hunter_chain", "bonferroni", "frechet", "dawson_sankoff")
@@ -40,6 +40,12 @@ def paper_environment():
     s = bundled_scenario("demo")
     return s.environment, s.plan.states[0].copy(), s.plan.states[-1].copy()
 
+
+#: RRT*'s wall-time cap in the experiments [s]: far above what their iteration
+#: budgets take, so that the iteration count alone ends every planner run and a
+#: plan depends on its seed only, not on how loaded the machine is (parallel
+#: workers share its cores; a run cut by the cap returns a different path).
+PLANNER_TIME_LIMIT = 600.0
 
 #: Below this risk (the smallest upper bound), Monte Carlo of the experiments'
 #: sizes sees too few collisions: the reference is importance sampling.

@@ -24,7 +24,7 @@ import numpy as np
 from .. import plotting
 from ..parallel import SerialExecutor
 from ..planning import PlanningError, plan_nominal, random_environment
-from .common import PAPER_BOUNDS, evaluate_rows, label
+from .common import PAPER_BOUNDS, PLANNER_TIME_LIMIT, evaluate_rows, label
 
 __all__ = ["Config", "configure", "run", "run_one", "summarize", "render"]
 
@@ -83,7 +83,8 @@ def run_one(config: Config, i: int) -> dict:
     env_seed = _env_seed(config, i)
     env, start, goal = random_environment(env_seed)
     try:
-        res = plan_nominal(env, start, goal, step=config.step, seed=env_seed, iterations=config.iterations, fresh_process=True)
+        res = plan_nominal(env, start, goal, step=config.step, seed=env_seed, iterations=config.iterations,
+                           time_limit=PLANNER_TIME_LIMIT, fresh_process=True)
     except PlanningError as e:
         return {"index": i, "env_seed": env_seed, "error": str(e)}
     rows = evaluate_rows(res.distribution, env, bounds=PAPER_BOUNDS, samples=config.samples, seed=env_seed, tol=config.tol)

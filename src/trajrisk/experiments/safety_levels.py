@@ -17,7 +17,7 @@ import numpy as np
 from .. import plotting
 from ..parallel import SerialExecutor
 from ..planning import confidence_radius, plan_safe
-from .common import RARE, as_list, evaluate_rows, label, paper_environment
+from .common import PLANNER_TIME_LIMIT, RARE, as_list, evaluate_rows, label, paper_environment
 
 __all__ = ["Config", "configure", "run", "render", "safe_plans", "plan_level", "evaluate_level"]
 
@@ -64,7 +64,7 @@ def plan_level(config: Config, i: int):
     in a fresh process: the same plan wherever and whenever it runs)."""
     env, start, goal = paper_environment()
     return plan_safe(env, start, goal, config.levels[i], step=config.step, seed=config.seed + i, iterations=config.iterations,
-                     fresh_process=True)
+                     time_limit=PLANNER_TIME_LIMIT, fresh_process=True)
 
 
 def safe_plans(config: Config, progress=None, executor=None) -> list:
