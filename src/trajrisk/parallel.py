@@ -209,11 +209,33 @@ def executor(jobs: int = 1, scheduler: str | None = None):
     # single-threaded worker processes: the kernels hold the GIL, and Dask's
     # nanny pins each worker's BLAS to one thread (no oversubscription); on
     # the loopback address only, no dashboard, its HTTP server on a free port
-    cluster = distributed.LocalCluster(n_workers=jobs, threads_per_worker=1, processes=True, host="127.0.0.1",
-                                       dashboard_address=None, scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
-                                       silence_logs=logging.ERROR)
+    with _sigint_ignored():
+        cluster = distributed.LocalCluster(n_workers=jobs, threads_per_worker=1, processes=True, host="127.0.0.1",
+                                           dashboard_address=None, scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
+                                           silence_logs=logging.ERROR)
     with cluster, distributed.Client(cluster) as client:
         yield DaskExecutor(client)
+
+
+@contextmanager
+def _sigint_ignored():
+    """SIGINT ignored while the worker processes start: they inherit the
+    disposition, so a Ctrl-C at the terminal (sent to the whole process
+    group) interrupts this process alone, which then shuts the workers down,
+    instead of killing each worker mid-task with its own traceback. The
+    price: a Ctrl-C during the start-up itself (a second or two) is lost.
+    (Outside the main thread signals cannot be changed, and nothing is.)"""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 @contextmanager
