@@ -2,7 +2,7 @@
 
     python benchmarks/bench_parallel.py              # reproduce random-environments (100), 1000 scenarios
     python benchmarks/bench_parallel.py --quick      # reproduce --quick (3 environments), 100 scenarios
-    python benchmarks/bench_parallel.py --jobs 4 --scenarios 5000
+    python benchmarks/bench_parallel.py --jobs 4 --scenarios 5000 --only evaluate
 
 Two workloads, each run as the command a user types (a fresh ``trajrisk``
 process, wall-clock time, so Dask's start-up and the workers' imports count
@@ -95,16 +95,17 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true", help="reproduce --quick and 100 scenarios: checks that it runs")
     ap.add_argument("--jobs", type=int, default=2, help="worker processes of the parallel runs (default 2)")
     ap.add_argument("--scenarios", type=int, default=None, help="scenarios in the evaluate batch (default 1000; 100 quick)")
-    ap.add_argument("--skip-reproduce", action="store_true", help="only the evaluate batch")
+    ap.add_argument("--only", choices=("reproduce", "evaluate"), help="one of the two workloads")
     args = ap.parse_args(argv)
     n = args.scenarios or (100 if args.quick else 1000)
     print(f"{os.cpu_count()} CPUs; --jobs {args.jobs} against --jobs 1 (wall clock of the whole command)", flush=True)
     rows = []
     with tempfile.TemporaryDirectory(prefix="trajrisk-bench-parallel-") as d:
         tmp = Path(d)
-        if not args.skip_reproduce:
+        if args.only in (None, "reproduce"):
             rows.append(bench_reproduce(tmp, args.jobs, args.quick))
-        rows.append(bench_evaluate(tmp, args.jobs, n))
+        if args.only in (None, "evaluate"):
+            rows.append(bench_evaluate(tmp, args.jobs, n))
     print(f"{'workload':<52}{'--jobs 1 [s]':>14}{f'--jobs {args.jobs} [s]':>14}{'speedup':>9}  {'identical':<10}target")
     ok = True
     for r in rows:
