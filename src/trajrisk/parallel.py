@@ -206,8 +206,9 @@ def executor(jobs: int = 1, scheduler: str | None = None):
     distributed = _distributed()
     import logging
 
-    # single-threaded worker processes: the kernels hold the GIL, and Dask's
-    # nanny pins each worker's BLAS to one thread (no oversubscription); on
+    # single-threaded worker processes: most of the work (the interpreter, small
+    # numpy calls) holds the GIL, and Dask's nanny pins each worker's BLAS to
+    # one thread (no oversubscription); on
     # the loopback address only, no dashboard, its HTTP server on a free port
     with _sigint_ignored():
         cluster = distributed.LocalCluster(n_workers=jobs, threads_per_worker=1, processes=True, host="127.0.0.1",
@@ -248,7 +249,7 @@ def _connect(distributed, address: str):
     try:
         try:
             client.wait_for_workers(1, timeout=CONNECT_TIMEOUT)
-        except (OSError, TimeoutError) as e:
+        except (OSError, TimeoutError):
             raise DaskUnavailable(f"the scheduler has no worker after {CONNECT_TIMEOUT:g} s "
                                   f"(start some with: dask worker {address})") from None
         yield client
