@@ -42,9 +42,10 @@ def paper_environment():
 
 
 #: RRT*'s wall-time cap in the experiments [s]: far above what their iteration
-#: budgets take, so that the iteration count alone ends every planner run and a
-#: plan depends on its seed only, not on how loaded the machine is (parallel
-#: workers share its cores; a run cut by the cap returns a different path).
+#: budgets take even on a loaded machine (the planner's own default is 60 s),
+#: so that the iteration count alone ends every planner run and a plan depends
+#: on its seed only (parallel workers share the cores; a run cut by the cap
+#: returns a different path).
 PLANNER_TIME_LIMIT = 600.0
 
 #: Below this risk (the smallest upper bound), Monte Carlo of the experiments'
