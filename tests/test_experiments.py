@@ -128,3 +128,14 @@ def test_unknown_experiment(capsys):
     assert set(EXPERIMENTS) == {"safety-levels", "random-environments", "discretization"}
     with pytest.raises(ValueError):
         experiment("x")
+
+
+def test_random_environments_progress_with_two_arguments():
+    # a plain (done, total) callback, as the package's other progress callbacks take
+    from dataclasses import replace
+
+    from trajrisk.experiments import random_environments as R
+
+    seen = []
+    R.run(replace(R.Config.quick(), environments=1), progress=lambda done, total: seen.append((done, total)))
+    assert seen[-1] == (1, 1)

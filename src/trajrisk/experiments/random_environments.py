@@ -15,6 +15,8 @@ seed alone, so a resumed run gives the same values as an uninterrupted one.
 
 from __future__ import annotations
 
+import inspect
+
 from dataclasses import dataclass
 from functools import partial
 from pathlib import Path
@@ -97,14 +99,23 @@ def run_one(config: Config, i: int) -> dict:
     }
 
 
+def _accepts_failed(fn) -> bool:
+    try:
+        params = inspect.signature(fn).parameters.values()
+    except (TypeError, ValueError):  # a builtin without a signature
+        return False
+    return any(p.name == "failed" or p.kind is inspect.Parameter.VAR_KEYWORD for p in params)
+
+
 def run(config: Config, progress=None, done: dict | None = None, on_result=None, executor=None) -> dict:
     """All environments, skipping those in ``done``.
 
     Parameters
     ----------
     config : Config
-    progress : callable(done, total, failed=0), optional
-        Called as environments finish (``failed``: those without a plan).
+    progress : callable(done, total[, failed=0]), optional
+        Called as environments finish; with ``failed`` (those without a
+        plan) when it takes that keyword.
     done : dict of int to dict, optional
         Results already computed (from a checkpoint), by environment index.
     on_result : callable(record), optional
@@ -125,9 +136,16 @@ def run(config: Config, progress=None, done: dict | None = None, on_result=None,
     todo = [i for i in range(config.environments) if i not in records]
     ex = executor if executor is not None else SerialExecutor()
 
+    # a (done, total) callback, as every other progress callback of the package, keeps working
+    takes_failed = progress is not None and _accepts_failed(progress)
+
     def tick():
         if progress:
-            progress(len(records), config.environments, failed=sum("error" in r for r in records.values()))
+            failed = sum("error" in r for r in records.values())
+            if takes_failed:
+                progress(len(records), config.environments, failed=failed)
+            else:
+                progress(len(records), config.environments)
 
     if records:
         tick()
