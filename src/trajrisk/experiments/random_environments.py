@@ -15,14 +15,18 @@ seed alone, so a resumed run gives the same values as an uninterrupted one.
 
 from __future__ import annotations
 
+import inspect
+
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 
 import numpy as np
 
 from .. import plotting
+from ..parallel import SerialExecutor
 from ..planning import PlanningError, plan_nominal, random_environment
-from .common import PAPER_BOUNDS, evaluate_rows, label
+from .common import PAPER_BOUNDS, PLANNER_TIME_LIMIT, evaluate_rows, label
 
 __all__ = ["Config", "configure", "run", "run_one", "summarize", "render"]
 
@@ -81,7 +85,8 @@ def run_one(config: Config, i: int) -> dict:
     env_seed = _env_seed(config, i)
     env, start, goal = random_environment(env_seed)
     try:
-        res = plan_nominal(env, start, goal, step=config.step, seed=env_seed, iterations=config.iterations, fresh_process=True)
+        res = plan_nominal(env, start, goal, step=config.step, seed=env_seed, iterations=config.iterations,
+                           time_limit=PLANNER_TIME_LIMIT, fresh_process=True)
     except PlanningError as e:
         return {"index": i, "env_seed": env_seed, "error": str(e)}
     rows = evaluate_rows(res.distribution, env, bounds=PAPER_BOUNDS, samples=config.samples, seed=env_seed, tol=config.tol)
@@ -94,17 +99,32 @@ def run_one(config: Config, i: int) -> dict:
     }
 
 
-def run(config: Config, progress=None, done: dict | None = None, on_result=None) -> dict:
+def _accepts_failed(fn) -> bool:
+    try:
+        params = inspect.signature(fn).parameters.values()
+    except (TypeError, ValueError):  # a builtin without a signature
+        return False
+    return any(p.name == "failed" or p.kind is inspect.Parameter.VAR_KEYWORD for p in params)
+
+
+def run(config: Config, progress=None, done: dict | None = None, on_result=None, executor=None) -> dict:
     """All environments, skipping those in ``done``.
 
     Parameters
     ----------
     config : Config
-    progress : callable(done, total), optional
+    progress : callable(done, total[, failed=0]), optional
+        Called as environments finish; with ``failed`` (those without a
+        plan) when it takes that keyword.
     done : dict of int to dict, optional
         Results already computed (from a checkpoint), by environment index.
     on_result : callable(record), optional
-        Called with each new record as soon as it is finished (to checkpoint it).
+        Called in this process with each new record, once, as soon as its
+        environment is finished (to checkpoint it), in the order they finish.
+    executor : trajrisk.parallel executor, optional
+        Where the environments run (default: here, one after another). The
+        values do not depend on it: environment ``i`` is seeded from
+        ``config.seed`` and ``i`` alone.
 
     Returns
     -------
@@ -112,19 +132,30 @@ def run(config: Config, progress=None, done: dict | None = None, on_result=None)
         ``records`` (one per environment, in order), ``table`` (see
         :func:`summarize`) and ``config``.
     """
-    done = dict(done or {})
-    records = []
-    for i in range(config.environments):
-        if i in done:
-            rec = done[i]
-        else:
-            rec = run_one(config, i)
-            if on_result is not None:
-                on_result(rec)
-        records.append(rec)
+    records = {i: rec for i, rec in (done or {}).items() if 0 <= i < config.environments}
+    todo = [i for i in range(config.environments) if i not in records]
+    ex = executor if executor is not None else SerialExecutor()
+
+    # a (done, total) callback, as every other progress callback of the package, keeps working
+    takes_failed = progress is not None and _accepts_failed(progress)
+
+    def tick():
         if progress:
-            progress(i + 1, config.environments)
-    return {"config": dict(config.__dict__), "records": records, "table": summarize(records)}
+            failed = sum("error" in r for r in records.values())
+            if takes_failed:
+                progress(len(records), config.environments, failed=failed)
+            else:
+                progress(len(records), config.environments)
+
+    if records:
+        tick()
+    for k, rec in ex.imap(partial(run_one, config), todo):
+        records[todo[k]] = rec
+        if on_result is not None:
+            on_result(rec)
+        tick()
+    ordered = [records[i] for i in range(config.environments)]
+    return {"config": dict(config.__dict__), "records": ordered, "table": summarize(ordered)}
 
 
 def summarize(records: list[dict]) -> list[dict]:

@@ -24,11 +24,13 @@ environment at every budget, for the figure.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 
 import numpy as np
 
 from .. import plotting
+from ..parallel import SerialExecutor
 from ..planning import PlanningError, plan_risk_bounded, random_environment
 from ..planning.risk_baselines import plan_inflation_mc, plan_safety_bisection
 from ..planning.roadmap import path_length
@@ -170,7 +172,7 @@ def run_one(config: Config, i: int) -> dict:
             "start": as_list(start), "goal": as_list(goal), "methods": _plans(config, env, start, goal, seed, demo)}
 
 
-def run(config: Config, progress=None, done: dict | None = None, on_result=None) -> dict:
+def run(config: Config, progress=None, done: dict | None = None, on_result=None, executor=None) -> dict:
     """Every environment (and the demo), skipping those in ``done``.
 
     Parameters
@@ -180,7 +182,11 @@ def run(config: Config, progress=None, done: dict | None = None, on_result=None)
     done : dict of int to dict, optional
         Records already computed (from a checkpoint), by index.
     on_result : callable(record), optional
-        Called with each new record as soon as it is finished.
+        Called in this process with each new record as soon as it is finished.
+    executor : trajrisk.parallel executor, optional
+        Where the environments run (default: here, one after another). The
+        values do not depend on it: environment ``i`` is seeded from
+        ``config.seed`` and ``i`` alone.
 
     Returns
     -------
@@ -188,16 +194,18 @@ def run(config: Config, progress=None, done: dict | None = None, on_result=None)
         ``records`` (random environments, in order), ``demo`` (the demo's
         record or None), ``table`` (:func:`summarize`) and ``config``.
     """
-    done = dict(done or {})
     order = ([config.environments] if config.demo else []) + list(range(config.environments))  # the demo first
-    by_index = {}
-    for k, i in enumerate(order):
-        rec = done[i] if i in done else run_one(config, i)
-        if i not in done and on_result is not None:
+    by_index = {i: rec for i, rec in (done or {}).items() if i in order}
+    todo = [i for i in order if i not in by_index]
+    ex = executor if executor is not None else SerialExecutor()
+    if by_index and progress:
+        progress(len(by_index), len(order))
+    for k, rec in ex.imap(partial(run_one, config), todo):
+        by_index[todo[k]] = rec
+        if on_result is not None:
             on_result(rec)
-        by_index[i] = rec
         if progress:
-            progress(k + 1, len(order))
+            progress(len(by_index), len(order))
     records = [by_index[i] for i in range(config.environments)]
     demo = by_index.get(config.environments) if config.demo else None
     cfg = dict(config.__dict__) | {"budgets": list(config.budgets)}
