@@ -34,7 +34,7 @@ from ..parallel import SerialExecutor
 from ..planning import PlanningError, plan_risk_bounded, random_environment
 from ..planning.risk_baselines import plan_inflation_mc, plan_safety_bisection
 from ..planning.roadmap import path_length
-from .common import as_list, evaluate_rows, paper_environment
+from .common import PLANNER_TIME_LIMIT, as_list, evaluate_rows, paper_environment
 
 __all__ = ["Config", "configure", "run", "run_one", "summarize", "render", "METHODS"]
 
@@ -132,12 +132,14 @@ def _plans(config: Config, env, start, goal, seed: int, keep_states: bool) -> di
                     entry.update(parameter=None, value=res.certified)
                 elif method == "safety_bisection":
                     res = plan_safety_bisection(env, start, goal, budget, step=config.step, seed=seed, iterations=config.iterations,
-                                                bisections=config.bisections, tol=config.tol, cache=caches[method])
+                                                bisections=config.bisections, tol=config.tol, cache=caches[method],
+                                                time_limit=PLANNER_TIME_LIMIT)
                     plan, dist, seconds = res.result.plan, res.result.distribution, res.seconds
                     entry.update(parameter=res.parameter, value=res.value, tries=len(res.tries))
                 else:
                     res = plan_inflation_mc(env, start, goal, budget, step=config.step, seed=seed, iterations=config.iterations,
-                                            bisections=config.bisections, samples=config.mcmp_samples, cache=caches[method])
+                                            bisections=config.bisections, samples=config.mcmp_samples, cache=caches[method],
+                                            time_limit=PLANNER_TIME_LIMIT)
                     plan, dist, seconds = res.result.plan, res.result.distribution, res.seconds
                     entry.update(parameter=res.parameter, value=res.value, tries=len(res.tries))
             except PlanningError as e:

@@ -161,6 +161,7 @@ def plan_safety_bisection(
     bisections: int = 6,
     radius: tuple[float, float] = (0.5, 6.0),
     fresh_process: bool = True,
+    time_limit: float = 60.0,
     tol: float = 1e-10,
     cache: dict | None = None,
 ) -> BaselinePlan:
@@ -168,7 +169,7 @@ def plan_safety_bisection(
 
     Parameters
     ----------
-    environment, start, goal, step, execution, seed, iterations, fresh_process
+    environment, start, goal, step, execution, seed, iterations, fresh_process, time_limit
         As in :func:`trajrisk.planning.plan_safe` (each level plans with the same seed).
     risk : float
         The budget.
@@ -200,7 +201,7 @@ def plan_safety_bisection(
         alpha = 1.0 - np.exp(-0.5 * r * r)
         try:
             res = plan_safe(environment, start, goal, alpha, step=step, execution=execution, seed=seed,
-                            iterations=iterations, fresh_process=fresh_process)
+                            iterations=iterations, fresh_process=fresh_process, time_limit=time_limit)
         except PlanningError:
             return np.inf, None
         rep = evaluate_distribution(res.distribution, environment, bounds=[bound], tol=tol)
@@ -228,13 +229,14 @@ def plan_inflation_mc(
     inflation: tuple[float, float] | None = None,
     samples: int = 10_000,
     fresh_process: bool = True,
+    time_limit: float = 60.0,
     cache: dict | None = None,
 ) -> BaselinePlan:
     """Baseline (c), MCMP style: bisecting a uniform obstacle inflation, risk by Monte Carlo.
 
     Parameters
     ----------
-    environment, start, goal, step, execution, seed, iterations, fresh_process
+    environment, start, goal, step, execution, seed, iterations, fresh_process, time_limit
         As in :func:`trajrisk.planning.plan_nominal` (each inflation plans with the same seed).
     risk : float
         The budget, compared with the Monte Carlo estimate.
@@ -264,7 +266,8 @@ def plan_inflation_mc(
     def evaluate(c):
         try:
             res = plan_nominal(environment, start, goal, step=step, seed=seed, execution=execution, clearance=c,
-                               iterations=iterations, fresh_process=fresh_process, max_attempts=2)
+                               iterations=iterations, fresh_process=fresh_process, max_attempts=2,
+                               time_limit=time_limit)
         except PlanningError:
             return np.inf, None
         est = monte_carlo(res.distribution, environment, samples=samples, rng=np.random.default_rng([seed, 7]))
