@@ -73,10 +73,41 @@ def ground_system(ground_plan) -> LinearGaussianSystem:
 
 
 @pytest.fixture(scope="session")
-def demo_safe_plans():
+def demo_safe_plans(tmp_path_factory, request):
     """The quick safety-levels plans of the demo environment (25, 50, 75 and
     99 %), planned once per session in fresh processes (reproducible):
-    shared by the safety tests and the quick experiments."""
+    shared by the safety tests and the quick experiments, and by the test
+    workers (one plans them, the others read its pickle)."""
     from trajrisk.experiments import safety_levels
 
-    return safety_levels.safe_plans(safety_levels.Config.quick(0))
+    def plan():
+        return safety_levels.safe_plans(safety_levels.Config.quick(0))
+
+    if not hasattr(request.config, "workerinput"):  # not a pytest-xdist worker
+        return plan()
+    return _shared(tmp_path_factory.getbasetemp().parent / "demo_safe_plans", plan)
+
+
+def _shared(base, compute, wait=600.0):
+    """compute() once for all test workers: the first to create ``base``.lock
+    computes and writes ``base``.pkl; the others wait for it (and compute
+    themselves if it does not come)."""
+    import os
+    import pickle
+    import time
+
+    done, lock = base.with_suffix(".pkl"), base.with_suffix(".lock")
+    try:
+        os.mkdir(lock)  # atomic: one worker wins
+    except FileExistsError:
+        deadline = time.monotonic() + wait
+        while time.monotonic() < deadline:
+            if done.exists():
+                return pickle.loads(done.read_bytes())
+            time.sleep(0.2)
+        return compute()
+    value = compute()
+    tmp = base.with_suffix(f".{os.getpid()}.tmp")
+    tmp.write_bytes(pickle.dumps(value))
+    os.replace(tmp, done)
+    return value

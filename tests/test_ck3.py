@@ -3,7 +3,9 @@ numpy kernels and Monte Carlo."""
 
 from __future__ import annotations
 
+import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -75,22 +77,35 @@ def test_rect_owen_is_the_quadrature():
 
 
 # ------------------------------------------------------------------ Owen's T
-def test_owens_t_against_mpmath_and_scipy():
-    # T(h, a) = 1/(2 pi) int_0^a exp(-h^2 (1 + x^2) / 2) / (1 + x^2) dx, for mpmath in
-    # y = h x (h > 0): exp(-h^2/2) / (2 pi h) int_0^{a h} exp(-y^2/2) / (1 + y^2/h^2) dy
+def _owens_t_mpmath(h, a):
+    """T(h, a) = 1/(2 pi) int_0^a exp(-h^2 (1 + x^2) / 2) / (1 + x^2) dx by mpmath, in
+    y = h x (h > 0): exp(-h^2/2) / (2 pi h) int_0^{a h} exp(-y^2/2) / (1 + y^2/h^2) dy."""
     mp.dps = 30
+    if h == 0.0:
+        return mp.atan(mpf(a)) / (2 * mp.pi)
+    H, top = mpf(h), mpf(a) * mpf(h)
+    pts = [mpf(0)] + [mpf(k) for k in range(1, 12) if k < top] + [min(top, mpf(40))]
+    return mp.exp(-H * H / 2) / (2 * mp.pi * H) * quad(lambda y: mp.exp(-y * y / 2) / (1 + y * y / (H * H)), pts)
+
+
+_OWENS_T_REFS = Path(__file__).parent / "data" / "owens_t_mpmath.json"
+
+
+@pytest.mark.slow
+def test_owens_t_reference_values():
+    for h, a, ref in json.loads(_OWENS_T_REFS.read_text())["values"]:
+        want = _owens_t_mpmath(h, a)
+        assert abs(mpf(ref) - want) <= mpf(10) ** -22 * abs(want)
+
+
+def test_owens_t_against_mpmath_and_scipy():
+    # against mpmath's values at 30 digits (stored; the slow suite recomputes them)
     worst = 0.0
-    for h in [0.0, 0.3, 0.999, 1.0, 1.001, 2.5, 5.75, 9.0, 14.0, 25.0]:
-        for a in [1e-9, 0.05, 0.4, 0.999999, 1.0, 1.000001, 2.0, 7.5, 50.0]:
-            if h == 0.0:
-                ref = mp.atan(mpf(a)) / (2 * mp.pi)
-            else:
-                H, top = mpf(h), mpf(a) * mpf(h)
-                pts = [mpf(0)] + [mpf(k) for k in range(1, 12) if k < top] + [min(top, mpf(40))]
-                ref = mp.exp(-H * H / 2) / (2 * mp.pi * H) * quad(lambda y: mp.exp(-y * y / 2) / (1 + y * y / (H * H)), pts)
-            if ref > 1e-300:
-                worst = max(worst, float(abs(owens_t_py(h, a) - ref) / ref))
-                assert owens_t_py(h, -a) == -owens_t_py(h, a)
+    for h, a, ref in json.loads(_OWENS_T_REFS.read_text())["values"]:
+        ref = float(ref)
+        if ref > 1e-300:
+            worst = max(worst, abs(owens_t_py(h, a) - ref) / ref)
+            assert owens_t_py(h, -a) == -owens_t_py(h, a)
     assert worst < 5e-13
     # scipy agrees where it is accurate (it loses relative accuracy for tiny a and large h)
     hs, as_ = np.meshgrid(np.linspace(0, 8, 33), np.linspace(-3, 3, 25))

@@ -44,9 +44,12 @@ def test_pair_cov_and_cov_rows_against_dense_products():
     # every block against the product of transitions E[x_t x_s^T] = P Abar_{t-1}...Abar_s Sigma_s P^T,
     # on a dense random chain of more than one 64-step tile; cov_rows over uneven blocks
     rng = np.random.default_rng(4)
-    T1, d = 70, 2
-    M = rng.normal(size=(T1 * d, T1 * d))
-    dist = TrajectoryDistribution.from_dense(rng.normal(size=(T1, d)), M @ M.T + 0.5 * np.eye(T1 * d))
+    T1, d, N = 70, 2, 4
+    A = 0.9 * rng.normal(size=(T1 - 1, N, N)) / np.sqrt(N)
+    G = rng.normal(size=(T1 - 1, N, N))
+    S0 = rng.normal(size=(N, N))
+    dist = TrajectoryDistribution.from_chain(rng.normal(size=(T1, d)), A, G @ np.swapaxes(G, 1, 2), rng.normal(size=(d, N)),
+                                             S0 @ S0.T)
     P, A, S = dist.position_map, dist.transition, dist.state_cov
     want = np.empty((T1, T1, d, d))
     for s in range(T1):
