@@ -31,7 +31,8 @@ def test_evaluate_json_contract(capsys):
 
     assert main(["evaluate", str(bundled_path("demo")), "--json", "--samples", "2000", "--seed", "1"]) == 0
     d = json.loads(capsys.readouterr().out)
-    assert set(d) == {"steps", "time", "seconds", "event_probabilities", "bounds", "estimates", "warnings"}
+    assert set(d) == {"steps", "time", "seconds", "event_probabilities", "bounds", "best_upper", "best_lower", "estimates",
+                      "warnings"}
     assert d["time"] == "discrete"
     assert set(BOUND_NAMES) <= set(d["bounds"])
     for name, b in d["bounds"].items():

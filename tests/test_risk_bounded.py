@@ -9,7 +9,7 @@ import sys
 import numpy as np
 import pytest
 
-from trajrisk.bounds import BOUNDS
+from trajrisk.bounds import default_bounds
 from trajrisk.cli import main
 from trajrisk.closed_loop import Execution
 from trajrisk.estimators import monte_carlo
@@ -52,7 +52,7 @@ def _check_plan(res, risk, step):
     # the certificate is evaluate's, recomputed independently from the plan's states
     rep = evaluate_distribution(ex.distribution(res.plan), ENV, bounds=["hunter_chain"])
     assert rep.bounds["hunter_chain"].value == pytest.approx(res.certified, rel=1e-12)
-    assert set(res.report.bounds) == set(BOUNDS)  # every other bound too
+    assert set(res.report.bounds) == set(default_bounds())  # every other bound of evaluate's default set too
     assert res.report.bounds["hunter"].value <= res.certified + 1e-12
     st = res.plan.states
     np.testing.assert_array_equal(st[0], START)
