@@ -3,7 +3,7 @@
 With z ~ N(0, I_3) and the polytope P with facets f (outward unit normal
 n_f, signed distance h_f = max over P of n_f . z, > 0 when the origin is on
 the inner side), the cones from the origin over the facets give, pointwise
-for the indicator (the 3D analogue of the 2D Owen's T fan, DESIGN.md sec. 3),
+for the indicator (the 3D analogue of the 2D Owen's T fan, docs/design.md 4.1 and 4.3),
 
     P(z in P) = W - sum_f sign(h_f) B_f,
 
