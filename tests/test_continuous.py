@@ -16,7 +16,7 @@ from scipy import integrate
 
 from trajrisk.continuous import LatticeRule, refine, rice_bound, step_event_probabilities
 from trajrisk.continuous.bridge import Polygons, crossing, expected_crossing, touch_bounds, wedge_avoidance
-from trajrisk.estimators import continuous_monte_carlo
+from trajrisk.estimators import continuous_monte_carlo, step_event_monte_carlo
 from trajrisk.geometry import Environment, Polytope
 from trajrisk.intra_step import van_loan
 from trajrisk.models import double_integrator
@@ -128,6 +128,25 @@ def test_step_events_bracket_their_monte_carlo(small, kw):
     assert BOUNDS["hunter_chain"].func(ev) >= risk - 4 * se
     assert BOUNDS["frechet"].func(ev) <= risk + 4 * se
     assert np.all(tab.hits_low <= tab.hits_up)
+
+
+def test_step_event_monte_carlo_agrees_with_the_bounds_and_the_risk(small):
+    dist, env = small
+    tab = step_event_monte_carlo(dist, env, samples=4000, depth=5, rng=5)
+    n = tab.samples
+    # per path: runs of hits <= hits, and at least one run when there is a hit
+    assert tab.boole[0] >= tab.chain[0] >= tab.union[0]
+    assert tab.chain[0] == pytest.approx(tab.p_step.sum() - tab.p_consecutive.sum(), abs=1e-12)
+    # each P(S_t) inside the deterministic bracket of step_event_probabilities (4 binomial SE)
+    ev = step_event_probabilities(dist, env, error="proven")
+    se = np.sqrt(np.maximum(tab.p_step * (1 - tab.p_step), 1.0 / n) / n)
+    assert np.all(tab.p_step <= ev.p + ev.p_err + 4 * se)
+    assert np.all(tab.p_step >= ev.p - ev.p_err - 4 * se)
+    # the union is the continuous-time risk: the same estimate as continuous_monte_carlo
+    ref = continuous_monte_carlo(dist, env, samples=4000, depth=5, rng=6)
+    assert abs(tab.union[0] - ref.value()) <= 4 * np.hypot(tab.union[1], ref.std_error())
+    with pytest.raises(ValueError, match="samples"):
+        step_event_monte_carlo(dist, env, samples=1)
 
 
 def test_evaluate_continuous_report_and_json(small):

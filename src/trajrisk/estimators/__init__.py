@@ -21,7 +21,7 @@ from __future__ import annotations
 from typing import Callable, Protocol
 
 from ..events import obstacle_masses
-from .continuous import DepthTable, continuous_monte_carlo
+from .continuous import DepthTable, StepEventTable, continuous_monte_carlo, step_event_monte_carlo
 from .estimate import Estimate, clopper_pearson_interval, wilson_interval
 from .importance import importance_sampling
 from .monte_carlo import monte_carlo
@@ -35,6 +35,8 @@ __all__ = [
     "importance_sampling",
     "continuous_monte_carlo",
     "DepthTable",
+    "step_event_monte_carlo",
+    "StepEventTable",
     "wilson_interval",
     "clopper_pearson_interval",
 ]
