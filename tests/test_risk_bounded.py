@@ -206,6 +206,8 @@ def test_plan_risk_writes_a_scenario_that_evaluate_certifies(tmp_path, capsys):
         (["--risk", "0.1", "--safety", "0.9"], "argument --risk: not allowed with argument --safety"),
         (["--risk", "0.1", "--nominal"], "argument --risk: not allowed with argument --nominal"),
         (["--risk", "0.1", "--bound", "kwerel"], "argument --bound: invalid choice: 'kwerel'"),
+        (["--time", "continuous"], "argument --time: only with --risk"),
+        (["--risk", "0.1", "--time", "continuous", "--bound", "hunter"], "bound: 'hunter' has no continuous-time version"),
     ],
 )
 def test_plan_risk_usage_errors_exit_2(tmp_path, capsys, extra, message):
@@ -216,6 +218,31 @@ def test_plan_risk_usage_errors_exit_2(tmp_path, capsys, extra, message):
     assert info.value.code == 2
     assert message in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_continuous_time_plans_are_certified_at_any_time(tmp_path, capsys):
+    # the certificate is the step events' chain bound (collision at any time), recomputed
+    # here from the written file, and above the continuous-time Monte Carlo
+    from trajrisk.estimators import continuous_monte_carlo
+    from trajrisk.scenario import load_scenario
+
+    out = tmp_path / "ct.yaml"
+    assert main(["plan", "--risk", "0.1", "--seed", "3", "--iterations", "150", "--step", "0.05", "--time", "continuous",
+                 "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "step_chain" in text and "(certified, collision at any time)" in text
+    sc = load_scenario(out)
+    assert sc.data["time"] == "continuous"
+    assert main(["evaluate", str(out), "--samples", "0", "--json", "--bounds", "step_chain"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d["time"] == "continuous" and d["bounds"]["step_chain"]["value"] <= 0.1
+    res = plan_risk_bounded(ENV, START, GOAL, 0.1, seed=3, time="continuous", **FAST)
+    assert res.bound == "step_chain" and res.time == "continuous" and res.certified <= 0.1
+    assert res.report.time == "continuous" and res.report.bounds["step_chain"].value == res.certified
+    mc = continuous_monte_carlo(res.distribution, ENV, samples=4000, depth=5, rng=0)
+    assert res.certified >= mc.value() - 4 * mc.std_error()
+    with pytest.raises(ValueError, match="time: expected 'discrete' or 'continuous'"):
+        plan_risk_bounded(ENV, START, GOAL, 0.1, time="always", **FAST)
 
 
 def test_plan_risk_that_cannot_be_met_exits_2_and_writes_nothing(tmp_path, capsys):

@@ -123,19 +123,21 @@ class RiskReport:
 
     def table(self) -> str:
         """A plain-text table: one row per bound, then the estimates."""
-        rows = [f"{'bound':<24}{'kind':<8}{'value':>14}{'seconds':>11}"]
+        names = [*self.bounds, *self.estimates]
+        w = max([24, *(len(n) + 2 for n in names)])  # a name column that every name fits in
+        rows = [f"{'bound':<{w}}{'kind':<8}{'value':>14}{'seconds':>11}"]
         rows.append("-" * len(rows[0]))
         for kind in ("upper", "lower"):
             for b in self.bounds.values():
                 if b.kind == kind:
-                    rows.append(f"{b.name:<24}{b.kind:<8}{_fmt(b.value):>14}{b.seconds:>11.4f}")
+                    rows.append(f"{b.name:<{w}}{b.kind:<8}{_fmt(b.value):>14}{b.seconds:>11.4f}")
         for kind in ("upper", "lower"):
             b = self.best(kind)
             if b is not None:
-                rows.append(f"{'best_' + kind:<24}{kind:<8}{_fmt(b[0]):>14}{'':>11}  ({b[1]})")
+                rows.append(f"{'best_' + kind:<{w}}{kind:<8}{_fmt(b[0]):>14}{'':>11}  ({b[1]})")
         for name, e in self.estimates.items():
             ci = f"[{_fmt(e.ci95[0])}, {_fmt(e.ci95[1])}]"
-            rows.append(f"{name:<24}{'estimate':<8}{_fmt(e.value):>14}{e.seconds:>11.4f}  95% CI {ci}, {e.samples} samples")
+            rows.append(f"{name:<{w}}{'estimate':<8}{_fmt(e.value):>14}{e.seconds:>11.4f}  95% CI {ci}, {e.samples} samples")
         T = self.steps - 1
         rows.append(
             f"{self.steps} positions ({T} step{'s' if T != 1 else ''}); event probabilities within "

@@ -76,6 +76,9 @@ def _parser() -> argparse.ArgumentParser:
                    help="the shortest plan whose end-to-end collision probability is certified at most BUDGET, in (0, 1)")
     p.add_argument("--bound", choices=["hunter_chain", "hunter", "boole"], default="hunter_chain",
                    help="with --risk: the bound that certifies the plan (default hunter_chain)")
+    p.add_argument("--time", choices=("discrete", "continuous"), default=None,
+                   help="with --risk: certify collision at the sampling instants (default) or at any time "
+                        "(the bound's step-event version: step_chain, step_boole)")
     p.add_argument("--step", type=_positive_float, default=0.02, help="step length (default 0.02)")
     p.add_argument("--scenario", help="plan in this scenario's environment, from its plan's start to its goal")
     p.add_argument("--start", type=_point, metavar="X,Y", help="start position (default: random, or the scenario's)")

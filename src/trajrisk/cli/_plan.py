@@ -13,6 +13,8 @@ def _cmd_plan(args) -> int:
 
     if args.risk is not None and (args.safety is not None or args.nominal):
         return _fail(f"argument --risk: not allowed with argument {'--nominal' if args.nominal else '--safety'}")
+    if args.time is not None and args.risk is None:
+        return _fail("argument --time: only with --risk")
     safety = 0.99 if args.safety is None else args.safety
     out = _output(args.out)
     execution, base = None, None
@@ -60,13 +62,18 @@ def _plan_risk(args, env, start, goal, execution, base, out) -> int:
     try:
         kw = {} if args.iterations is None else {"samples": args.iterations}
         result = plan_risk_bounded(env, start, goal, args.risk, bound=args.bound, step=args.step, execution=execution,
-                                   seed=args.seed, progress=progress, **kw)
+                                   seed=args.seed, progress=progress, time=args.time or "discrete", **kw)
     finally:
         progress.close()
     data = scenario_dict(env, result.plan, execution=execution, monte_carlo={"samples": 100_000, "seed": args.seed})
     if base is not None:
         data = {**base.data, "plan": data["plan"]}
+    if result.time == "continuous":  # evaluate reads the file in the time it was certified in
+        data["time"] = "continuous"
+    elif base is not None:
+        data.pop("time", None)
     path = save_scenario(data, out)
+    when = ", collision at any time" if result.time == "continuous" else ""
     print(f"wrote {path}: a plan of {result.plan.T} steps, length {result.length:.4f}, "
-          f"{result.bound} {result.certified:.4g} <= {result.risk:g} (certified), planned in {result.seconds:.2f} s")
+          f"{result.bound} {result.certified:.4g} <= {result.risk:g} (certified{when}), planned in {result.seconds:.2f} s")
     return 0

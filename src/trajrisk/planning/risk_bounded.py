@@ -25,6 +25,19 @@ probability of collision, start to goal, is at most ``risk``, with a proof":
    was optimistic near the goal), it runs again with a tightened internal
    budget, at most ``rounds`` times.
 
+**Continuous time** (``time='continuous'``): the certificate is the
+continuous-time version of the bound (``step_chain`` for ``hunter_chain``,
+``step_boole`` for ``boole``: the bound on the step events S_t, collision
+at any time, :mod:`trajrisk.continuous`), in the certification of every
+goal path and of the plan returned. The search still adds up the chain bound
+of the instants, which the step events' bound exceeds (by 1.5 to 3 times on
+plans that pass obstacle corners); the first goal paths then fail their
+certificate, and the next search's internal budget is tightened by the worst
+ratio seen (the loop of step 4), so that within ``rounds`` searches the
+search's instants budget stands in for the continuous-time one. Shortcuts
+keep the instants' bound within that internal budget, and the plan returned
+is the last of them whose continuous-time bound is within ``risk``.
+
 The chain bound is what the search adds up, for every ``bound``: Boole's sum
 for ``boole``; for ``hunter``, whose tree bound needs every pair of steps
 (no sum over edges), the chain bound, which is never below it, so a plan
@@ -43,7 +56,7 @@ gives the same plan in any process.
 
 from __future__ import annotations
 
-import time
+from time import perf_counter
 from dataclasses import dataclass, field
 from typing import Callable
 
@@ -60,10 +73,12 @@ from .rrt_star import ClearanceChecker, PlanningError, check_endpoints
 from .search import label_search
 from .smoothing import PathEvaluator, smooth
 
-__all__ = ["PLANNING_BOUNDS", "RiskBoundedPlan", "plan_risk_bounded", "steady_sigma"]
+__all__ = ["PLANNING_BOUNDS", "CONTINUOUS_CERTIFICATES", "RiskBoundedPlan", "plan_risk_bounded", "steady_sigma"]
 
 #: The bounds a plan can be certified by.
 PLANNING_BOUNDS = ("hunter_chain", "hunter", "boole")
+#: Their continuous-time versions (``time='continuous'``; Hunter's tree has none).
+CONTINUOUS_CERTIFICATES = {"hunter_chain": "step_chain", "boole": "step_boole"}
 
 #: Clearances of the roadmap's corner samples, in steady-state standard deviations.
 CORNER_SIGMAS = np.array([0.4, 0.8, 1.3, 1.9, 2.7, 3.7, 4.8])
@@ -102,7 +117,8 @@ class RiskBoundedPlan:
     report : RiskReport
         Every bound of the plan (``evaluate_distribution``, no Monte Carlo).
     bound : str
-        The bound that certifies it.
+        The bound that certifies it (``step_chain`` or ``step_boole`` in
+        continuous time).
     risk : float
         The budget.
     certified : float
@@ -117,6 +133,8 @@ class RiskBoundedPlan:
         The budget of the last search.
     stats : dict
         Roadmap and search counts, and seconds per phase.
+    time : {'discrete', 'continuous'}
+        Collision at the instants, or at any time.
     """
 
     waypoints: np.ndarray
@@ -132,9 +150,10 @@ class RiskBoundedPlan:
     rounds: int
     internal_budget: float
     stats: dict = field(default_factory=dict)
+    time: str = "discrete"
 
 
-def _check_args(risk, bound, step, samples, rounds):
+def _check_args(risk, bound, step, samples, rounds, time="discrete"):
     try:
         risk = float(risk)
     except (TypeError, ValueError):
@@ -143,6 +162,11 @@ def _check_args(risk, bound, step, samples, rounds):
         raise ValueError(f"risk: must lie in (0, 1), got {risk:g}")
     if bound not in PLANNING_BOUNDS:
         raise ValueError(f"bound: expected one of {', '.join(PLANNING_BOUNDS)}, got {bound!r}")
+    if time not in ("discrete", "continuous"):
+        raise ValueError(f"time: expected 'discrete' or 'continuous', got {time!r}")
+    if time == "continuous" and bound not in CONTINUOUS_CERTIFICATES:
+        raise ValueError(f"bound: {bound!r} has no continuous-time version; with time 'continuous' use one of "
+                         f"{', '.join(CONTINUOUS_CERTIFICATES)}")
     step = float(step)
     if not np.isfinite(step) or step <= 0:
         raise ValueError(f"step: must be a positive number, got {step}")
@@ -179,6 +203,7 @@ def plan_risk_bounded(
     smoothing: int = 12,
     tol: float = 1e-10,
     progress: Callable[[int, int], None] | None = None,
+    time: str = "discrete",
 ) -> RiskBoundedPlan:
     """The shortest plan found whose end-to-end collision risk is certified at most ``risk``.
 
@@ -212,6 +237,10 @@ def plan_risk_bounded(
         Accuracy of the certificate's event probabilities (``evaluate``'s).
     progress : callable(done, total), optional
         Called during the search (roadmap vertices reached, of all).
+    time : {'discrete', 'continuous'}
+        Certify collision at the instants (the paper's) or at any time
+        (module notes, "Continuous time"; the model needs an intra-step law,
+        as the ground robot's).
 
     Returns
     -------
@@ -226,8 +255,8 @@ def plan_risk_bounded(
         Invalid start or goal; no path; or no plan within the budget, naming
         the smallest certified risk found.
     """
-    t_start = time.perf_counter()
-    risk, step = _check_args(risk, bound, step, samples, rounds)
+    t_start = perf_counter()
+    risk, step = _check_args(risk, bound, step, samples, rounds, time)
     execution = Execution() if execution is None else execution
     if not isinstance(execution, Execution):
         raise ValueError(f"execution: expected an Execution (trajrisk.closed_loop.Execution), got {type(execution).__name__}")
@@ -242,20 +271,24 @@ def plan_risk_bounded(
     T_est = max(1.0, 1.5 * float(np.linalg.norm(goal - start)) / step)  # steps of a path 1.5 times the straight line
     kw = _screening(risk, T_est, obstacles.L)
     stats: dict = {}
-    t0 = time.perf_counter()
+    t0 = perf_counter()
     size = float(np.max(np.ptp(environment.workspace.vertices, axis=0)))
     sigma = steady_sigma(loop, step)
     roadmap = build_roadmap(environment, start, goal, samples, step, radius=radius, rng=np.random.default_rng(seed),
                             corners=sigma * CORNER_SIGMAS, visibility=0.35 * size)
-    stats.update(vertices=roadmap.n, edges=roadmap.edges, radius=roadmap.radius, roadmap_seconds=time.perf_counter() - t0)
+    stats.update(vertices=roadmap.n, edges=roadmap.edges, radius=roadmap.radius, roadmap_seconds=perf_counter() - t0)
     check_name = "hunter_chain" if bound == "hunter" else bound  # the search's certificate: the bound it adds up
+    final = bound
+    if time == "continuous":
+        check_name = final = CONTINUOUS_CERTIFICATES[bound]
+
+    def value_of(dist, name) -> float:
+        return evaluate_distribution(dist, environment, bounds=[name], tol=tol, time=time).bounds[name].value
 
     def certify(path) -> float:
-        plan = path_plan(roadmap.points[path], step)
-        rep = evaluate_distribution(execution.distribution(plan), environment, bounds=[check_name], tol=tol)
-        return rep.bounds[check_name].value
+        return value_of(execution.distribution(path_plan(roadmap.points[path], step)), check_name)
 
-    t0 = time.perf_counter()
+    t0 = perf_counter()
     internal, result, used = risk, None, 0
     for used in range(1, rounds + 1):
         result = label_search(roadmap, loop, obstacles, internal, certify, certified_budget=risk, pairs=pairs,
@@ -264,7 +297,7 @@ def plan_risk_bounded(
             break
         optimism = max(c / max(r, 1e-300) for r, c in result.failures)
         internal = min(0.9 * internal, 0.95 * risk / optimism)
-    stats.update(search=result.stats, search_seconds=time.perf_counter() - t0)
+    stats.update(search=result.stats, search_seconds=perf_counter() - t0)
     if result.path is None:
         safest = label_search(roadmap, loop, obstacles, 1.0, certify, objective="risk", pairs=pairs,
                               **_screening(1e-3, T_est, obstacles.L))
@@ -273,37 +306,38 @@ def plan_risk_bounded(
         raise PlanningError(f"no plan with risk <= {risk:.3g} within {samples} samples; "
                             f"the safest found is certified at {safest.certified:.2g}")
     waypoints = roadmap.points[result.path]
-    t0 = time.perf_counter()
+    t0 = perf_counter()
     if smoothing:
         ev = PathEvaluator(loop, environment, step, pairs=pairs, **kw)
-        target = risk * (1 - 1e-6)
+        target = (risk if time == "discrete" else internal) * (1 - 1e-6)  # the instants' bound, the search's own
         waypoints, history = smooth(waypoints, ev, target, rng=np.random.default_rng([seed, 1]), rounds=smoothing)
     else:
         history = [waypoints]
-    stats.update(smoothing_steps=len(history) - 1, smoothing_seconds=time.perf_counter() - t0)
+    stats.update(smoothing_steps=len(history) - 1, smoothing_seconds=perf_counter() - t0)
     # the certificate: the last shortcut path that evaluate certifies (the search's path is)
     for w in reversed(history):
         plan = path_plan(w, step)
         dist = execution.distribution(plan)
-        value = evaluate_distribution(dist, environment, bounds=[bound], tol=tol).bounds[bound].value
+        value = value_of(dist, final)
         if value <= risk:
             waypoints = w
             break
     else:  # pragma: no cover - the search's path is certified by the chain bound, which Hunter's never exceeds
-        raise PlanningError(f"no certified plan: the search's path has {bound} {value:.3g} > {risk:.3g}")
-    report = evaluate_distribution(dist, environment, tol=tol)
+        raise PlanningError(f"no certified plan: the search's path has {final} {value:.3g} > {risk:.3g}")
+    report = evaluate_distribution(dist, environment, tol=tol, time=time)
     return RiskBoundedPlan(
         waypoints=np.array(waypoints),
         step=step,
         plan=plan,
         distribution=dist,
         report=report,
-        bound=bound,
+        bound=final,
         risk=risk,
-        certified=float(report.bounds[bound].value),
+        certified=float(report.bounds[final].value),
         length=path_length(waypoints),
-        seconds=time.perf_counter() - t_start,
+        seconds=perf_counter() - t_start,
         rounds=used,
         internal_budget=internal,
         stats=stats,
+        time=time,
     )
