@@ -287,3 +287,17 @@ def test_demo_legend_covers_no_obstacle():
     legend = ax.get_legend().get_window_extent()
     # the legend lies outside the axes (below them), so it covers neither the plan nor an obstacle
     assert legend.y1 <= ax.get_window_extent().y0 + 1
+
+
+def test_plan_panels_legend_names_ellipses_only_when_drawn():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from trajrisk.plotting import plan_panels
+    from trajrisk.scenario import bundled_scenario
+
+    sc = bundled_scenario("demo")
+    d = sc.distribution()
+    for covs, label in ((None, "planned positions"), (d.marginal_cov, "planned positions and confidence ellipses")):
+        fig = plan_panels(sc.environment, [{"mean": d.mean, "covs": covs, "radius": 2.0, "title": "p"}], "s", ncols=1)
+        assert [t.get_text() for t in fig.legends[0].get_texts()] == [label, "obstacles"]

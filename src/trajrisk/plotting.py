@@ -145,8 +145,8 @@ def plan_panels(environment, panels, suptitle: str, ncols: int = 2):
     Parameters
     ----------
     panels : list of dict
-        Each with ``mean`` (T+1, 2), ``covs`` (T+1, 2, 2), ``radius`` (Mahalanobis
-        radius of its ellipses) and ``title``.
+        Each with ``mean`` (T+1, 2), ``covs`` (T+1, 2, 2) or None (no
+        ellipses), ``radius`` (Mahalanobis radius of its ellipses) and ``title``.
     """
     plt = _plt()
     nrows = int(np.ceil(len(panels) / ncols))
@@ -164,7 +164,8 @@ def plan_panels(environment, panels, suptitle: str, ncols: int = 2):
 
     fig.legend(
         handles=[
-            Line2D([], [], color="#1f77b4", marker=".", label="planned positions and confidence ellipses"),
+            Line2D([], [], color="#1f77b4", marker=".", label="planned positions and confidence ellipses"
+                   if any(p.get("covs") is not None for p in panels) else "planned positions"),
             Patch(**OBSTACLE_STYLE, label="obstacles"),
         ],
         loc="lower center",
