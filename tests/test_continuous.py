@@ -161,6 +161,25 @@ def test_evaluate_continuous_report_and_json(small):
         evaluate_distribution(dist, env, time="continuous", bounds=["boole"])
     with pytest.raises(ValueError, match="^time: expected"):
         evaluate_distribution(dist, env, time="sometimes")
+    assert d["step_method"] == "halfplane" and "step events by halfplane" in rep.table()
+
+
+def test_step_method_chooses_how_the_step_events_are_bounded(small, capsys):
+    dist, env = small
+    rep = evaluate_distribution(dist, env, time="continuous", bounds=["step_chain"], step_method="lattice")
+    direct = step_event_probabilities(dist, env, method="lattice")
+    from trajrisk.bounds import BOUNDS
+
+    assert rep.step_method == "lattice" and rep.to_dict()["step_method"] == "lattice"
+    assert rep.bounds["step_chain"].value == pytest.approx(BOUNDS["hunter_chain"].func(direct), rel=1e-12)
+    with pytest.raises(ValueError, match="^step_method: only with time 'continuous'"):
+        evaluate_distribution(dist, env, step_method="lattice")
+    with pytest.raises(ValueError, match="^step_method: expected"):
+        evaluate_distribution(dist, env, time="continuous", step_method="exact")
+    from trajrisk.cli import main
+
+    assert main(["evaluate", "demo", "--samples", "0", "--step-method", "hybrid"]) == 2
+    assert "step_method: only with time 'continuous'" in capsys.readouterr().err
 
 
 def test_rice_is_stable_in_the_time_grid():

@@ -64,7 +64,7 @@ def continuous_bounds(distribution, environment, names=None, tol: float | None =
         events (default: :data:`trajrisk.events.DEFAULT_TOL`).
     points_per_step : int
         K of the grid lower bounds.
-    step_method : {'halfplane', 'lattice'}
+    step_method : {'halfplane', 'hybrid', 'lattice'}
         How the step events are computed (:func:`trajrisk.continuous.step_event_probabilities`).
 
     Returns

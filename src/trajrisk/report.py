@@ -71,6 +71,9 @@ class RiskReport:
         Collision at the sampling instants (events E_t) or at any time
         (bounds of :mod:`trajrisk.continuous`; ``events`` are then the step
         events S_t, or the refined grid's for smooth paths).
+    step_method : {'halfplane', 'hybrid', 'lattice'} or None
+        How the step events were bounded (continuous time, Brownian paths;
+        None otherwise); in the JSON and the table's time line then.
     """
 
     steps: int
@@ -80,6 +83,7 @@ class RiskReport:
     estimates: dict = field(default_factory=dict)
     warnings: tuple = ()
     time: str = "discrete"
+    step_method: str | None = None
 
     def best(self, kind: str) -> tuple[float, str] | None:
         """The smallest upper (``kind='upper'``) or largest lower bound
@@ -105,6 +109,7 @@ class RiskReport:
         return {
             "steps": self.steps,
             "time": self.time,
+            **({"step_method": self.step_method} if self.step_method is not None else {}),
             "seconds": round(self.seconds, 6),
             "event_probabilities": {
                 "p": [float(x) for x in self.events.p],
@@ -143,7 +148,8 @@ class RiskReport:
             f"{self.steps} positions ({T} step{'s' if T != 1 else ''}); event probabilities within "
             f"{self.events.max_abs_error:.1e}; bounds in {self.seconds:.3f} s"
         )
-        rows.append("time: continuous (collision at any time in [0, T])" if self.time == "continuous"
+        how = f"; step events by {self.step_method}" if self.step_method is not None else ""
+        rows.append(f"time: continuous (collision at any time in [0, T]{how})" if self.time == "continuous"
                     else "time: discrete (collision at the sampling instants)")
         estimated = [b.name for b in self.bounds.values() if not b.certified]
         if not estimated:
@@ -170,6 +176,7 @@ def evaluate_distribution(
     importance: int = 0,
     time: str = "discrete",
     points_per_step: int = 4,
+    step_method: str | None = None,
 ) -> RiskReport:
     """Bounds (and optionally Monte Carlo) for a trajectory distribution.
 
@@ -203,6 +210,14 @@ def evaluate_distribution(
         intra-step law.
     points_per_step : int
         Grid of the continuous-time lower bounds.
+    step_method : {'halfplane', 'hybrid', 'lattice'}, optional
+        How the step events of ``time='continuous'`` are bounded
+        (:func:`trajrisk.continuous.step_event_probabilities`): half-plane
+        integrals (deterministic, fast; loose at obstacle corners), the
+        randomized lattice rule on the vertices' tangent cones (tight at
+        corners, a statistical error, about 100 times the cost), or the
+        lattice only where the half-planes leave a gap. Default
+        'halfplane'; an error with ``time='discrete'``.
 
     Examples
     --------
@@ -212,11 +227,15 @@ def evaluate_distribution(
     """
     if time not in ("discrete", "continuous"):
         raise ValueError(f"time: expected 'discrete' or 'continuous', got {time!r}")
+    if step_method is not None and step_method not in ("halfplane", "hybrid", "lattice"):
+        raise ValueError(f"step_method: expected 'halfplane', 'hybrid' or 'lattice', got {step_method!r}")
+    if step_method is not None and time != "continuous":
+        raise ValueError("step_method: only with time 'continuous' (it says how the step events are bounded)")
     if isinstance(bounds, str):
         bounds = [bounds]
     if time == "continuous":
         return _evaluate_continuous(distribution, environment, bounds, samples, rng, tol, progress, setup_seconds,
-                                    importance, points_per_step)
+                                    importance, points_per_step, step_method or "halfplane")
     names = default_bounds() if bounds is None else list(dict.fromkeys(bounds))
     unknown = [n for n in names if n not in BOUNDS]
     if unknown:
@@ -260,7 +279,7 @@ def evaluate_distribution(
 
 
 def _evaluate_continuous(distribution, environment, bounds, samples, rng, tol, progress, setup_seconds, importance,
-                         points_per_step) -> RiskReport:
+                         points_per_step, step_method) -> RiskReport:
     """:func:`evaluate_distribution` with ``time='continuous'``."""
     from .continuous_bounds import continuous_bounds
 
@@ -273,15 +292,17 @@ def _evaluate_continuous(distribution, environment, bounds, samples, rng, tol, p
     except (TypeError, ValueError):
         raise ValueError(f"rng: expected None, a non-negative integer or a numpy Generator, got {rng!r}") from None
     t0 = _time.perf_counter()
-    found, events = continuous_bounds(distribution, environment, bounds, tol=tol, points_per_step=points_per_step)
+    found, events = continuous_bounds(distribution, environment, bounds, tol=tol, points_per_step=points_per_step,
+                                      step_method=step_method)
     results = {n: BoundResult(n, k, v, s, c) for n, (k, v, s, c) in found.items()}
     seconds = setup_seconds + _time.perf_counter() - t0
     estimates = {}
     if samples:
         estimates["continuous_monte_carlo"] = ESTIMATORS["continuous_monte_carlo"](distribution, environment, samples,
                                                                                   rng=gen, progress=progress)
+    used = step_method if any(n.startswith("step_") for n in results) else None  # None: no step events computed
     return RiskReport(steps=distribution.steps, seconds=seconds, events=events, bounds=results, estimates=estimates,
-                      time="continuous")
+                      time="continuous", step_method=used)
 
 
 def _warnings(tol, events, results) -> tuple:
@@ -331,6 +352,7 @@ def evaluate(
     progress: Callable[[int, int], None] | None = None,
     importance: int = 0,
     time: str | None = None,
+    step_method: str | None = None,
 ) -> RiskReport:
     """Evaluate a :class:`~trajrisk.scenario.Scenario`: every bound, and Monte Carlo.
 
@@ -354,6 +376,9 @@ def evaluate(
         Importance-sampling samples (0 skips it).
     time : {'discrete', 'continuous'}, optional
         The scenario's ``time`` by default.
+    step_method : {'halfplane', 'hybrid', 'lattice'}, optional
+        With ``time='continuous'``: how the step events are bounded
+        (:func:`evaluate_distribution`).
     """
     if not (hasattr(scenario, "distribution") and hasattr(scenario, "environment") and hasattr(scenario, "monte_carlo")):
         raise ValueError(
@@ -378,4 +403,5 @@ def evaluate(
         setup_seconds=_time.perf_counter() - t0,
         importance=importance,
         time=time,
+        step_method=step_method,
     )

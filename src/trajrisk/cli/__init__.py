@@ -40,6 +40,10 @@ def _parser() -> argparse.ArgumentParser:
         p.add_argument("--time", choices=("discrete", "continuous"), default=None,
                        help="collision at the sampling instants (the paper's) or at any time (default: the scenario's time, "
                             "else discrete)")
+        p.add_argument("--step-method", choices=("halfplane", "hybrid", "lattice"), default=None,
+                       help="with --time continuous: how the step events are bounded: half-plane integrals (default; "
+                            "fast, loose at obstacle corners), the lattice rule on the corners' tangent cones (tight, "
+                            "statistical error, about 100x the cost), or the lattice only near corners")
 
     def parallel_options(p, unit):
         g = p.add_mutually_exclusive_group()

@@ -99,7 +99,8 @@ def _cmd_evaluate_batch(args) -> int:
         except ValueError as e:
             items.append((name, None, None, _line(e)))
     options = {"bounds": _bound_names(args.bounds), "samples": args.samples, "rng": args.seed, "tol": args.tol,
-               "importance": args.importance, "time": args.time}
+               "importance": args.importance, "time": args.time,
+               "step_method": args.step_method}
     stack, ex = _open_executor(args)
     sink = _JsonLines(out)
     progress = Progress("evaluate")

@@ -24,6 +24,7 @@ def _report(scenario, args, label: str):
             progress=progress,
             importance=args.importance,
             time=args.time,
+            step_method=args.step_method,
         )
     finally:
         progress.close()
