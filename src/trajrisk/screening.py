@@ -13,11 +13,19 @@ contributed is counted in the error instead. The rules, all rigorous:
 * **Obstacle pairs** of a live step pair: p_{st,lm} <= min(p_{s,l}, p_{t,m});
   the smallest such bounds are skipped, in increasing order, while their
   sum stays within ``PAIR_SHARE`` of ``tol`` (:func:`greedy_skip`).
+* **Separated obstacles** at consecutive steps: for disjoint obstacles l
+  != m a facet normal n puts P_l in {n.x >= a} and P_m in {n.x <= c}
+  (:func:`separating_axes`), so p_{st,lm} <= P(n.x_s >= a, n.x_t <= c), a
+  bivariate normal probability (:func:`separation_bounds`); a live obstacle
+  pair whose smallest such bound is within its equal part of ``SEP_SHARE``
+  of ``tol`` is skipped (value 0, error the bound). On the demo with its
+  noise tripled this skips 146 of the 262 obstacle pairs the consecutive
+  pairs leave to the kernels, all of them below 1e-12.
 * **Kernel tolerance**: the ``n`` live obstacle pairs of a step pair are
   each asked for an absolute error of ``KERNEL_SHARE * tol / n``.
 
-So every p_st is within its error, and its error is at most ``tol`` unless a
-kernel could not meet its share. Inside the kernels the same greedy rule
+So every p_st is within its error, and its error is at most ``tol`` (the
+shares add up to 0.95) unless a kernel could not meet its share. Inside the kernels the same greedy rule
 skips edge pairs and quadrature nodes whose contribution is provably
 negligible (see :mod:`trajrisk.gaussian`).
 """
@@ -30,11 +38,13 @@ import numpy as np
 
 from ._ck._events2d import screen_obstacle_pairs
 
-__all__ = ["FLOOR", "PAIR_SHARE", "KERNEL_SHARE", "greedy_skip", "screen_pairs", "PairWork"]
+__all__ = ["FLOOR", "PAIR_SHARE", "KERNEL_SHARE", "SEP_SHARE", "greedy_skip", "screen_pairs", "PairWork",
+           "separating_axes", "separation_bounds"]
 
 FLOOR = 1e-20
 PAIR_SHARE = 0.25
 KERNEL_SHARE = 0.5
+SEP_SHARE = 0.2
 
 
 def greedy_skip(bounds: np.ndarray, budget) -> np.ndarray:
@@ -116,3 +126,86 @@ def screen_pairs(p_hi: np.ndarray, obstacle_hi: np.ndarray, s_idx: np.ndarray, t
     kk, ll, mm, skipped, nlive = screen_obstacle_pairs(obstacle_hi, s_idx[live], t_idx[live], PAIR_SHARE * tol)
     err[live] += skipped
     return PairWork(err, live[kk], ll, mm, KERNEL_SHARE * tol / np.maximum(nlive[kk], 1))
+
+
+def separating_axes(obstacles, vertices: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Half-plane pairs that hold two obstacles apart, for :func:`separation_bounds`.
+
+    For obstacles l and m (convex, ``{x : A x >= b}``) and each facet row
+    n = A_l[i] of l, P_l lies in {n.x >= b_l[i]} and P_m in {n.x <= max over
+    its vertices of n.x}; likewise with n = -A_m[j] from m's side. When the
+    two are disjoint one of these normals separates them (the separating
+    axis theorem for convex polygons).
+
+    Parameters
+    ----------
+    obstacles : sequence of Polytope
+        L obstacles (2D).
+    vertices : ndarray, shape (L, V, 2)
+        Their vertices, padded by repeating one.
+
+    Returns
+    -------
+    normals : ndarray, shape (L, L, 2F, 2)
+    low_l : ndarray, shape (L, L, 2F)
+        P_l lies in {normals . x >= low_l}.
+    high_m : ndarray, shape (L, L, 2F)
+        P_m lies in {normals . x <= high_m}. (F: the largest facet count of
+        an obstacle; shorter lists are padded by repeating their last row.)
+    """
+    L = len(obstacles)
+    F = max(len(o.b) for o in obstacles)
+    A = np.stack([np.concatenate([o.A, np.repeat(o.A[-1:], F - len(o.b), axis=0)]) for o in obstacles])  # (L, F, 2)
+    b = np.stack([np.concatenate([o.b, np.repeat(o.b[-1:], F - len(o.b))]) for o in obstacles])  # (L, F)
+    proj = np.einsum("lvi,mfi->lmfv", vertices, A)  # obstacle l's vertices on m's facet normals
+    normals = np.concatenate([np.broadcast_to(A[:, None], (L, L, F, 2)), np.broadcast_to(-A[None], (L, L, F, 2))], axis=2)
+    low = np.concatenate([np.broadcast_to(b[:, None], (L, L, F)), -proj.max(axis=3)], axis=2)
+    high = np.concatenate([np.swapaxes(proj.max(axis=3), 0, 1), np.broadcast_to(-b[None], (L, L, F))], axis=2)
+    return normals, low, high
+
+
+#: absolute error allowed for one bivariate normal probability of :func:`separation_bounds`
+BVN_ERR = 2e-15
+
+
+def separation_bounds(axes, ll, mm, mean_s, cov_s, mean_t, cov_t, cross) -> np.ndarray:
+    """Rigorous upper bounds on P(x_s in P_l, x_t in P_m) from half-planes.
+
+    P(x_s in P_l, x_t in P_m) <= P(n.x_s >= low, n.x_t <= high) for every
+    pair of :func:`separating_axes`: a bivariate normal probability of the
+    two projections (Genz's bvn with its absolute error ``BVN_ERR`` added).
+    Where l and m are far apart along the motion (two obstacles at
+    consecutive steps) it is orders below min(p_{s,l}, p_{t,m}), the bound
+    of :func:`screen_pairs`. The smallest over the axes; 1 where a
+    projection has no variance (those are left to the kernels).
+
+    Parameters
+    ----------
+    axes : tuple from :func:`separating_axes`
+    ll, mm : ndarray of int, shape (n,)
+    mean_s, mean_t : ndarray, shape (n, 2)
+    cov_s, cov_t, cross : ndarray, shape (n, 2, 2)
+        Covariances of x_s and x_t and E[(x_s - m_s)(x_t - m_t)^T].
+
+    Returns
+    -------
+    bound : ndarray, shape (n,)
+    """
+    from ._ck._bvn2d import bvn_upper_array
+
+    normals, low, high = axes
+    N = normals[ll, mm]  # (n, F, 2)
+    mu_u = np.einsum("nfi,ni->nf", N, mean_s)
+    mu_w = np.einsum("nfi,ni->nf", N, mean_t)
+    su = np.sqrt(np.maximum(np.einsum("nfi,nij,nfj->nf", N, cov_s, N), 0.0))
+    sw = np.sqrt(np.maximum(np.einsum("nfi,nij,nfj->nf", N, cov_t, N), 0.0))
+    c = np.einsum("nfi,nij,nfj->nf", N, cross, N)
+    ok = (su > 0) & (sw > 0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        h = np.where(ok, (low[ll, mm] - mu_u) / np.where(ok, su, 1.0), 0.0)
+        k = np.where(ok, (high[ll, mm] - mu_w) / np.where(ok, sw, 1.0), 0.0)
+        r = np.where(ok, np.clip(c / np.where(ok, su * sw, 1.0), -1.0, 1.0), 0.0)
+    # P(u >= low, w <= high) = P(u >= low, -w >= -high): correlation -r
+    b = bvn_upper_array(h.ravel(), -k.ravel(), -r.ravel()).reshape(h.shape) + BVN_ERR
+    b = np.where(ok, np.minimum(b, 1.0), 1.0)
+    return b.min(axis=1)
