@@ -8,7 +8,7 @@ half-plane integrals, estimated and proven error; and by ``method='hybrid'``),
 all the step bounds, the
 grid lower bounds, and with ``--lattice`` step_chain by the randomized
 lattice rule (the previous method, about 100 times slower); and each one's
-ratio to the baseline. The target is step_chain under 0.2 s.
+ratio to the baseline. The target is every continuous-time bound under 0.2 s.
 """
 
 from __future__ import annotations
@@ -48,8 +48,9 @@ def main(argv=None):
             step_event_probabilities(dist, env, method="hybrid")),
         "step_boole, step_chain, step_frechet": lambda: evaluate_distribution(
             dist, env, bounds=["step_boole", "step_chain", "step_frechet"], time="continuous"),
-        "grid lower bounds (K = 4)": lambda: evaluate_distribution(
+        "grid lower bounds (K = 2)": lambda: evaluate_distribution(
             dist, env, bounds=["grid_frechet", "grid_dawson_sankoff", "grid_kuai_alajaji_takahara"], time="continuous"),
+        "every continuous-time bound (the default set)": lambda: evaluate_distribution(dist, env, time="continuous"),
     }
     if args.lattice:
         work["step_chain by the lattice rule"] = lambda: BOUNDS["hunter_chain"].func(
@@ -58,7 +59,7 @@ def main(argv=None):
     for name, f in work.items():
         t = median_time(f, args.repeat)
         base = t if base is None else base
-        print(f"{name:<40} {t:9.3f} s  {t / base:8.1f}x baseline")
+        print(f"{name:<48} {t:9.3f} s  {t / base:8.1f}x baseline")
     return 0
 
 

@@ -15,8 +15,8 @@ docs/continuous-validation.json and .md.
 
 ``--reuse-mc`` recomputes the bounds only and takes the Monte Carlo of each
 case from a stored run, after checking that the case is the same
-distribution (its certified ``grid_frechet`` agrees to 1e-9): for a change
-of the bounds' method, the estimates do not change.
+distribution (its ``step_boole`` and ``step_chain``, or ``rice``, agree to
+1e-9): for a change of the bounds' method, the estimates do not change.
 """
 
 from __future__ import annotations
@@ -83,7 +83,9 @@ def check(name, dist, env, samples, seed, stored=None, with_steps=False):
             for n, base in ((f"step_boole_{method}", "boole"), (f"step_chain_{method}", "hunter_chain")):
                 bounds[n] = {"kind": "upper", "value": float(BOUNDS[base].func(ev)), "seconds": sec, "certified": False}
     if stored is not None:
-        same = abs(stored["bounds"]["grid_frechet"]["value"] - bounds["grid_frechet"]["value"]) <= 1e-9
+        # the same distribution: its upper bounds, which depend on neither the grid nor the step method, agree
+        keys = [k for k in ("step_boole", "step_chain", "rice") if k in bounds and k in stored["bounds"]]
+        same = bool(keys) and all(abs(stored["bounds"][k]["value"] - bounds[k]["value"]) <= 1e-9 for k in keys)
         if same:
             out = dict(stored, bounds=bounds, mc_reused=True, seconds=time.perf_counter() - t0)
             if with_steps:

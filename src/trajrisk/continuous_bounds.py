@@ -28,7 +28,13 @@ from .continuous.rice import rice_bound
 from .continuous.steps import step_event_probabilities
 from .events import DEFAULT_TOL, event_probabilities
 
-__all__ = ["CONTINUOUS_BOUNDS", "continuous_bound_names", "continuous_bounds"]
+__all__ = ["CONTINUOUS_BOUNDS", "GRID_POINTS", "continuous_bound_names", "continuous_bounds"]
+
+#: Default K of the grid lower bounds. On the demo the best of them (Kuai-Alajaji-
+#: Takahara on the grid) is 0.1738 at K = 2 and 0.1759 at K = 3 and 4, against a
+#: continuous-time risk of 0.314; every continuous-time bound of the demo costs
+#: 0.12 s at K = 2 and 0.25 s at K = 4 (benchmarks/bench_continuous.py).
+GRID_POINTS = 2
 
 #: name -> (kind, path it needs or None for any, the registry bound it evaluates)
 CONTINUOUS_BOUNDS = {
@@ -48,7 +54,7 @@ def continuous_bound_names(distribution) -> list[str]:
     return [n for n, (_, p, _) in CONTINUOUS_BOUNDS.items() if p in (None, path)]
 
 
-def continuous_bounds(distribution, environment, names=None, tol: float | None = None, points_per_step: int = 4,
+def continuous_bounds(distribution, environment, names=None, tol: float | None = None, points_per_step: int = GRID_POINTS,
                       step_method: str = "halfplane"):
     """Evaluate continuous-time bounds.
 

@@ -175,7 +175,7 @@ def evaluate_distribution(
     setup_seconds: float = 0.0,
     importance: int = 0,
     time: str = "discrete",
-    points_per_step: int = 4,
+    points_per_step: int = 2,
     step_method: str | None = None,
 ) -> RiskReport:
     """Bounds (and optionally Monte Carlo) for a trajectory distribution.
@@ -209,7 +209,8 @@ def evaluate_distribution(
         (``estimates['continuous_monte_carlo']``); needs a model with an
         intra-step law.
     points_per_step : int
-        Grid of the continuous-time lower bounds.
+        Grid of the continuous-time lower bounds (default 2,
+        :data:`trajrisk.continuous_bounds.GRID_POINTS`).
     step_method : {'halfplane', 'hybrid', 'lattice'}, optional
         How the step events of ``time='continuous'`` are bounded
         (:func:`trajrisk.continuous.step_event_probabilities`): half-plane
