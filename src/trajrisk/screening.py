@@ -146,12 +146,14 @@ def separating_axes(obstacles, vertices: np.ndarray) -> tuple[np.ndarray, np.nda
 
     Returns
     -------
-    normals : ndarray, shape (L, L, 2F, 2)
-    low_l : ndarray, shape (L, L, 2F)
+    normals : ndarray, shape (L, L, k, 2)
+    low_l : ndarray, shape (L, L, k)
         P_l lies in {normals . x >= low_l}.
-    high_m : ndarray, shape (L, L, 2F)
-        P_m lies in {normals . x <= high_m}. (F: the largest facet count of
-        an obstacle; shorter lists are padded by repeating their last row.)
+    high_m : ndarray, shape (L, L, k)
+        P_m lies in {normals . x <= high_m}. The k = min(AXES, 2F) facet
+        normals with the widest gaps low_l - high_m (F: the largest facet
+        count of an obstacle; shorter lists are padded by repeating their
+        last row).
     """
     L = len(obstacles)
     F = max(len(o.b) for o in obstacles)
@@ -161,8 +163,14 @@ def separating_axes(obstacles, vertices: np.ndarray) -> tuple[np.ndarray, np.nda
     normals = np.concatenate([np.broadcast_to(A[:, None], (L, L, F, 2)), np.broadcast_to(-A[None], (L, L, F, 2))], axis=2)
     low = np.concatenate([np.broadcast_to(b[:, None], (L, L, F)), -proj.max(axis=3)], axis=2)
     high = np.concatenate([np.swapaxes(proj.max(axis=3), 0, 1), np.broadcast_to(-b[None], (L, L, F))], axis=2)
-    return normals, low, high
+    # the axes with the widest gaps between the two (the bound falls fastest along them)
+    keep = np.argsort(high - low, axis=2)[..., :AXES]
+    take = lambda x: np.take_along_axis(x, keep if x.ndim == 3 else keep[..., None], axis=2)  # noqa: E731
+    return take(normals), take(low), take(high)
 
+
+#: facet normals per obstacle pair tried by :func:`separation_bounds`
+AXES = 2
 
 #: absolute error allowed for one bivariate normal probability of :func:`separation_bounds`
 BVN_ERR = 2e-15
