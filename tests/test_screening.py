@@ -8,7 +8,7 @@ import pytest
 from trajrisk.events import _padded_vertices, event_probabilities
 from trajrisk.gaussian import polygon_pair_mass
 from trajrisk.scenario import bundled_scenario, parse_scenario, bundled_path
-from trajrisk.screening import separating_axes, separation_bounds
+from trajrisk.screening import separation_bounds
 
 import yaml
 
@@ -35,7 +35,7 @@ def _random_joint(rng, n):
 def test_separation_bound_is_above_the_pair_mass():
     env = bundled_scenario("demo").environment
     verts = _padded_vertices(env)
-    axes = separating_axes(env.obstacles, verts)
+    axes = env.separating_axes
     rng = np.random.default_rng(0)
     n = 400
     ms, mt, Ss, St, C = _random_joint(rng, n)
@@ -53,8 +53,7 @@ def test_separation_bound_against_monte_carlo_on_close_obstacles():
     from trajrisk.geometry import Environment, Polytope
 
     env = Environment(Polytope.box([0, 0], [1, 1]), (Polytope.box([0.3, 0.3], [0.5, 0.5]), Polytope.box([0.52, 0.3], [0.7, 0.5])))
-    verts = _padded_vertices(env)
-    axes = separating_axes(env.obstacles, verts)
+    axes = env.separating_axes
     S = np.array([[1e-3, 0], [0, 1e-3]])
     J = np.block([[S, 0.95 * S], [0.95 * S, S]])
     ms, mt = np.array([[0.48, 0.4]]), np.array([[0.53, 0.4]])

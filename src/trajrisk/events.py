@@ -24,7 +24,7 @@ from .gaussian._pair3d import pair_masses_3d
 from .gaussian._polygon import _polygon_mass, polygon_mass_bound
 from .gaussian._polytope3d import _polytope_mass_3d
 from .pair_summary import PairAccumulator, PairSummary
-from .screening import FLOOR, SEP_SHARE, screen_pairs, separating_axes, separation_bounds
+from .screening import FLOOR, KERNEL_SHARE, SEP_SHARE, screen_pairs, separation_bounds
 
 __all__ = ["EventProbabilities", "event_probabilities", "obstacle_masses", "resolve_tol", "Pairs", "DEFAULT_TOL"]
 
@@ -173,16 +173,8 @@ class EventProbabilities:
 
 # ---------------------------------------------------------------- computation
 def _padded_vertices(environment) -> np.ndarray:
-    """Obstacle vertices (L, V, d), padded by repeating the last vertex (the
-    kernels' convention: zero-length edges contribute nothing)."""
-    obs = environment.obstacles
-    V = max(len(o.vertices) for o in obs)
-    out = np.empty((len(obs), V, environment.dim))
-    for i, o in enumerate(obs):
-        k = len(o.vertices)
-        out[i, :k] = o.vertices
-        out[i, k:] = o.vertices[-1]
-    return out
+    """Obstacle vertices (L, V, d), padded (:attr:`Environment.padded_vertices`, cached)."""
+    return environment.padded_vertices
 
 
 def _check_inputs(distribution, environment):
@@ -421,7 +413,7 @@ def _streamed_pairs(distribution, mean, cov, environment, pl, el, p, p_err, tol,
     return cons, cons_err, certified, acc.summary()
 
 
-def _separated(environment, verts, mean, cov, s, t, ll, mm, cross, pair, npairs, tol):
+def _separated(environment, mean, cov, s, t, ll, mm, cross, pair, npairs, tol):
     """The live obstacle pairs (l != m) of consecutive steps whose
     :func:`~trajrisk.screening.separation_bounds` is within SEP_SHARE of tol,
     shared equally among the step pair's obstacle pairs with l != m: (their
@@ -431,7 +423,7 @@ def _separated(environment, verts, mean, cov, s, t, ll, mm, cross, pair, npairs,
     k = np.flatnonzero((ll != mm) & (t == s + 1))  # where it pays: strong correlation, disjoint obstacles
     if k.size == 0:
         return None
-    axes = separating_axes(environment.obstacles, verts)
+    axes = environment.separating_axes
     b = separation_bounds(axes, ll[k], mm[k], mean[s[k]], cov[s[k]], mean[t[k]], cov[t[k]], cross[k])
     share = SEP_SHARE * tol / np.bincount(pair[k], minlength=npairs)[pair[k]]
     ok = b <= share
@@ -460,13 +452,15 @@ def _pair_values(mean, cov, cross_of, environment, pl, el, p, p_err, s_idx, t_id
         verts = _padded_vertices(environment)
         # obstacle pairs that a pair of half-planes holds apart within their share
         # of tol (disjoint obstacles at nearby steps): their bound, no kernel
-        sep = _separated(environment, verts, mean, cov, s, t, ll, mm, cross, pair, npairs, tol)
+        sep = _separated(environment, mean, cov, s, t, ll, mm, cross, pair, npairs, tol)
         if sep is not None:
             err += np.bincount(pair[sep[0]], weights=sep[1], minlength=npairs)
             keep = np.ones(pair.size, dtype=bool)
             keep[sep[0]] = False
-            pair, ll, mm, ktol, s, t, cross = pair[keep], ll[keep], mm[keep], ktol[keep], s[keep], t[keep], cross[keep]
+            pair, ll, mm, s, t, cross = pair[keep], ll[keep], mm[keep], s[keep], t[keep], cross[keep]
             v, e, c = v[keep], e[keep], c[keep]
+            # the kernels' share of tol, over the obstacle pairs left to them
+            ktol = KERNEL_SHARE * tol / np.bincount(pair, minlength=npairs)[pair]
         marg = (pl[s, ll], el[s, ll], pl[t, mm], el[t, mm])
         # the generic pairs (nonsingular marginal and conditional covariances)
         # whitened in one compiled pass (one factor per step, one whitened

@@ -15,7 +15,7 @@ contributed is counted in the error instead. The rules, all rigorous:
   sum stays within ``PAIR_SHARE`` of ``tol`` (:func:`greedy_skip`).
 * **Separated obstacles** at consecutive steps: for disjoint obstacles l
   != m a facet normal n puts P_l in {n.x >= a} and P_m in {n.x <= c}
-  (:func:`separating_axes`), so p_{st,lm} <= P(n.x_s >= a, n.x_t <= c), a
+  (:attr:`~trajrisk.geometry.Environment.separating_axes`), so p_{st,lm} <= P(n.x_s >= a, n.x_t <= c), a
   bivariate normal probability (:func:`separation_bounds`); a live obstacle
   pair whose smallest such bound is within its equal part of ``SEP_SHARE``
   of ``tol`` is skipped (value 0, error the bound). On the demo with its
@@ -39,7 +39,7 @@ import numpy as np
 from ._ck._events2d import screen_obstacle_pairs
 
 __all__ = ["FLOOR", "PAIR_SHARE", "KERNEL_SHARE", "SEP_SHARE", "greedy_skip", "screen_pairs", "PairWork",
-           "separating_axes", "separation_bounds"]
+           "separation_bounds"]
 
 FLOOR = 1e-20
 PAIR_SHARE = 0.25
@@ -128,50 +128,6 @@ def screen_pairs(p_hi: np.ndarray, obstacle_hi: np.ndarray, s_idx: np.ndarray, t
     return PairWork(err, live[kk], ll, mm, KERNEL_SHARE * tol / np.maximum(nlive[kk], 1))
 
 
-def separating_axes(obstacles, vertices: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Half-plane pairs that hold two obstacles apart, for :func:`separation_bounds`.
-
-    For obstacles l and m (convex, ``{x : A x >= b}``) and each facet row
-    n = A_l[i] of l, P_l lies in {n.x >= b_l[i]} and P_m in {n.x <= max over
-    its vertices of n.x}; likewise with n = -A_m[j] from m's side. When the
-    two are disjoint one of these normals separates them (the separating
-    axis theorem for convex polygons).
-
-    Parameters
-    ----------
-    obstacles : sequence of Polytope
-        L obstacles (2D).
-    vertices : ndarray, shape (L, V, 2)
-        Their vertices, padded by repeating one.
-
-    Returns
-    -------
-    normals : ndarray, shape (L, L, k, 2)
-    low_l : ndarray, shape (L, L, k)
-        P_l lies in {normals . x >= low_l}.
-    high_m : ndarray, shape (L, L, k)
-        P_m lies in {normals . x <= high_m}. The k = min(AXES, 2F) facet
-        normals with the widest gaps low_l - high_m (F: the largest facet
-        count of an obstacle; shorter lists are padded by repeating their
-        last row).
-    """
-    L = len(obstacles)
-    F = max(len(o.b) for o in obstacles)
-    A = np.stack([np.concatenate([o.A, np.repeat(o.A[-1:], F - len(o.b), axis=0)]) for o in obstacles])  # (L, F, 2)
-    b = np.stack([np.concatenate([o.b, np.repeat(o.b[-1:], F - len(o.b))]) for o in obstacles])  # (L, F)
-    proj = np.einsum("lvi,mfi->lmfv", vertices, A)  # obstacle l's vertices on m's facet normals
-    normals = np.concatenate([np.broadcast_to(A[:, None], (L, L, F, 2)), np.broadcast_to(-A[None], (L, L, F, 2))], axis=2)
-    low = np.concatenate([np.broadcast_to(b[:, None], (L, L, F)), -proj.max(axis=3)], axis=2)
-    high = np.concatenate([np.swapaxes(proj.max(axis=3), 0, 1), np.broadcast_to(-b[None], (L, L, F))], axis=2)
-    # the axes with the widest gaps between the two (the bound falls fastest along them)
-    keep = np.argsort(high - low, axis=2)[..., :AXES]
-    take = lambda x: np.take_along_axis(x, keep if x.ndim == 3 else keep[..., None], axis=2)  # noqa: E731
-    return take(normals), take(low), take(high)
-
-
-#: facet normals per obstacle pair tried by :func:`separation_bounds`
-AXES = 2
-
 #: absolute error allowed for one bivariate normal probability of :func:`separation_bounds`
 BVN_ERR = 2e-15
 
@@ -180,7 +136,7 @@ def separation_bounds(axes, ll, mm, mean_s, cov_s, mean_t, cov_t, cross) -> np.n
     """Rigorous upper bounds on P(x_s in P_l, x_t in P_m) from half-planes.
 
     P(x_s in P_l, x_t in P_m) <= P(n.x_s >= low, n.x_t <= high) for every
-    pair of :func:`separating_axes`: a bivariate normal probability of the
+    pair of :attr:`~trajrisk.geometry.Environment.separating_axes`: a bivariate normal probability of the
     two projections (Genz's bvn with its absolute error ``BVN_ERR`` added).
     Where l and m are far apart along the motion (two obstacles at
     consecutive steps) it is orders below min(p_{s,l}, p_{t,m}), the bound
@@ -189,7 +145,8 @@ def separation_bounds(axes, ll, mm, mean_s, cov_s, mean_t, cov_t, cross) -> np.n
 
     Parameters
     ----------
-    axes : tuple from :func:`separating_axes`
+    axes : tuple
+        :attr:`trajrisk.geometry.Environment.separating_axes`.
     ll, mm : ndarray of int, shape (n,)
     mean_s, mean_t : ndarray, shape (n, 2)
     cov_s, cov_t, cross : ndarray, shape (n, 2, 2)
