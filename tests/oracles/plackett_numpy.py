@@ -89,7 +89,7 @@ _RN = np.array([r[0].size for r in RULES])
 _PAD_MAX = 400  # intervals up to which mixed rules share one padded evaluation
 
 _LEVELS = 12  # bisections of an interval at most
-_GRADE = 3.0  # initial breaks at lam = 1 - 2^(-GRADE k), mapped to theta (2D)
+_GRADE = 4.0  # initial breaks at lam = 1 - 2^(-GRADE k), mapped to theta (2D)
 _K15_FROM = 1.5  # |K| above which the (7, 15) rule, not (3, 7), is tried first
 _SCREEN_FRAC = 0.25  # share of tol for edge pairs skipped by the a-priori bound
 _TARGET_FRAC = 0.4  # share of tol for the quadrature (error estimates and skipped nodes)

@@ -63,7 +63,7 @@ cdef double BIG = 9.0  # as in _bvn2d.rect_q: Q(9) = 1.1e-19, a limit beyond cou
 # ------------------------------------------------------------------ tuning
 # Plackett (the values of tests/oracles/plackett_numpy.py)
 cdef int LEVELS = 12
-cdef double GRADE = 3.0
+cdef double GRADE = 4.0
 cdef double K15_FROM = 1.5
 cdef double SCREEN_FRAC = 0.25
 cdef double TARGET_FRAC = 0.4
