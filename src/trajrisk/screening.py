@@ -15,8 +15,9 @@ contributed is counted in the error instead. The rules, all rigorous:
   sum stays within ``PAIR_SHARE`` of ``tol`` (:func:`greedy_skip`).
 * **Separated obstacles** at consecutive steps: for disjoint obstacles l
   != m a facet normal n puts P_l in {n.x >= a} and P_m in {n.x <= c}
-  (:attr:`~trajrisk.geometry.Environment.separating_axes`), so p_{st,lm} <= P(n.x_s >= a, n.x_t <= c), a
-  bivariate normal probability (:func:`separation_bounds`); a live obstacle
+  (:attr:`~trajrisk.geometry.Environment.separating_axes`), so
+  p_{st,lm} <= P(n.x_s >= a, n.x_t <= c), a bivariate normal probability
+  (:func:`separation_bounds`); a live obstacle
   pair whose smallest such bound is within its equal part of ``SEP_SHARE``
   of ``tol`` is skipped (value 0, error the bound). On the demo with its
   noise tripled this skips 146 of the 262 obstacle pairs the consecutive
@@ -25,9 +26,9 @@ contributed is counted in the error instead. The rules, all rigorous:
   each asked for an absolute error of ``KERNEL_SHARE * tol / n``.
 
 So every p_st is within its error, and its error is at most ``tol`` (the
-shares add up to 0.95) unless a kernel could not meet its share. Inside the kernels the same greedy rule
-skips edge pairs and quadrature nodes whose contribution is provably
-negligible (see :mod:`trajrisk.gaussian`).
+shares add up to 0.95) unless a kernel could not meet its share. Inside the
+kernels the same greedy rule skips edge pairs and quadrature nodes whose
+contribution is provably negligible (see :mod:`trajrisk.gaussian`).
 """
 
 from __future__ import annotations
@@ -36,6 +37,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ._ck._bvn2d import bvn_upper_array
 from ._ck._events2d import screen_obstacle_pairs
 
 __all__ = ["FLOOR", "PAIR_SHARE", "KERNEL_SHARE", "SEP_SHARE", "greedy_skip", "screen_pairs", "PairWork",
@@ -136,8 +138,9 @@ def separation_bounds(axes, ll, mm, mean_s, cov_s, mean_t, cov_t, cross) -> np.n
     """Rigorous upper bounds on P(x_s in P_l, x_t in P_m) from half-planes.
 
     P(x_s in P_l, x_t in P_m) <= P(n.x_s >= low, n.x_t <= high) for every
-    pair of :attr:`~trajrisk.geometry.Environment.separating_axes`: a bivariate normal probability of the
-    two projections (Genz's bvn with its absolute error ``BVN_ERR`` added).
+    pair of :attr:`~trajrisk.geometry.Environment.separating_axes`: a
+    bivariate normal probability of the two projections (the compiled
+    ``_ck._bvn2d``, with its absolute error ``BVN_ERR`` added).
     Where l and m are far apart along the motion (two obstacles at
     consecutive steps) it is orders below min(p_{s,l}, p_{t,m}), the bound
     of :func:`screen_pairs`. The smallest over the axes; 1 where a
@@ -156,8 +159,6 @@ def separation_bounds(axes, ll, mm, mean_s, cov_s, mean_t, cov_t, cross) -> np.n
     -------
     bound : ndarray, shape (n,)
     """
-    from ._ck._bvn2d import bvn_upper_array
-
     normals, low, high = axes
     N = normals[ll, mm]  # (n, F, 2)
     mu_u = np.einsum("nfi,ni->nf", N, mean_s)
