@@ -123,24 +123,23 @@ def _positive_int(text: str) -> int:
     return v
 
 
-def _positive_float(text: str) -> float:
+def _float_where(text: str, ok, what: str) -> float:
+    """A float for which ``ok`` holds, else argparse's error naming ``what``."""
     try:
         v = float(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}") from None
-    if not v > 0:
-        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}")
+        v = float("nan")
+    if not ok(v):
+        raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}")
     return v
+
+
+def _positive_float(text: str) -> float:
+    return _float_where(text, lambda v: v > 0, "a positive number")
 
 
 def _level(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a level in (0, 1), got {text!r}") from None
-    if not 0 < v < 1:
-        raise argparse.ArgumentTypeError(f"expected a level in (0, 1), got {text!r}")
-    return v
+    return _float_where(text, lambda v: 0 < v < 1, "a level in (0, 1)")
 
 
 def _point(text: str) -> list[float]:
