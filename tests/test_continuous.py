@@ -136,6 +136,7 @@ def test_step_event_monte_carlo_agrees_with_the_bounds_and_the_risk(small):
     n = tab.samples
     # per path: runs of hits <= hits, and at least one run when there is a hit
     assert tab.boole[0] >= tab.chain[0] >= tab.union[0]
+    assert tab.ratios() == pytest.approx({"boole": tab.boole[0] / tab.union[0], "chain": tab.chain[0] / tab.union[0]})
     assert tab.chain[0] == pytest.approx(tab.p_step.sum() - tab.p_consecutive.sum(), abs=1e-12)
     # each P(S_t) inside the deterministic bracket of step_event_probabilities (4 binomial SE)
     ev = step_event_probabilities(dist, env, error="proven")

@@ -5,7 +5,7 @@ screening with it leaves every p_st within its error bound."""
 import numpy as np
 import pytest
 
-from trajrisk.events import _padded_vertices, event_probabilities
+from trajrisk.events import event_probabilities
 from trajrisk.gaussian import polygon_pair_mass
 from trajrisk.scenario import bundled_scenario, parse_scenario, bundled_path
 from trajrisk.screening import separation_bounds
@@ -34,7 +34,7 @@ def _random_joint(rng, n):
 
 def test_separation_bound_is_above_the_pair_mass():
     env = bundled_scenario("demo").environment
-    verts = _padded_vertices(env)
+    verts = env.padded_vertices
     axes = env.separating_axes
     rng = np.random.default_rng(0)
     n = 400

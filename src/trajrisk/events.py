@@ -172,11 +172,6 @@ class EventProbabilities:
 
 
 # ---------------------------------------------------------------- computation
-def _padded_vertices(environment) -> np.ndarray:
-    """Obstacle vertices (L, V, d), padded (:attr:`Environment.padded_vertices`, cached)."""
-    return environment.padded_vertices
-
-
 def _check_inputs(distribution, environment):
     """Type and dimension checks that name the argument (instead of an
     AttributeError or a broadcast error from deep inside numpy). Returns the
@@ -238,7 +233,7 @@ def _obstacle_masses(mean, cov, environment, floor):
     if d == 2:
         m = np.repeat(mean, L, axis=0)
         S = np.repeat(cov, L, axis=0)
-        V = np.tile(_padded_vertices(environment), (T1, 1, 1))
+        V = np.tile(environment.padded_vertices, (T1, 1, 1))
         if floor > 0:
             ub = polygon_mass_bound(m, S, V)
             far = ub <= floor
@@ -449,7 +444,7 @@ def _pair_values(mean, cov, cross_of, environment, pl, el, p, p_err, s_idx, t_id
     e = np.empty(pair.size)
     c = np.empty(pair.size, dtype=bool)
     if mean.shape[1] == 2:
-        verts = _padded_vertices(environment)
+        verts = environment.padded_vertices
         # obstacle pairs that a pair of half-planes holds apart within their share
         # of tol (disjoint obstacles at nearby steps): their bound, no kernel
         sep = _separated(environment, mean, cov, s, t, ll, mm, cross, pair, npairs, tol)

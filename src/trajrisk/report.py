@@ -175,7 +175,7 @@ def evaluate_distribution(
     setup_seconds: float = 0.0,
     importance: int = 0,
     time: str = "discrete",
-    points_per_step: int = 2,
+    points_per_step: int | None = None,
     step_method: str | None = None,
 ) -> RiskReport:
     """Bounds (and optionally Monte Carlo) for a trajectory distribution.
@@ -208,9 +208,9 @@ def evaluate_distribution(
         (all that apply by default) and the continuous-time Monte Carlo
         (``estimates['continuous_monte_carlo']``); needs a model with an
         intra-step law.
-    points_per_step : int
-        Grid of the continuous-time lower bounds (default 2,
-        :data:`trajrisk.continuous_bounds.GRID_POINTS`).
+    points_per_step : int, optional
+        Grid of the continuous-time lower bounds (default
+        :data:`trajrisk.continuous_bounds.GRID_POINTS`, 2).
     step_method : {'halfplane', 'hybrid', 'lattice'}, optional
         How the step events of ``time='continuous'`` are bounded
         (:func:`trajrisk.continuous.step_event_probabilities`): half-plane
@@ -293,8 +293,8 @@ def _evaluate_continuous(distribution, environment, bounds, samples, rng, tol, p
     except (TypeError, ValueError):
         raise ValueError(f"rng: expected None, a non-negative integer or a numpy Generator, got {rng!r}") from None
     t0 = _time.perf_counter()
-    found, events = continuous_bounds(distribution, environment, bounds, tol=tol, points_per_step=points_per_step,
-                                      step_method=step_method)
+    found, events = continuous_bounds(distribution, environment, bounds, tol=tol, step_method=step_method,
+                                      **({} if points_per_step is None else {"points_per_step": points_per_step}))
     results = {n: BoundResult(n, k, v, s, c) for n, (k, v, s, c) in found.items()}
     seconds = setup_seconds + _time.perf_counter() - t0
     estimates = {}

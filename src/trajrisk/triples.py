@@ -28,7 +28,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .events import _padded_vertices
 from .gaussian._pair2d import _polygon_pair_mass
 from .gaussian._triple2d import triple_masses
 
@@ -199,7 +198,7 @@ def triple_probabilities(distribution, environment, events, triples, budget: flo
     if L > 1:
         # tighter: the obstacle-pair masses of (r, s) and (s, t) (a robot in two
         # different obstacles at nearby steps is rare), where they can matter
-        verts = _padded_vertices(environment)
+        verts = environment.padded_vertices
         for i, j, u, v in ((r, s, a, b), (s, t, b, c)):
             obs_ub = np.minimum(obs_ub, _obstacle_pair_bounds(distribution, verts, po, i, j, 0.01 * share / L)[:, u, v])
     # per step triple: skip the smallest obstacle triples within its share
@@ -214,7 +213,7 @@ def triple_probabilities(distribution, environment, events, triples, budget: flo
     value = 0.5 * skipped
     err = 0.5 * skipped
     if n_obs:
-        verts = _padded_vertices(environment)
+        verts = environment.padded_vertices
         steps = np.stack([r[k_i], s[k_i], t[k_i]], axis=1)  # (n, 3)
         mean3 = distribution.mean[steps]
         Pc = distribution.pair_cov
