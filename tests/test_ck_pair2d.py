@@ -362,6 +362,68 @@ def test_separable_boxes_against_quad(k1, k2):
         assert abs(p[0] - want) <= e[0] + 1e-14, (p[0], want, e[0])
 
 
+
+# ------------------------------------------------------------ half-plane screen
+def test_halfplane_bound_of_boxes_is_owens_formula():
+    # far boxes: the half-planes of smallest offset are {z1 >= a} and {y1 >= c},
+    # y1 = K[0].z + u1, so the bound is P(z1 >= a, y1 / sd >= c / sd) with
+    # correlation K[0, 0] / sd, sd = sqrt(1 + |K[0]|^2)
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        a, c = rng.uniform(2, 6, 2)
+        K = rng.normal(size=(2, 2))
+        zs = box(np.array([a, -0.5]), np.array([a + 1, 0.5]))[None]
+        sd = np.sqrt(1 + K[0] @ K[0])
+        wt = box(np.array([c * sd, -0.5]), np.array([c * sd + 2, 0.5]))[None]
+        want = owen_upper(a, c, K[0, 0] / sd)
+        got = C2.halfplane_bounds(zs, wt, K[None])[0]
+        assert want <= got <= want * (1 + 1e-9) + 1e-14, (got, want)
+
+
+def _screened_pairs(n, seed):
+    """Pairs the screen is for: a polygon far in a tail of z met by a weak
+    correlation, or two polygons on opposite sides along K."""
+    rng = np.random.default_rng(seed)
+    zs, wt, Ks = [], [], []
+    for i in range(n):
+        u = rng.normal(size=2)
+        u /= np.linalg.norm(u)
+        K = rng.normal(size=(2, 2)) * rng.uniform(0.2, 3)
+        zs.append(rand_poly(rng, u * rng.uniform(3, 7), rng.uniform(0.3, 1.0)))
+        side = -1.0 if i % 2 else 1.0  # half of them on the far side of K z's mean
+        wt.append(rand_poly(rng, side * K @ u * rng.uniform(2, 5) + rng.normal(0, 1, 2), rng.uniform(0.5, 2.0)))
+        Ks.append(K)
+    return np.stack(zs), np.stack(wt), np.stack(Ks)
+
+
+@pytest.mark.parametrize("seed", [1, 2])
+def test_screen_agrees_with_the_quadrature(seed):
+    zs, wt, K = _screened_pairs(60, seed)
+    m = marginals(zs, wt, K)
+    tol = np.full(len(K), 1e-10)
+    ref, eref, _ = CK.plackett_pair_mass(zs, wt, K, np.full(len(K), 1e-13), m)
+    bound = C2.halfplane_bounds(zs, wt, K)
+    assert np.all(bound >= ref - eref)  # an upper bound
+    p, e, cert = CK.std_pair_mass(zs, wt, K, tol, m)
+    q, eq, _ = CK.std_pair_mass(zs, wt, K, tol, m, screen=False)
+    assert np.all(np.abs(p - ref) <= e + eref) and np.all(np.abs(q - ref) <= eq + eref)
+    assert np.all(e <= tol) and np.all(e >= 0)
+    # where the screen answered: half the bound, with the other half (and its rounding) as a proven error
+    fired = p != q
+    assert fired.sum() >= 10 and (~fired).sum() >= 10  # both kinds of pair are tested
+    assert np.all(cert[fired]) and np.allclose(2 * p[fired], bound[fired], rtol=0, atol=1e-15)
+    assert np.all(e[fired] >= p[fired])
+    assert np.all(bound[fired] <= 2 * tol[fired] + 1e-15)
+
+
+def test_random_pairs_halfplane_bound_holds():
+    for kmag in (0.05, 0.5, 3.0, 30.0):
+        zs, wt, K = random_pairs(kmag, 40, seed=int(10 * kmag) + 77)
+        m = marginals(zs, wt, K)
+        ref, eref, _ = CK.plackett_pair_mass(zs, wt, K, np.full(len(K), 1e-13), m)
+        assert np.all(C2.halfplane_bounds(zs, wt, K) >= ref - eref)
+
+
 # ------------------------------------------------------------ Mehler path
 def test_mehler_against_plackett_tight():
     # weakly correlated pairs: the two paths agree within their errors at 1e-14

@@ -73,7 +73,7 @@ def test_pairs_against_direct_kernels_and_monte_carlo():
     L = len(env.obstacles)
     for s in range(dist.steps):
         for t in range(s + 1, dist.steps):
-            tot = 0.0
+            tot = tot_err = 0.0
             for a in range(L):
                 for b in range(L):
                     v, e = G.polygon_pair_mass(
@@ -82,7 +82,8 @@ def test_pairs_against_direct_kernels_and_monte_carlo():
                         dist.cov(s, t)[None],
                     )
                     tot += v[0]
-            assert abs(ep.p_pair[s, t] - tot) <= ep.p_pair_err[s, t] + 1e-10
+                    tot_err += e[0]
+            assert abs(ep.p_pair[s, t] - tot) <= ep.p_pair_err[s, t] + tot_err
     # Monte Carlo of the joint events
     x = dist.sample(200_000, np.random.default_rng(2))
     hit = env.in_collision(x).astype(float)

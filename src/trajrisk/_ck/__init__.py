@@ -16,13 +16,18 @@ from ._pair2d import _batch
 __all__ = ["std_pair_mass", "plackett_pair_mass", "mehler_pair_mass"]
 
 
-def std_pair_mass(zs, wt, K, tol, marginals):
+def std_pair_mass(zs, wt, K, tol, marginals, screen=True):
     """P(z in zs, K z + u in wt) for z, u ~ N(0, I_2) independent.
 
     Per pair Mehler's series where the largest canonical correlation
     r1 = |K|_2 / sqrt(1 + |K|_2^2) is at most 0.6 and the a-priori truncation
     bound meets the tolerance within 24 orders, Plackett's identity otherwise
-    (``_pair2d.pyx``).
+    (``_pair2d.pyx``). With ``screen``, first the half-plane bound
+    P(n.z <= d, m.y <= e) (each polygon inside its edge line of smallest
+    offset, a bivariate normal probability): where it is within twice the
+    tolerance, half of it is the value and half the error, no quadrature
+    (``pair_mass_screened``; it pays on pairs of distant steps, not inside
+    the triple probabilities' nodes).
 
     Parameters
     ----------
@@ -35,6 +40,8 @@ def std_pair_mass(zs, wt, K, tol, marginals):
         Absolute tolerance per value.
     marginals : tuple of 4 ndarray, shape (N,)
         (p_s, err_s, p_t, err_t): the two marginal masses and their error bounds.
+    screen : bool
+        Try the half-plane bound first (default).
 
     Returns
     -------
@@ -44,7 +51,7 @@ def std_pair_mass(zs, wt, K, tol, marginals):
         rigorous parts plus a Gauss-Kronrod estimate.
     certified : ndarray of bool, shape (N,)
     """
-    val, err, flag = _batch(0, zs, wt, K, tol, marginals)
+    val, err, flag = _batch(3 if screen else 0, zs, wt, K, tol, marginals)
     return val, err, flag.astype(bool)
 
 

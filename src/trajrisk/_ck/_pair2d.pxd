@@ -43,6 +43,10 @@ cdef double bvn_rect(double a1, double b1, double a2, double b2, double r) noexc
 cdef int pair_mass_2d(const double* zs, int VA, const double* wt, int VB, const double* K, double tol,
                       double ps, double pse, double pt, double pte, PairWork* w,
                       double* val, double* err) noexcept nogil
+cdef int pair_mass_screened(const double* zs, int VA, const double* wt, int VB, const double* K, double tol,
+                            double ps, double pse, double pt, double pte, PairWork* w,
+                            double* val, double* err) noexcept nogil
+cdef double halfplane_bound(const double* zs, int VA, const double* wt, int VB, const double* K) noexcept nogil
 cdef int plackett_pair(const double* zs, int VA, const double* wt, int VB, const double* K, double tol,
                        double ps, double pse, double pt, double pte, PairWork* w,
                        double* val, double* err) noexcept nogil

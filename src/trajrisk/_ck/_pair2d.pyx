@@ -967,6 +967,90 @@ cdef int mehler_pair(const double* zs, int VA, const double* wt, int VB, const d
     return 0
 
 
+# ------------------------------------------------------ half-plane screen
+cdef double HP_BVN_ERR = 2e-16  # bvn_upper's absolute error (about 1e-16, tests/test_ck_pair2d.py)
+cdef double HP_RHO = 0.999  # beyond, the check is not tried (the correlation's rounding would matter)
+cdef int HP_FROM = 6        # Mehler pairs asking for fewer orders cost less than the check
+
+
+cdef void _best_halfplane(const double* P, int V, double* n1, double* n2, double* d) noexcept nogil:
+    """The edge line of a ccw convex polygon P (V, 2) whose half-plane
+    {x : n.x <= d} (n the unit outward normal) contains P and has the
+    smallest offset d; d padded by 8 ulps of the largest coordinate for its
+    rounding, 1e308 when no edge has positive length."""
+    cdef int i, j
+    cdef double ex, ey, L, c, vmax = 0.0
+    d[0] = 1e308
+    n1[0] = n2[0] = 0.0
+    for i in range(V):
+        j = i + 1 if i + 1 < V else 0
+        vmax = fmax2(vmax, fmax2(fabs(P[2 * i]), fabs(P[2 * i + 1])))
+        ex = P[2 * j] - P[2 * i]
+        ey = P[2 * j + 1] - P[2 * i + 1]
+        L = hypot(ex, ey)
+        if not L > 0.0:
+            continue
+        c = (ey * P[2 * i] - ex * P[2 * i + 1]) / L
+        if c < d[0]:
+            d[0] = c
+            n1[0] = ey / L
+            n2[0] = -ex / L
+    d[0] += 8.0 * EPS * (vmax + 1.0)
+
+
+cdef double _halfplane_bvn(const double* zs, int VA, const double* wt, int VB, const double* K,
+                           double* berr) noexcept nogil:
+    """P(n.z <= d, m.y <= e) for the edge lines of smallest offset of A and
+    B, with its absolute error in berr; -1 (no bound) where a polygon has
+    no edge or the correlation is beyond HP_RHO."""
+    cdef double a1, a2, d, b1, b2, e, k1, k2, sb, rho, h, k, q
+    _best_halfplane(zs, VA, &a1, &a2, &d)
+    _best_halfplane(wt, VB, &b1, &b2, &e)
+    if not (d < 1e300 and e < 1e300):
+        return -1.0
+    k1 = K[0] * b1 + K[2] * b2  # K^T m
+    k2 = K[1] * b1 + K[3] * b2
+    sb = sqrt(1.0 + k1 * k1 + k2 * k2)
+    rho = (a1 * k1 + a2 * k2) / sb  # n.(K^T m) / sd(m.y) = corr(n.z, m.y)
+    if not fabs(rho) <= HP_RHO:
+        return -1.0
+    h = fmin40(-d)
+    k = fmin40(-e / sb)
+    # the correlation is rounded by a few ulps: dP/drho is the density at (h, k)
+    q = (h * h - 2.0 * rho * h * k + k * k) / (1.0 - rho * rho)
+    berr[0] = HP_BVN_ERR + 32.0 * EPS * exp(-0.5 * q) / (TWO_PI * sqrt(1.0 - rho * rho))
+    h = _bvn_upper(h, k, rho)
+    return h if h > 0.0 else 0.0
+
+
+cdef double halfplane_bound(const double* zs, int VA, const double* wt, int VB, const double* K) noexcept nogil:
+    """A rigorous upper bound on P(z in A, K z + u in B): A lies in
+    {n.z <= d} and B in {m.y <= e} (the edge lines of smallest offset), so
+    P <= P(n.z <= d, m.y <= e), a bivariate normal probability with
+    var(m.y) = 1 + |K^T m|^2 and cov(n.z, m.y) = (K n).m, plus its error.
+    Where the obstacles lie on opposite sides along the motion, or a polygon
+    far in a tail is met by a weak correlation, it is orders below
+    min(p_A, p_B). 1.0 (no information) where the correlation is beyond
+    HP_RHO."""
+    cdef double berr = 0.0
+    cdef double b = _halfplane_bvn(zs, VA, wt, VB, K, &berr)
+    return 1.0 if b < 0.0 else b + berr
+
+
+cdef inline double _mehler_need(const double* K, double tol, double ps, double pse, double pt, double pte) noexcept nogil:
+    """The order Mehler's a-priori truncation bound r1^(N+1) sqrt(pu_A pu_B)
+    asks for (0 when order 0 meets MEHLER_FRAC tol); +inf where r1 exceeds
+    MEHLER_R1 (Plackett's identity is cheaper there)."""
+    cdef double kn = _spectral_norm(K)
+    cdef double r1 = kn / sqrt(1.0 + kn * kn), pu, budget = MEHLER_FRAC * tol
+    if not r1 <= MEHLER_R1:
+        return 1.0 / EPS
+    pu = sqrt(_pq_upper(ps, pse) * _pq_upper(pt, pte))
+    if r1 * pu > budget:
+        return ceil(log2(budget / pu) / log2(r1))
+    return 0.0
+
+
 cdef int pair_mass_2d(const double* zs, int VA, const double* wt, int VB, const double* K, double tol,
                       double ps, double pse, double pt, double pte, PairWork* w,
                       double* val, double* err) noexcept nogil:
@@ -980,20 +1064,35 @@ cdef int pair_mass_2d(const double* zs, int VA, const double* wt, int VB, const 
     (|val - P| <= err) and returns 1 when err is a proven bound, 0 when it
     includes a quadrature estimate, -1 when out of memory.
     """
-    cdef double kn = _spectral_norm(K)
-    cdef double r1 = kn / sqrt(1.0 + kn * kn), pu, budget = MEHLER_FRAC * tol
-    cdef double need = 0.0
+    cdef double need = _mehler_need(K, tol, ps, pse, pt, pte)
     cdef int r
-    if r1 <= MEHLER_R1:
-        # the order the a-priori truncation bound r1^(N+1) sqrt(pu_A pu_B) asks for
-        pu = sqrt(_pq_upper(ps, pse) * _pq_upper(pt, pte))
-        if r1 * pu > budget:
-            need = ceil(log2(budget / pu) / log2(r1))
-        if need <= MEHLER_N:  # (false for NaN)
-            r = mehler_pair(zs, VA, wt, VB, K, tol, ps, pse, pt, pte, <int> need + 2, w, val, err)
-            if r != 0:
-                return r
+    if need <= MEHLER_N:  # (false for NaN)
+        r = mehler_pair(zs, VA, wt, VB, K, tol, ps, pse, pt, pte, <int> need + 2, w, val, err)
+        if r != 0:
+            return r
     return plackett_pair(zs, VA, wt, VB, K, tol, ps, pse, pt, pte, w, val, err)
+
+
+cdef int pair_mass_screened(const double* zs, int VA, const double* wt, int VB, const double* K, double tol,
+                            double ps, double pse, double pt, double pte, PairWork* w,
+                            double* val, double* err) noexcept nogil:
+    """:c:func:`pair_mass_2d` after the half-plane screen: where
+    :c:func:`halfplane_bound` b is within about twice tol, b / 2 is the
+    value, with b / 2 plus its rounding bound as the (rigorous) error. Tried only where the pair
+    would cost more than the bound (not on Mehler pairs of fewer than
+    HP_FROM orders). Worth it on pairs of distant or far-apart steps,
+    where one obstacle's mass is tiny or the two lie on opposite sides of
+    the motion (on the demo with its noise tripled, about a third of all
+    obstacle pairs); not inside the triple probabilities' nodes, where it
+    never succeeds."""
+    cdef double b, berr = 0.0
+    if not _mehler_need(K, tol, ps, pse, pt, pte) < HP_FROM:
+        b = _halfplane_bvn(zs, VA, wt, VB, K, &berr)
+        if b >= 0.0 and 0.5 * b + berr <= tol:
+            val[0] = 0.5 * b  # P in [0, b + berr]
+            err[0] = 0.5 * b + berr
+            return 1
+    return pair_mass_2d(zs, VA, wt, VB, K, tol, ps, pse, pt, pte, w, val, err)
 
 
 # ------------------------------------------------------------ Python level
@@ -1013,7 +1112,8 @@ def _check(zs, wt, K, tol, marginals):
 
 def _batch(int method, zs, wt, K, tol, marginals, int nmax=NMAX):
     """Loop over the N pairs: method 0 = pair_mass_2d, 1 = plackett_pair,
-    2 = mehler_pair (nmax orders). Returns (val, err, flag) arrays."""
+    2 = mehler_pair (nmax orders), 3 = pair_mass_screened. Returns (val,
+    err, flag) arrays."""
     import numpy as np
 
     zs, wt, K, tol, (ps, pse, pt, pte) = _check(zs, wt, K, tol, marginals)
@@ -1045,9 +1145,12 @@ def _batch(int method, zs, wt, K, tol, marginals, int nmax=NMAX):
             elif method == 1:
                 r = plackett_pair(&Z[n, 0, 0], VA, &Wt[n, 0, 0], VB, &KK[n, 0, 0], T[n], PS[n], PSE[n], PT[n], PTE[n],
                                   &w, &vv[n], &ee[n])
-            else:
+            elif method == 2:
                 r = mehler_pair(&Z[n, 0, 0], VA, &Wt[n, 0, 0], VB, &KK[n, 0, 0], T[n], PS[n], PSE[n], PT[n], PTE[n],
                                 nmax, &w, &vv[n], &ee[n])
+            else:
+                r = pair_mass_screened(&Z[n, 0, 0], VA, &Wt[n, 0, 0], VB, &KK[n, 0, 0], T[n], PS[n], PSE[n], PT[n],
+                                       PTE[n], &w, &vv[n], &ee[n])
             if r < 0:
                 break
             ff[n] = r
@@ -1086,6 +1189,25 @@ def polygon_moments(P, int nmax):
                 MM[n - c, c] = Q.H[c]
                 eMM[n - c, c] = Q.eH[c]
     return M, eM
+
+
+def halfplane_bounds(zs, wt, K):
+    """:c:func:`halfplane_bound` for each of N pairs: zs (N, VA, 2), wt
+    (N, VB, 2), K (N, 2, 2); an array (N,)."""
+    import numpy as np
+
+    zs, wt, K, _, _ = _check(zs, wt, K, 0.0, ())
+    cdef Py_ssize_t N = zs.shape[0], n
+    cdef int VA = zs.shape[1], VB = wt.shape[1]
+    cdef const double[:, :, ::1] Z = zs
+    cdef const double[:, :, ::1] Wt = wt
+    cdef const double[:, :, ::1] KK = K
+    out = np.empty(N)
+    cdef double[::1] O = out
+    with nogil:
+        for n in range(N):
+            O[n] = halfplane_bound(&Z[n, 0, 0], VA, &Wt[n, 0, 0], VB, &KK[n, 0, 0])
+    return out
 
 
 def mehler_frames(K):

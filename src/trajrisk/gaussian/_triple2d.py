@@ -171,7 +171,7 @@ def _inner(law, item, z, tol):
         ct = law["ct0"][k] - np.einsum("nij,nj->ni", law["E_t"][k], zl)[:, None, :]
         pa, ea = fast_std_polygon_mass(zs)
         pc, ec = fast_std_polygon_mass(ct)
-        g[live], ge[live], _ = std_pair_mass(zs, wt, law["K"][k], tol[k], (pa, ea, pc, ec))
+        g[live], ge[live], _ = std_pair_mass(zs, wt, law["K"][k], tol[k], (pa, ea, pc, ec), screen=False)
     rest = np.flatnonzero(~far & ~law["generic"][item])
     if rest.size:
         k = item[rest]
