@@ -22,12 +22,13 @@ def std_pair_mass(zs, wt, K, tol, marginals, screen=True):
     Per pair Mehler's series where the largest canonical correlation
     r1 = |K|_2 / sqrt(1 + |K|_2^2) is at most 0.6 and the a-priori truncation
     bound meets the tolerance within 24 orders, Plackett's identity otherwise
-    (``_pair2d.pyx``). With ``screen``, first the half-plane bound
-    P(n.z <= d, m.y <= e) (each polygon inside its edge line of smallest
-    offset, a bivariate normal probability): where it is within twice the
-    tolerance, half of it is the value and half the error, no quadrature
-    (``pair_mass_screened``; it pays on pairs of distant steps, not inside
-    the triple probabilities' nodes).
+    (``_pair2d.pyx``). With ``screen``, first two rigorous upper bounds:
+    one mass times the other polygon's largest conditional half-plane
+    probability, then P(n.z <= d, m.y <= e) (each polygon inside its edge
+    line of smallest offset, a bivariate normal probability); where one is
+    within twice the tolerance, half of it is the value and half the
+    error, no quadrature (``pair_mass_screened``; it pays on pairs of
+    distant steps, not inside the triple probabilities' nodes).
 
     Parameters
     ----------
@@ -41,7 +42,7 @@ def std_pair_mass(zs, wt, K, tol, marginals, screen=True):
     marginals : tuple of 4 ndarray, shape (N,)
         (p_s, err_s, p_t, err_t): the two marginal masses and their error bounds.
     screen : bool
-        Try the half-plane bound first (default).
+        Try the two bounds first (default).
 
     Returns
     -------

@@ -46,6 +46,8 @@ cdef int pair_mass_2d(const double* zs, int VA, const double* wt, int VB, const 
 cdef int pair_mass_screened(const double* zs, int VA, const double* wt, int VB, const double* K, double tol,
                             double ps, double pse, double pt, double pte, PairWork* w,
                             double* val, double* err) noexcept nogil
+cdef double product_bound(const double* zs, int VA, const double* wt, int VB, const double* K,
+                          double ps_hi, double pt_hi) noexcept nogil
 cdef double halfplane_bound(const double* zs, int VA, const double* wt, int VB, const double* K) noexcept nogil
 cdef int plackett_pair(const double* zs, int VA, const double* wt, int VB, const double* K, double tol,
                        double ps, double pse, double pt, double pte, PairWork* w,

@@ -1023,6 +1023,99 @@ cdef double _halfplane_bvn(const double* zs, int VA, const double* wt, int VB, c
     return h if h > 0.0 else 0.0
 
 
+cdef inline double _phi_upper(double x) noexcept nogil:
+    """Phi(x), padded upwards by 16 ulps (erfc's relative error is a few)."""
+    if x > 40.0:
+        return 1.0
+    return 0.5 * erfc(-x * INV_SQRT2) * (1.0 + 16.0 * EPS)
+
+
+cdef double product_bound(const double* zs, int VA, const double* wt, int VB, const double* K,
+                          double ps_hi, double pt_hi) noexcept nogil:
+    """A rigorous upper bound on P(z in A, K z + u in B) from one marginal
+    mass and the other's largest conditional half-plane probability:
+
+        P <= p_A max_{z in A} P(m.u <= e - m.K z) = p_A Phi(e - min_{v in A} (K^T m).v),
+        P <= p_B max_{y in B} P(n.z <= d | y) = p_B Phi((d - min_{w in B} (G^T n).w) / s),
+
+    for every edge line {m.y <= e} of B and {n.z <= d} of A (unit outward
+    normals), the smallest over them; z | y ~ N(G y, C), G = K^T (I + K K^T)^-1,
+    C = (I + K^T K)^-1, s^2 = n.C n. (A linear function is largest over a
+    polygon at a vertex.) One Phi each, no bivariate probability: cheap.
+    ps_hi, pt_hi are upper bounds of the two masses. The arguments are
+    padded for rounding (64 ulps of their terms, times the condition of
+    the 2x2 inverses), Phi by 16 ulps."""
+    cdef int i, j, v, jn
+    cdef double ex, ey, L, m1, m2, e, w1, w2, pr, x, best = 1e308, arg, b1, b2
+    cdef double s11, s12, s22, det, kap, i11, i12, i22, g00, g01, g10, g11, c00, c01, c11, dA, sd
+    # bound from p_A: the smallest e - min_v (K^T m).v over B's edges
+    for j in range(VB):
+        jn = j + 1 if j + 1 < VB else 0
+        ex = wt[2 * jn] - wt[2 * j]
+        ey = wt[2 * jn + 1] - wt[2 * j + 1]
+        L = hypot(ex, ey)
+        if not L > 0.0:
+            continue
+        m1, m2 = ey / L, -ex / L
+        e = m1 * wt[2 * j] + m2 * wt[2 * j + 1]
+        w1 = K[0] * m1 + K[2] * m2
+        w2 = K[1] * m1 + K[3] * m2
+        pr = 1e308
+        x = 0.0
+        for v in range(VA):
+            arg = w1 * zs[2 * v] + w2 * zs[2 * v + 1]
+            if arg < pr:
+                pr = arg
+            x = fmax2(x, fabs(w1 * zs[2 * v]) + fabs(w2 * zs[2 * v + 1]))
+        arg = e - pr + 64.0 * EPS * (fabs(e) + x + 1.0)
+        if arg < best:
+            best = arg
+    b1 = ps_hi * _phi_upper(best)
+    # bound from p_B: z | y, G = K^T S^-1 (S = I + K K^T), C = (I + K^T K)^-1
+    s11 = 1.0 + K[0] * K[0] + K[1] * K[1]
+    s12 = K[0] * K[2] + K[1] * K[3]
+    s22 = 1.0 + K[2] * K[2] + K[3] * K[3]
+    det = s11 * s22 - s12 * s12
+    kap = s11 * s22 / det  # the 2x2 inverses lose about log2(kap) bits
+    i11, i12, i22 = s22 / det, -s12 / det, s11 / det
+    g00 = K[0] * i11 + K[2] * i12  # G = K^T S^-1: G[r][c] = sum_k K[k][r] Si[k][c]
+    g01 = K[0] * i12 + K[2] * i22
+    g10 = K[1] * i11 + K[3] * i12
+    g11 = K[1] * i12 + K[3] * i22
+    c00 = 1.0 + K[0] * K[0] + K[2] * K[2]  # I + K^T K, inverted below
+    c01 = K[0] * K[1] + K[2] * K[3]
+    c11 = 1.0 + K[1] * K[1] + K[3] * K[3]
+    det = c00 * c11 - c01 * c01
+    c00, c01, c11 = c11 / det, -c01 / det, c00 / det
+    best = 1e308
+    for i in range(VA):
+        jn = i + 1 if i + 1 < VA else 0
+        ex = zs[2 * jn] - zs[2 * i]
+        ey = zs[2 * jn + 1] - zs[2 * i + 1]
+        L = hypot(ex, ey)
+        if not L > 0.0:
+            continue
+        m1, m2 = ey / L, -ex / L
+        dA = m1 * zs[2 * i] + m2 * zs[2 * i + 1]
+        w1 = g00 * m1 + g10 * m2  # G^T n
+        w2 = g01 * m1 + g11 * m2
+        sd = sqrt(c00 * m1 * m1 + 2.0 * c01 * m1 * m2 + c11 * m2 * m2)
+        pr = 1e308
+        x = 0.0
+        for v in range(VB):
+            arg = w1 * wt[2 * v] + w2 * wt[2 * v + 1]
+            if arg < pr:
+                pr = arg
+            x = fmax2(x, fabs(w1 * wt[2 * v]) + fabs(w2 * wt[2 * v + 1]))
+        # G, C and s carry a relative rounding of some ulps times kap per entry
+        arg = (dA - pr + 64.0 * EPS * kap * (fabs(dA) + x + 1.0)) / sd
+        arg += 64.0 * EPS * kap * fabs(arg)
+        if arg < best:
+            best = arg
+    b2 = pt_hi * _phi_upper(best)
+    return b1 if b1 < b2 else b2
+
+
 cdef double halfplane_bound(const double* zs, int VA, const double* wt, int VB, const double* K) noexcept nogil:
     """A rigorous upper bound on P(z in A, K z + u in B): A lies in
     {n.z <= d} and B in {m.y <= e} (the edge lines of smallest offset), so
@@ -1076,17 +1169,27 @@ cdef int pair_mass_2d(const double* zs, int VA, const double* wt, int VB, const 
 cdef int pair_mass_screened(const double* zs, int VA, const double* wt, int VB, const double* K, double tol,
                             double ps, double pse, double pt, double pte, PairWork* w,
                             double* val, double* err) noexcept nogil:
-    """:c:func:`pair_mass_2d` after the half-plane screen: where
-    :c:func:`halfplane_bound` b is within about twice tol, b / 2 is the
-    value, with b / 2 plus its rounding bound as the (rigorous) error. Tried only where the pair
-    would cost more than the bound (not on Mehler pairs of fewer than
-    HP_FROM orders). Worth it on pairs of distant or far-apart steps,
-    where one obstacle's mass is tiny or the two lie on opposite sides of
-    the motion (on the demo with its noise tripled, about a third of all
-    obstacle pairs); not inside the triple probabilities' nodes, where it
-    never succeeds."""
+    """:c:func:`pair_mass_2d` after two screens: where a rigorous upper
+    bound b on P is within about twice tol, b / 2 is the value and b / 2
+    (plus the bound's own rounding) the error. The bounds: first
+    :c:func:`product_bound` (one marginal mass times the other polygon's
+    largest conditional half-plane probability), then
+    :c:func:`halfplane_bound` (a bivariate normal probability of two edge
+    lines). Tried only where the pair would cost more than the bounds (not
+    on Mehler pairs of fewer than HP_FROM orders). They answer pairs of
+    distant or far-apart steps, where one obstacle's mass is tiny or the
+    two lie on opposite sides of the motion (on the demo with its noise
+    tripled, about 1,000 of the 6,580 obstacle pairs that all pairs of
+    steps leave to the kernel); not inside the triple probabilities'
+    nodes, where they never succeed."""
     cdef double b, berr = 0.0
     if not _mehler_need(K, tol, ps, pse, pt, pte) < HP_FROM:
+        # the cheap bound first, then the bivariate one
+        b = product_bound(zs, VA, wt, VB, K, ps + pse, pt + pte)
+        if b <= 2.0 * tol:
+            val[0] = 0.5 * b  # P in [0, b]
+            err[0] = 0.5 * b
+            return 1
         b = _halfplane_bvn(zs, VA, wt, VB, K, &berr)
         if b >= 0.0 and 0.5 * b + berr <= tol:
             val[0] = 0.5 * b  # P in [0, b + berr]
@@ -1207,6 +1310,27 @@ def halfplane_bounds(zs, wt, K):
     with nogil:
         for n in range(N):
             O[n] = halfplane_bound(&Z[n, 0, 0], VA, &Wt[n, 0, 0], VB, &KK[n, 0, 0])
+    return out
+
+
+def product_bounds(zs, wt, K, ps_hi, pt_hi):
+    """:c:func:`product_bound` for each of N pairs: zs (N, VA, 2), wt
+    (N, VB, 2), K (N, 2, 2), upper bounds of the two masses (N,); an array (N,)."""
+    import numpy as np
+
+    zs, wt, K, _, (a, b) = _check(zs, wt, K, 0.0, (ps_hi, pt_hi))
+    cdef Py_ssize_t N = zs.shape[0], n
+    cdef int VA = zs.shape[1], VB = wt.shape[1]
+    cdef const double[:, :, ::1] Z = zs
+    cdef const double[:, :, ::1] Wt = wt
+    cdef const double[:, :, ::1] KK = K
+    cdef const double[::1] A = a
+    cdef const double[::1] Bb = b
+    out = np.empty(N)
+    cdef double[::1] O = out
+    with nogil:
+        for n in range(N):
+            O[n] = product_bound(&Z[n, 0, 0], VA, &Wt[n, 0, 0], VB, &KK[n, 0, 0], A[n], Bb[n])
     return out
 
 
