@@ -97,19 +97,3 @@ def test_segments_free_against_dense_sampling():
     exact = env.segments_free(p0, p1)
     # the exact test may only find more contact than the samples (grazing segments)
     assert np.all(exact <= brute) and np.mean(exact == brute) > 0.99
-
-
-def test_separating_axes_hold_each_obstacle_on_its_side():
-    from trajrisk.scenario import bundled_scenario
-
-    for name in ("demo", "corridor"):
-        env = bundled_scenario(name).environment
-        N, lo, hi = env.separating_axes
-        assert N.shape[:2] == (len(env.obstacles),) * 2 and not N.flags.writeable
-        for l, P in enumerate(env.obstacles):
-            for m, Q in enumerate(env.obstacles):
-                assert np.all(P.vertices @ N[l, m].T >= lo[l, m] - 1e-12)
-                assert np.all(Q.vertices @ N[l, m].T <= hi[l, m] + 1e-12)
-                if l != m:  # disjoint convex polygons: the widest gap is a true gap (separating axis theorem)
-                    assert lo[l, m, 0] > hi[l, m, 0]
-        assert env.separating_axes is env.separating_axes  # computed once

@@ -1,16 +1,19 @@
-"""trajrisk.screening: the separation bound of disjoint obstacles at correlated steps
-is an upper bound of the pair mass (against the pair kernel and Monte Carlo), and
-screening with it leaves every p_st within its error bound."""
+"""trajrisk.screening: the compiled pair bounds (a mass times a conditional
+half-plane probability; a bivariate normal of two edge lines) are upper
+bounds of the pair mass (against the pair driver and Monte Carlo), and
+screening with them leaves every p_st within its error bound."""
 
 import numpy as np
 import pytest
-
-from trajrisk.events import event_probabilities
-from trajrisk.gaussian import polygon_pair_mass
-from trajrisk.scenario import bundled_scenario, parse_scenario, bundled_path
-from trajrisk.screening import separation_bounds
-
 import yaml
+
+from trajrisk._ck._events2d import whiten_pairs
+from trajrisk._linalg import RANK_TOL
+from trajrisk.events import event_probabilities
+from trajrisk.gaussian import polygon_mass, polygon_pair_mass
+from trajrisk.geometry import Environment, Polytope
+from trajrisk.scenario import bundled_path, bundled_scenario, parse_scenario
+from trajrisk.screening import pair_bounds
 
 
 def _random_joint(rng, n):
@@ -32,32 +35,42 @@ def _random_joint(rng, n):
     return mean_s, mean_s + step, J[:, :2, :2], J[:, 2:, 2:], J[:, :2, 2:]
 
 
-def test_separation_bound_is_above_the_pair_mass():
-    env = bundled_scenario("demo").environment
+def _bounds(env, ll, mm, ms, mt, Ss, St, C):
+    """pair_bounds of the obstacle pairs (ll, mm) under n joint laws, whitened as events.py does."""
+    n = ms.shape[0]
     verts = env.padded_vertices
-    axes = env.separating_axes
+    mean, cov = np.concatenate([ms, mt]), np.concatenate([Ss, St])
+    zs, wt, K, generic = whiten_pairs(mean, cov, verts, np.arange(n), n + np.arange(n), ll, mm, C, RANK_TOL)
+    assert generic.all()
+    ps, es = polygon_mass(ms, Ss, verts[ll])
+    pt, et = polygon_mass(mt, St, verts[mm])
+    return pair_bounds(zs, wt, K, ps + es, pt + et)
+
+
+def test_pair_bounds_are_above_the_pair_mass():
+    env = bundled_scenario("demo").environment
     rng = np.random.default_rng(0)
     n = 400
     ms, mt, Ss, St, C = _random_joint(rng, n)
     L = len(env.obstacles)
     ll, mm = rng.integers(0, L, n), rng.integers(0, L, n)
-    b = separation_bounds(axes, ll, mm, ms, Ss, mt, St, C)
+    b = _bounds(env, ll, mm, ms, mt, Ss, St, C)
+    verts = env.padded_vertices
     p, err = polygon_pair_mass(ms, Ss, verts[ll], mt, St, verts[mm], C, tol=1e-13)
     assert np.all(b >= p - err)
-    # it is a useful bound: orders below min(p_s, p_t) for some disjoint pairs
-    assert np.any((ll != mm) & (b < 1e-6) & (p > 0))
+    # a useful bound: orders below min(p_s, p_t) for some disjoint pairs
+    ps, _ = polygon_mass(ms, Ss, verts[ll])
+    pt, _ = polygon_mass(mt, St, verts[mm])
+    assert np.any((ll != mm) & (b < 1e-3 * np.minimum(ps, pt)) & (p > 0))
 
 
-def test_separation_bound_against_monte_carlo_on_close_obstacles():
+def test_pair_bounds_against_monte_carlo_on_close_obstacles():
     # two boxes 0.02 apart, a strongly correlated step across the gap: the bound holds by 4 SE
-    from trajrisk.geometry import Environment, Polytope
-
     env = Environment(Polytope.box([0, 0], [1, 1]), (Polytope.box([0.3, 0.3], [0.5, 0.5]), Polytope.box([0.52, 0.3], [0.7, 0.5])))
-    axes = env.separating_axes
     S = np.array([[1e-3, 0], [0, 1e-3]])
     J = np.block([[S, 0.95 * S], [0.95 * S, S]])
     ms, mt = np.array([[0.48, 0.4]]), np.array([[0.53, 0.4]])
-    b = separation_bounds(axes, np.array([0]), np.array([1]), ms, S[None], mt, S[None], (0.95 * S)[None])[0]
+    b = _bounds(env, np.array([0]), np.array([1]), ms, mt, S[None], S[None], (0.95 * S)[None])[0]
     rng = np.random.default_rng(1)
     x = rng.multivariate_normal(np.concatenate([ms[0], mt[0]]), J, size=400_000)
     hit = env.obstacles[0].contains(x[:, :2]) & env.obstacles[1].contains(x[:, 2:])
@@ -74,7 +87,7 @@ def test_screening_keeps_every_pair_within_its_error(noise, monkeypatch):
     ev = event_probabilities(d, env, pairs="consecutive")
     import trajrisk.events as E
 
-    monkeypatch.setattr(E, "_separated", lambda *a, **k: None)  # every obstacle pair to the kernels
+    monkeypatch.setattr(E, "_bounded", lambda *a, **k: None)  # every obstacle pair to the kernels
     ref = event_probabilities(d, env, pairs="consecutive")
     a, r = ev.p_consecutive, ref.p_consecutive
     ea, er = ev.p_consecutive_err, ref.p_consecutive_err

@@ -24,7 +24,7 @@ from .gaussian._pair3d import pair_masses_3d
 from .gaussian._polygon import _polygon_mass, polygon_mass_bound
 from .gaussian._polytope3d import _polytope_mass_3d
 from .pair_summary import PairAccumulator, PairSummary
-from .screening import FLOOR, KERNEL_SHARE, SEP_SHARE, screen_pairs, separation_bounds
+from .screening import FLOOR, KERNEL_SHARE, SEP_SHARE, pair_bounds, screen_pairs
 
 __all__ = ["EventProbabilities", "event_probabilities", "obstacle_masses", "resolve_tol", "Pairs", "DEFAULT_TOL"]
 
@@ -408,18 +408,17 @@ def _streamed_pairs(distribution, mean, cov, environment, pl, el, p, p_err, tol,
     return cons, cons_err, certified, acc.summary()
 
 
-def _separated(environment, mean, cov, s, t, ll, mm, cross, pair, npairs, tol):
+def _bounded(zs, wt, K, generic, marg, s, t, ll, mm, pair, npairs, tol):
     """The live obstacle pairs (l != m) of consecutive steps whose
-    :func:`~trajrisk.screening.separation_bounds` is within SEP_SHARE of tol,
+    :func:`~trajrisk.screening.pair_bounds` is within SEP_SHARE of tol,
     shared equally among the step pair's obstacle pairs with l != m: (their
-    indices, their bounds), or None. (Farther apart the correlation is
-    weaker, the bound rarely small enough and the kernels cheap on these
-    pairs: there the test cost more than it saved.)"""
-    k = np.flatnonzero((ll != mm) & (t == s + 1))  # where it pays: strong correlation, disjoint obstacles
+    indices, their bounds), or None. (Beyond consecutive steps the kernel
+    tries the same bounds within its own share of tol.)"""
+    k = np.flatnonzero((ll != mm) & (t == s + 1) & generic)
     if k.size == 0:
         return None
-    axes = environment.separating_axes
-    b = separation_bounds(axes, ll[k], mm[k], mean[s[k]], cov[s[k]], mean[t[k]], cov[t[k]], cross[k])
+    ps, pse, pt, pte = (x[k] for x in marg)
+    b = pair_bounds(zs[k], wt[k], K[k], ps + pse, pt + pte)
     share = SEP_SHARE * tol / np.bincount(pair[k], minlength=npairs)[pair[k]]
     ok = b <= share
     return (k[ok], b[ok]) if ok.any() else None
@@ -445,23 +444,25 @@ def _pair_values(mean, cov, cross_of, environment, pl, el, p, p_err, s_idx, t_id
     c = np.empty(pair.size, dtype=bool)
     if mean.shape[1] == 2:
         verts = environment.padded_vertices
-        # obstacle pairs that a pair of half-planes holds apart within their share
-        # of tol (disjoint obstacles at nearby steps): their bound, no kernel
-        sep = _separated(environment, mean, cov, s, t, ll, mm, cross, pair, npairs, tol)
-        if sep is not None:
-            err += np.bincount(pair[sep[0]], weights=sep[1], minlength=npairs)
-            keep = np.ones(pair.size, dtype=bool)
-            keep[sep[0]] = False
-            pair, ll, mm, s, t, cross = pair[keep], ll[keep], mm[keep], s[keep], t[keep], cross[keep]
-            v, e, c = v[keep], e[keep], c[keep]
-            # the kernels' share of tol, over the obstacle pairs left to them
-            ktol = KERNEL_SHARE * tol / np.bincount(pair, minlength=npairs)[pair]
         marg = (pl[s, ll], el[s, ll], pl[t, mm], el[t, mm])
         # the generic pairs (nonsingular marginal and conditional covariances)
         # whitened in one compiled pass (one factor per step, one whitened
         # polygon per step and obstacle), then the compiled kernel in chunks;
         # the others by the driver, which handles every degenerate case
         zs, wt, K, generic = whiten_pairs(mean, cov, verts, s, t, ll, mm, cross, RANK_TOL)
+        # obstacle pairs that a rigorous bound puts within their share of tol
+        # (disjoint obstacles at consecutive steps): their bound, no kernel
+        sep = _bounded(zs, wt, K, generic, marg, s, t, ll, mm, pair, npairs, tol)
+        if sep is not None:
+            err += np.bincount(pair[sep[0]], weights=sep[1], minlength=npairs)
+            keep = np.ones(pair.size, dtype=bool)
+            keep[sep[0]] = False
+            pair, ll, mm, s, t, cross = pair[keep], ll[keep], mm[keep], s[keep], t[keep], cross[keep]
+            zs, wt, K, generic = zs[keep], wt[keep], K[keep], generic[keep]
+            marg = tuple(x[keep] for x in marg)
+            v, e, c = v[keep], e[keep], c[keep]
+            # the kernels' share of tol, over the obstacle pairs left to them
+            ktol = KERNEL_SHARE * tol / np.bincount(pair, minlength=npairs)[pair]
         g = np.flatnonzero(generic)
         chunks = range(0, g.size, _PAIR_CHUNK)
         for i, a in enumerate(chunks):

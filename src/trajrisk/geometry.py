@@ -412,17 +412,6 @@ class Environment:
         out.setflags(write=False)  # shared by every caller
         return out
 
-    @cached_property
-    def separating_axes(self) -> tuple:
-        """For each ordered pair of 2D obstacles (l, m), facet normals n with
-        P_l in {n.x >= low} and P_m in {n.x <= high}, the widest gaps first:
-        (normals (L, L, k, 2), low (L, L, k), high (L, L, k)); cached (the
-        screening of :mod:`trajrisk.screening` reads them at every call)."""
-        axes = _separating_axes(self.obstacles, self.padded_vertices)
-        for a in axes:
-            a.setflags(write=False)  # shared by every caller
-        return axes
-
     def segments_free(self, p0, p1) -> np.ndarray:
         """Whether each segment p0[i] -> p1[i] (shape (k, d)) misses every
         obstacle, tested exactly by clipping the segment against each
@@ -433,51 +422,6 @@ class Environment:
         for ob in self.obstacles:
             free &= ~ob.meets_segments(p0, p1)
         return free
-
-
-#: facet normals per obstacle pair tried by :func:`trajrisk.screening.separation_bounds`
-AXES = 2
-
-
-def _separating_axes(obstacles, vertices: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Half-plane pairs that hold two obstacles apart (:attr:`Environment.separating_axes`).
-
-    For obstacles l and m (convex, ``{x : A x >= b}``) and each facet row
-    n = A_l[i] of l, P_l lies in {n.x >= b_l[i]} and P_m in {n.x <= max over
-    its vertices of n.x}; likewise with n = -A_m[j] from m's side. When the
-    two are disjoint one of these normals separates them (the separating
-    axis theorem for convex polygons).
-
-    Parameters
-    ----------
-    obstacles : sequence of Polytope
-        L obstacles (2D).
-    vertices : ndarray, shape (L, V, 2)
-        Their vertices, padded by repeating one.
-
-    Returns
-    -------
-    normals : ndarray, shape (L, L, k, 2)
-    low_l : ndarray, shape (L, L, k)
-        P_l lies in {normals . x >= low_l}.
-    high_m : ndarray, shape (L, L, k)
-        P_m lies in {normals . x <= high_m}. The k = min(AXES, 2F) facet
-        normals with the widest gaps low_l - high_m (F: the largest facet
-        count of an obstacle; shorter lists are padded by repeating their
-        last row).
-    """
-    L = len(obstacles)
-    F = max(len(o.b) for o in obstacles)
-    A = np.stack([np.concatenate([o.A, np.repeat(o.A[-1:], F - len(o.b), axis=0)]) for o in obstacles])  # (L, F, 2)
-    b = np.stack([np.concatenate([o.b, np.repeat(o.b[-1:], F - len(o.b))]) for o in obstacles])  # (L, F)
-    proj = np.einsum("lvi,mfi->lmfv", vertices, A)  # obstacle l's vertices on m's facet normals
-    normals = np.concatenate([np.broadcast_to(A[:, None], (L, L, F, 2)), np.broadcast_to(-A[None], (L, L, F, 2))], axis=2)
-    low = np.concatenate([np.broadcast_to(b[:, None], (L, L, F)), -proj.max(axis=3)], axis=2)
-    high = np.concatenate([np.swapaxes(proj.max(axis=3), 0, 1), np.broadcast_to(-b[None], (L, L, F))], axis=2)
-    # the axes with the widest gaps between the two (the bound falls fastest along them)
-    keep = np.argsort(high - low, axis=2)[..., :AXES]
-    take = lambda x: np.take_along_axis(x, keep if x.ndim == 3 else keep[..., None], axis=2)  # noqa: E731
-    return take(normals), take(low), take(high)
 
 
 def _bboxes_meet(p: Polytope, q: Polytope) -> bool:

@@ -13,15 +13,17 @@ contributed is counted in the error instead. The rules, all rigorous:
 * **Obstacle pairs** of a live step pair: p_{st,lm} <= min(p_{s,l}, p_{t,m});
   the smallest such bounds are skipped, in increasing order, while their
   sum stays within ``PAIR_SHARE`` of ``tol`` (:func:`greedy_skip`).
-* **Separated obstacles** at consecutive steps: for disjoint obstacles l
-  != m a facet normal n puts P_l in {n.x >= a} and P_m in {n.x <= c}
-  (:attr:`~trajrisk.geometry.Environment.separating_axes`), so
-  p_{st,lm} <= P(n.x_s >= a, n.x_t <= c), a bivariate normal probability
-  (:func:`separation_bounds`); a live obstacle
-  pair whose smallest such bound is within its equal part of ``SEP_SHARE``
-  of ``tol`` is skipped (value 0, error the bound). On the demo with its
-  noise tripled this skips 146 of the 262 obstacle pairs the consecutive
-  pairs leave to the kernels, all of them below 1e-12.
+* **Bounded obstacle pairs** at consecutive steps (l != m): on the
+  whitened pair (z = x_s whitened, y = K z + u for x_t) two rigorous upper
+  bounds of the compiled kernel (:func:`pair_bounds`): one mass times the
+  other polygon's largest conditional half-plane probability, and the
+  bivariate normal probability of the two polygons' edge lines of smallest
+  offset. A pair whose bound is within its equal part of ``SEP_SHARE`` of
+  ``tol`` (shared by the step pair's l != m pairs) is skipped (value 0,
+  error the bound). On the demo with its noise tripled this skips 150 of
+  the 262 obstacle pairs the consecutive pairs leave to the kernels.
+  (Beyond consecutive steps the kernel tries the same bounds itself,
+  within its own tolerance, where the pair would cost more than them.)
 * **Kernel tolerance**: the ``n`` live obstacle pairs of a step pair are
   each asked for an absolute error of ``KERNEL_SHARE * tol / n``.
 
@@ -37,11 +39,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._ck._bvn2d import bvn_upper_array
+from ._ck._pair2d import halfplane_bounds, product_bounds
 from ._ck._events2d import screen_obstacle_pairs
 
 __all__ = ["FLOOR", "PAIR_SHARE", "KERNEL_SHARE", "SEP_SHARE", "greedy_skip", "screen_pairs", "PairWork",
-           "separation_bounds"]
+           "pair_bounds"]
 
 FLOOR = 1e-20
 PAIR_SHARE = 0.25
@@ -130,48 +132,27 @@ def screen_pairs(p_hi: np.ndarray, obstacle_hi: np.ndarray, s_idx: np.ndarray, t
     return PairWork(err, live[kk], ll, mm, KERNEL_SHARE * tol / np.maximum(nlive[kk], 1))
 
 
-#: absolute error allowed for one bivariate normal probability of :func:`separation_bounds`
-BVN_ERR = 2e-15
+def pair_bounds(zs: np.ndarray, wt: np.ndarray, K: np.ndarray, ps_hi: np.ndarray, pt_hi: np.ndarray) -> np.ndarray:
+    """Rigorous upper bounds on P(z in zs, K z + u in wt), z, u ~ N(0, I_2).
 
-
-def separation_bounds(axes, ll, mm, mean_s, cov_s, mean_t, cov_t, cross) -> np.ndarray:
-    """Rigorous upper bounds on P(x_s in P_l, x_t in P_m) from half-planes.
-
-    P(x_s in P_l, x_t in P_m) <= P(n.x_s >= low, n.x_t <= high) for every
-    pair of :attr:`~trajrisk.geometry.Environment.separating_axes`: a
-    bivariate normal probability of the two projections (the compiled
-    ``_ck._bvn2d``, with its absolute error ``BVN_ERR`` added).
-    Where l and m are far apart along the motion (two obstacles at
-    consecutive steps) it is orders below min(p_{s,l}, p_{t,m}), the bound
-    of :func:`screen_pairs`. The smallest over the axes; 1 where a
-    projection has no variance (those are left to the kernels).
+    The smaller of the compiled kernel's two screening bounds
+    (``_ck/_pair2d.pyx``): p_A times max over z in A of P(m.u <= e - m.K z)
+    for the edge lines {m.y <= e} of B (and the same from B's side, with
+    the conditional law of z given y), and P(n.z <= d, m.y <= e) for the
+    edge lines of smallest offset of A and B, a bivariate normal
+    probability. Each is padded for its rounding.
 
     Parameters
     ----------
-    axes : tuple
-        :attr:`trajrisk.geometry.Environment.separating_axes`.
-    ll, mm : ndarray of int, shape (n,)
-    mean_s, mean_t : ndarray, shape (n, 2)
-    cov_s, cov_t, cross : ndarray, shape (n, 2, 2)
-        Covariances of x_s and x_t and E[(x_s - m_s)(x_t - m_t)^T].
+    zs : ndarray, shape (n, VA, 2)
+    wt : ndarray, shape (n, VB, 2)
+        Whitened ccw convex polygons (:func:`trajrisk._ck._events2d.whiten_pairs`).
+    K : ndarray, shape (n, 2, 2)
+    ps_hi, pt_hi : ndarray, shape (n,)
+        Upper bounds of the two polygons' masses.
 
     Returns
     -------
     bound : ndarray, shape (n,)
     """
-    normals, low, high = axes
-    N = normals[ll, mm]  # (n, F, 2)
-    mu_u = np.einsum("nfi,ni->nf", N, mean_s)
-    mu_w = np.einsum("nfi,ni->nf", N, mean_t)
-    su = np.sqrt(np.maximum(np.einsum("nfi,nij,nfj->nf", N, cov_s, N), 0.0))
-    sw = np.sqrt(np.maximum(np.einsum("nfi,nij,nfj->nf", N, cov_t, N), 0.0))
-    c = np.einsum("nfi,nij,nfj->nf", N, cross, N)
-    ok = (su > 0) & (sw > 0)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        h = np.where(ok, (low[ll, mm] - mu_u) / np.where(ok, su, 1.0), 0.0)
-        k = np.where(ok, (high[ll, mm] - mu_w) / np.where(ok, sw, 1.0), 0.0)
-        r = np.where(ok, np.clip(c / np.where(ok, su * sw, 1.0), -1.0, 1.0), 0.0)
-    # P(u >= low, w <= high) = P(u >= low, -w >= -high): correlation -r
-    b = bvn_upper_array(h.ravel(), -k.ravel(), -r.ravel()).reshape(h.shape) + BVN_ERR
-    b = np.where(ok, np.minimum(b, 1.0), 1.0)
-    return b.min(axis=1)
+    return np.minimum(product_bounds(zs, wt, K, ps_hi, pt_hi), halfplane_bounds(zs, wt, K))
