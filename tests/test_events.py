@@ -182,8 +182,11 @@ def test_values_unchanged_by_the_core_rework():
     # Every bound of the demo, the bundled examples and two harder plans
     # (the demo with its noise tripled, and a drone between two boxes) equals
     # the value the code had before the numerical core was reorganized
-    # (commit fb88e28), within the sum of the two versions' numerical error
-    # widths: |bound at the safe inputs - bound at the nominal inputs|.
+    # (commit fb88e28), within twice the sum of the two versions' numerical
+    # error widths w = |bound at the safe inputs - bound at the nominal
+    # inputs|: each version's nominal value is within w of the bound at the
+    # exact inputs (the screens answer some pairs by half their bound, with
+    # the other half as error), and its safe value a further w away.
     import dataclasses
     import json
 
@@ -203,7 +206,7 @@ def test_values_unchanged_by_the_core_rework():
         got = compute_bounds(ev)
         for bound, old in rec["bounds"].items():
             width = abs(got[bound] - nominal[bound])
-            assert abs(got[bound] - old["value"]) <= old["width"] + width + 1e-15, (name, bound, got[bound], old)
+            assert abs(got[bound] - old["value"]) <= 2 * (old["width"] + width) + 1e-15, (name, bound, got[bound], old)
 
 def test_long_plans_report_progress_in_2d():
     import yaml

@@ -24,7 +24,7 @@ from .gaussian._pair3d import pair_masses_3d
 from .gaussian._polygon import _polygon_mass, polygon_mass_bound
 from .gaussian._polytope3d import _polytope_mass_3d
 from .pair_summary import PairAccumulator, PairSummary
-from .screening import FLOOR, KERNEL_SHARE, SEP_SHARE, pair_bounds, screen_pairs
+from .screening import FLOOR, SEP_SHARE, kernel_tolerances, pair_bounds, screen_pairs
 
 __all__ = ["EventProbabilities", "event_probabilities", "obstacle_masses", "resolve_tol", "Pairs", "DEFAULT_TOL"]
 
@@ -461,8 +461,8 @@ def _pair_values(mean, cov, cross_of, environment, pl, el, p, p_err, s_idx, t_id
             zs, wt, K, generic = zs[keep], wt[keep], K[keep], generic[keep]
             marg = tuple(x[keep] for x in marg)
             v, e, c = v[keep], e[keep], c[keep]
-            # the kernels' share of tol, over the obstacle pairs left to them
-            ktol = KERNEL_SHARE * tol / np.bincount(pair, minlength=npairs)[pair]
+            # what is left of tol, over the obstacle pairs left to the kernels
+            ktol = kernel_tolerances(tol, err, pair)
         g = np.flatnonzero(generic)
         chunks = range(0, g.size, _PAIR_CHUNK)
         for i, a in enumerate(chunks):

@@ -25,7 +25,9 @@ contributed is counted in the error instead. The rules, all rigorous:
   (Beyond consecutive steps the kernel tries the same bounds itself,
   within its own tolerance, where the pair would cost more than them.)
 * **Kernel tolerance**: the ``n`` live obstacle pairs of a step pair are
-  each asked for an absolute error of ``KERNEL_SHARE * tol / n``.
+  each asked for an equal part of what the screens above left of its
+  ``(PAIR_SHARE + SEP_SHARE + KERNEL_SHARE) tol`` (at least
+  ``KERNEL_SHARE * tol / n``; :func:`kernel_tolerances`).
 
 So every p_st is within its error, and its error is at most ``tol`` (the
 shares add up to 0.95) unless a kernel could not meet its share. Inside the
@@ -43,7 +45,7 @@ from ._ck._pair2d import halfplane_bounds, product_bounds
 from ._ck._events2d import screen_obstacle_pairs
 
 __all__ = ["FLOOR", "PAIR_SHARE", "KERNEL_SHARE", "SEP_SHARE", "greedy_skip", "screen_pairs", "PairWork",
-           "pair_bounds"]
+           "pair_bounds", "kernel_tolerances"]
 
 FLOOR = 1e-20
 PAIR_SHARE = 0.25
@@ -129,7 +131,29 @@ def screen_pairs(p_hi: np.ndarray, obstacle_hi: np.ndarray, s_idx: np.ndarray, t
     # largest cost on long plans); the same as greedy_skip, entry by entry
     kk, ll, mm, skipped, nlive = screen_obstacle_pairs(obstacle_hi, s_idx[live], t_idx[live], PAIR_SHARE * tol)
     err[live] += skipped
-    return PairWork(err, live[kk], ll, mm, KERNEL_SHARE * tol / np.maximum(nlive[kk], 1))
+    return PairWork(err, live[kk], ll, mm, kernel_tolerances(tol, err, live[kk]))
+
+
+def kernel_tolerances(tol: float, err: np.ndarray, pair: np.ndarray) -> np.ndarray:
+    """The absolute error each kernel call is asked for: what the screens
+    left of its step pair's ``(PAIR_SHARE + SEP_SHARE + KERNEL_SHARE) tol``,
+    in equal parts over the step pair's live obstacle pairs (at least
+    ``KERNEL_SHARE * tol`` in all: the screens spend at most their shares).
+
+    Parameters
+    ----------
+    tol : float
+    err : ndarray, shape (npairs,)
+        The error the screens have put on each step pair.
+    pair : ndarray of int, shape (n,)
+        The step pair of each live obstacle pair.
+
+    Returns
+    -------
+    ktol : ndarray, shape (n,)
+    """
+    left = np.maximum((PAIR_SHARE + SEP_SHARE + KERNEL_SHARE) * tol - err, KERNEL_SHARE * tol)
+    return left[pair] / np.bincount(pair, minlength=err.size)[pair]
 
 
 def pair_bounds(zs: np.ndarray, wt: np.ndarray, K: np.ndarray, ps_hi: np.ndarray, pt_hi: np.ndarray) -> np.ndarray:
