@@ -418,8 +418,8 @@ def _bounded(zs, wt, K, generic, marg, s, t, ll, mm, pair, npairs, tol):
     if k.size == 0:
         return None
     ps, pse, pt, pte = (x[k] for x in marg)
-    b = pair_bounds(zs[k], wt[k], K[k], ps + pse, pt + pte)
     share = SEP_SHARE * tol / np.bincount(pair[k], minlength=npairs)[pair[k]]
+    b = pair_bounds(zs[k], wt[k], K[k], ps + pse, pt + pte, share)
     ok = b <= share
     return (k[ok], b[ok]) if ok.any() else None
 

@@ -41,7 +41,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._ck._pair2d import halfplane_bounds, product_bounds
+from ._ck._pair2d import pair_bounds as _pair_bounds
 from ._ck._events2d import screen_obstacle_pairs
 
 __all__ = ["FLOOR", "PAIR_SHARE", "KERNEL_SHARE", "SEP_SHARE", "greedy_skip", "screen_pairs", "PairWork",
@@ -156,7 +156,8 @@ def kernel_tolerances(tol: float, err: np.ndarray, pair: np.ndarray) -> np.ndarr
     return left[pair] / np.bincount(pair, minlength=err.size)[pair]
 
 
-def pair_bounds(zs: np.ndarray, wt: np.ndarray, K: np.ndarray, ps_hi: np.ndarray, pt_hi: np.ndarray) -> np.ndarray:
+def pair_bounds(zs: np.ndarray, wt: np.ndarray, K: np.ndarray, ps_hi: np.ndarray, pt_hi: np.ndarray,
+                share: np.ndarray | float = 0.0) -> np.ndarray:
     """Rigorous upper bounds on P(z in zs, K z + u in wt), z, u ~ N(0, I_2).
 
     The smaller of the compiled kernel's two screening bounds
@@ -164,7 +165,8 @@ def pair_bounds(zs: np.ndarray, wt: np.ndarray, K: np.ndarray, ps_hi: np.ndarray
     for the edge lines {m.y <= e} of B (and the same from B's side, with
     the conditional law of z given y), and P(n.z <= d, m.y <= e) for the
     edge lines of smallest offset of A and B, a bivariate normal
-    probability. Each is padded for its rounding.
+    probability, this one only where the first exceeds ``share``. Each is
+    padded for its rounding.
 
     Parameters
     ----------
@@ -174,9 +176,11 @@ def pair_bounds(zs: np.ndarray, wt: np.ndarray, K: np.ndarray, ps_hi: np.ndarray
     K : ndarray, shape (n, 2, 2)
     ps_hi, pt_hi : ndarray, shape (n,)
         Upper bounds of the two polygons' masses.
+    share : float or ndarray, shape (n,)
+        Where the first bound is within it, the second is not computed.
 
     Returns
     -------
     bound : ndarray, shape (n,)
     """
-    return np.minimum(product_bounds(zs, wt, K, ps_hi, pt_hi), halfplane_bounds(zs, wt, K))
+    return _pair_bounds(zs, wt, K, ps_hi, pt_hi, share)

@@ -1334,6 +1334,36 @@ def product_bounds(zs, wt, K, ps_hi, pt_hi):
     return out
 
 
+def pair_bounds(zs, wt, K, ps_hi, pt_hi, share):
+    """min(:c:func:`product_bound`, :c:func:`halfplane_bound`) for each of N
+    pairs: zs (N, VA, 2), wt (N, VB, 2), K (N, 2, 2), upper bounds of the
+    two masses (N,); the bivariate one only where the product bound exceeds
+    ``share`` (N,) (a caller skipping the pairs within ``share`` needs no
+    more). An array (N,)."""
+    import numpy as np
+
+    zs, wt, K, _, (a, b, sh) = _check(zs, wt, K, 0.0, (ps_hi, pt_hi, share))
+    cdef Py_ssize_t N = zs.shape[0], n
+    cdef int VA = zs.shape[1], VB = wt.shape[1]
+    cdef const double[:, :, ::1] Z = zs
+    cdef const double[:, :, ::1] Wt = wt
+    cdef const double[:, :, ::1] KK = K
+    cdef const double[::1] A = a
+    cdef const double[::1] Bb = b
+    cdef const double[::1] Sh = sh
+    cdef double u, h
+    out = np.empty(N)
+    cdef double[::1] O = out
+    with nogil:
+        for n in range(N):
+            u = product_bound(&Z[n, 0, 0], VA, &Wt[n, 0, 0], VB, &KK[n, 0, 0], A[n], Bb[n])
+            if u > Sh[n]:
+                h = halfplane_bound(&Z[n, 0, 0], VA, &Wt[n, 0, 0], VB, &KK[n, 0, 0])
+                u = h if h < u else u
+            O[n] = u
+    return out
+
+
 def mehler_frames(K):
     """(MA, MB, r1, r2) of :c:func:`_mehler_frames` for one K (2, 2)."""
     import numpy as np
