@@ -14,9 +14,10 @@ at its vertex angles into pieces in which the ray enters through one edge
 (or at the origin) and leaves through one edge, rho is truncated at R with
 the proven tail P(|z| > R) = exp(-R^2/2), and each piece is integrated by a
 tensor Gauss-Kronrod rule (7 x 7 nodes; the embedded 3-point Gauss rule in
-each direction gives the error estimate of that direction), bisected along
-the worse direction where the estimate exceeds the cell's share of the
-tolerance (its share of the parameter area).
+each direction gives the error estimate of that direction); while an
+item's estimates exceed its tolerance, the cells of smallest estimate are
+accepted as long as they add up to half of what is left of it, and the
+others are bisected along their worse direction.
 
 Error bound: the tail (proven), the inner pair masses' error bounds
 integrated with the rule's weights, the bounds of nodes skipped because the
@@ -322,8 +323,6 @@ def _conditioned(mean3, cov6, A, B, C, tol):
     p = np.zeros(N)
     err = tail + law["floor"]  # the tail, and the skipped nodes (weights sum to at most 1)
     tol_node = 0.25 * tol
-    # a cell may keep the share of the tolerance of its part of the (theta, v) parameter area
-    area = np.bincount(item, weights=cells["th1"] - cells["th0"], minlength=N)
     for rnd in range(MAX_ROUNDS + 1):
         if cells["item"].size == 0:
             break
@@ -331,8 +330,15 @@ def _conditioned(mean3, cov6, A, B, C, tol):
         est = e_th + e_v + inner
         it = cells["item"]
         total = np.bincount(it, weights=est, minlength=N) + err
-        frac = (cells["th1"] - cells["th0"]) * (cells["v1"] - cells["v0"]) / np.maximum(area[it], 1e-300)
-        accept = (total[it] <= tol[it]) | (est <= 0.5 * tol[it] * frac) | (rnd == MAX_ROUNDS)
+        # per item, the cells of smallest estimate are accepted while they add
+        # up to half of what is left of its tolerance; the others are halved
+        order = np.lexsort((est, it))
+        cum = np.cumsum(est[order])
+        first = np.searchsorted(it[order], it[order])  # where each item's run starts
+        cum -= cum[first] - est[order][first]
+        small = np.zeros(it.size, dtype=bool)
+        small[order] = cum <= 0.5 * (tol - err)[it[order]]
+        accept = (total[it] <= tol[it]) | small | (rnd == MAX_ROUNDS)
         np.add.at(p, it[accept], K[accept])
         err = err + np.bincount(it[accept], weights=est[accept], minlength=N)
         split = ~accept
