@@ -5,11 +5,13 @@ from Cython.Build import cythonize
 from setuptools import Extension, setup
 
 _DIRECTIVES = {"language_level": 3, "boundscheck": False, "wraparound": False, "cdivision": True, "initializedcheck": False}
+# -ffp-contract=off: no fused multiply-adds where a platform has them, so that
+# the kernels round as the numpy references do (a polygon's sign tests)
 _MODULES = ["_ck._bvn2d", "_ck._pair2d", "_ck._events2d", "_ck3._special", "_ck3._mass3", "_ck3._mehler3", "_ck3._plackett3"]
 
 setup(
     ext_modules=cythonize(
-        [Extension(f"trajrisk.{m}", [f"src/trajrisk/{m.replace('.', '/')}.pyx"], extra_compile_args=["-O3"]) for m in _MODULES],
+        [Extension(f"trajrisk.{m}", [f"src/trajrisk/{m.replace('.', '/')}.pyx"], extra_compile_args=["-O3", "-ffp-contract=off"]) for m in _MODULES],
         compiler_directives=_DIRECTIVES,
         include_path=["src"],
     ),

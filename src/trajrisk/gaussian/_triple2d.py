@@ -33,7 +33,7 @@ import numpy as np
 from scipy.special import ndtr
 
 from .._ck import std_pair_mass
-from ._fastmass import fast_std_polygon_mass
+from .._ck._bvn2d import std_polygon_masses
 from ._frames import cov_rank2, inside_closed, unit_halfplanes
 from ._pair2d import _polygon_pair_mass
 
@@ -170,8 +170,12 @@ def _inner(law, item, z, tol):
         zs = law["zs0"][k] - np.einsum("nij,nj->ni", law["E_r"][k], zl)[:, None, :]
         wt = law["wt0"][k] - np.einsum("nij,nj->ni", law["E_c"][k], zl)[:, None, :]
         ct = law["ct0"][k] - np.einsum("nij,nj->ni", law["E_t"][k], zl)[:, None, :]
-        pa, ea = fast_std_polygon_mass(zs)
-        pc, ec = fast_std_polygon_mass(ct)
+        # the conditional masses to a thousandth of the node's tolerance (each
+        # skipped edge within it over the polygon's edges: they enter the
+        # pair mass's error as p_c e_a + p_a e_c)
+        acc = 1e-3 * tol[k] / max(zs.shape[1], ct.shape[1])
+        pa, ea = std_polygon_masses(zs, acc)
+        pc, ec = std_polygon_masses(ct, acc)
         g[live], ge[live], _ = std_pair_mass(zs, wt, law["K"][k], tol[k], (pa, ea, pc, ec), screen=False)
     rest = np.flatnonzero(~far & ~law["generic"][item])
     if rest.size:
