@@ -214,7 +214,8 @@ def std_pair_mass_plackett(zs, wt, K, tol, marginals):
     bound = np.zeros(c.shape)
     bound[ln, la, lb] = np.arcsin(np.minimum(np.abs(cl_) / sv2, 1.0)) * np.exp(-0.5 * Qmin) / TWO_PI
     skip = greedy_skip(bound.reshape(N, -1), _SCREEN_FRAC * tol).reshape(bound.shape)
-    err += np.sum(np.where(skip, bound, 0.0), axis=(1, 2))
+    screened = np.sum(np.where(skip, bound, 0.0), axis=(1, 2))
+    err += screened
     pi, ii, jj = np.nonzero(live & ~skip)
     # P(0) = p_s p_t
     ps, pse, pt, pte = marginals
@@ -240,8 +241,9 @@ def std_pair_mass_plackett(zs, wt, K, tol, marginals):
     rows, lo, hi, DE = _graded_mesh(1.0 - r1, np.arange(r1.size), _GRADE)
     lo, hi = np.arcsin(lo * r1[rows]), np.arcsin(hi * r1[rows])
     nE = np.bincount(pi, minlength=N)
-    target = _TARGET_FRAC * tol[pi[rows]] / (nE[pi[rows]] * DE[rows])
-    budget = _TARGET_FRAC * tol  # quadrature error allowed per polygon pair
+    # quadrature error allowed per polygon pair: its share, with what the screening left of its own
+    budget = _TARGET_FRAC * tol + (_SCREEN_FRAC * tol - screened)
+    target = budget[pi[rows]] / (nE[pi[rows]] * DE[rows])
     spent = np.zeros(N)  # error estimates of the intervals accepted so far
     # the (7, 15) rule first where the polygon pair is strongly correlated:
     # its largest canonical correlation is k / sqrt(1 + k^2), k = |K|_2

@@ -490,6 +490,8 @@ cdef int plackett_pair(const double* zs, int VA, const double* wt, int VB, const
     err[0] += cum
     if k == nE:
         return 1
+    # the quadrature's share of tol, with what the screening left of its own
+    budget = TARGET_FRAC * tol + (SCREEN_FRAC * tol - cum)
     # live edge pairs: idx[k..nE); graded mesh in lam, mapped to theta
     stage0 = 1 if _spectral_norm(K) > K15_FROM else 0
     nI = 0
@@ -513,9 +515,8 @@ cdef int plackett_pair(const double* zs, int VA, const double* wt, int VB, const
             w.iv[nI].stage = stage0
             w.iv[nI].lo = asin(llo * re)
             w.iv[nI].hi = asin(lhi * re)
-            w.iv[nI].target = TARGET_FRAC * tol / ((nE - k) * D)
+            w.iv[nI].target = budget / ((nE - k) * D)
             nI += 1
-    budget = TARGET_FRAC * tol
     spent = 0.0
     for level in range(LEVELS + 2):
         cur = w.iv
