@@ -39,8 +39,19 @@ def test_expected_crossing_against_quadrature():
 def test_wedge_series_at_a_straight_angle_is_the_half_plane_formula(r, rho, th, ph):
     th, ph = th % np.pi, ph % np.pi
     v, ok = wedge_avoidance(np.array([r]), np.array([th]), np.array([rho]), np.array([ph]), np.array([np.pi]))
-    assert ok[0]
-    assert ok[0] and 1 - v[0] == pytest.approx(np.exp(-2 * r * np.sin(th) * rho * np.sin(ph)), abs=1e-8)  # rounding under e^E
+    if r * rho * (1 - np.cos(th - ph)) < 8:  # the exponential factor small: the series is always usable
+        assert ok[0]
+    if ok[0]:  # else its rounding bound exceeds ROUNDING and it is not used
+        assert 1 - v[0] == pytest.approx(np.exp(-2 * r * np.sin(th) * rho * np.sin(ph)), abs=1e-8)
+
+
+def test_touch_bounds_where_the_wedge_series_rounds_badly():
+    # a bridge passing a vertex with exponential factor e^21.6: the series was
+    # 1e-5 off and put the lower bound above the upper one; now not used there
+    W = np.array([[1e-3, 3e-4], [3e-4, 7e-4]])
+    lo, up = touch_bounds(np.array([[0.453125, -0.0625]]), np.array([[-0.0234375, -0.0234375]]), Polygons([_square()], W))
+    assert 0 <= lo[0] <= up[0]
+    assert up[0] == pytest.approx(0.0152178, abs=1e-5)  # the exact cone probability (mpmath) is 0.01521785
 
 
 def _square():

@@ -195,13 +195,20 @@ def _nearest_vertex(a, b, V):
     return np.linalg.norm(rel - s[..., None] * d[:, None], axis=2).argmin(axis=1)
 
 
+#: the largest rounding bound with which a wedge avoidance value is used
+ROUNDING = 1e-9
+
+
 def wedge_avoidance(r, theta, rho, phi, alpha):
     """P(a standard planar Brownian bridge over unit time avoids the closed
     complement of the wedge {0 < angle < alpha}), from (r, theta) to (rho, phi).
 
-    Returns (value, ok): ``ok`` is False where the exponential factor
-    exceeds e^22, where the sum's rounding could exceed 1e-7 (value then 0,
-    unusable).
+    Returns (value, ok): ``ok`` is False (value then 0, unusable) where the
+    exponential factor exceeds e^22, or where the sum's rounding could
+    exceed ROUNDING: the terms are of the size of ive(nu, z) while their sum
+    is e^-E times the value, so the rounding bound is
+    (4 pi / alpha) e^E (log2(nterms) + 8) eps sum |terms| (at E = 21.6 and
+    z = 16 it is 1e-6, and the value was 1e-5 off).
     """
     z = r * rho
     E = z * (1.0 - np.cos(theta - phi))
@@ -216,8 +223,11 @@ def wedge_avoidance(r, theta, rho, phi, alpha):
         nterms = int(np.ceil((zhi + 12.0 * np.sqrt(zhi) + 25.0) * np.max(alpha[sel]) / np.pi))
         nu = np.arange(1, nterms + 1) * np.pi / alpha[sel, None]
         terms = ive(nu, z[sel, None]) * np.sin(nu * theta[sel, None]) * np.sin(nu * phi[sel, None])
-        v = (4 * np.pi / alpha[sel]) * np.exp(E[sel]) * terms.sum(axis=-1)
+        scale = (4 * np.pi / alpha[sel]) * np.exp(E[sel])
+        v = scale * terms.sum(axis=-1)
         val[sel] = np.clip(v, 1e-300, 1.0)  # (1e-300 marks done)
+        # (numpy sums pairwise: log2(nterms) roundings deep, and each term a few ulps)
+        ok[sel] &= scale * (np.log2(nterms) + 8) * np.finfo(float).eps * np.abs(terms).sum(axis=-1) <= ROUNDING
     return np.where(ok, np.where(val <= 1e-300, 0.0, val), 0.0), ok
 
 

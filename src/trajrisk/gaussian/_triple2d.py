@@ -136,20 +136,29 @@ def _cell_integrals(cells, law, tol_node):
     z = z.reshape(n * NQ * NQ, 2)
     jac = jac.reshape(n, NQ * NQ)
     item = np.repeat(it, NQ * NQ)
-    g, ge = _inner(law, item, z, tol_node)
+    # the node tolerances: tol_node where a node's weight is at least the
+    # cell's mean, looser in proportion below it, so that the inner errors
+    # integrated with the weights stay within tol_node times the cell's mass
+    w = jac * _WK2
+    mean_w = np.sum(w, axis=1, keepdims=True) / (NQ * NQ)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        loose = np.where(w > 0, mean_w / w, np.inf)
+    tol_nodes = (0.5 * tol_node[it][:, None] * np.maximum(loose, 1.0)).reshape(-1)
+    g, ge = _inner(law, item, z, tol_nodes)
     g = g.reshape(n, NQ * NQ)
     ge = ge.reshape(n, NQ * NQ)
     K = np.sum(jac * _WK2 * g, axis=1)
     e_th = np.abs(K - np.sum(jac * _WGK * g, axis=1))  # Gauss in theta, Kronrod in v
     e_v = np.abs(K - np.sum(jac * _WKG * g, axis=1))
-    inner = np.sum(jac * _WK2 * ge, axis=1)
+    inner = np.sum(w * ge, axis=1)
     return K, e_th, e_v, inner
 
 
 def _inner(law, item, z, tol):
     """g(z) = P(x_r in A, x_t in C | z) and its error bound at the points
-    z (n, 2) of items ``item``: nodes where the conditional mass of A or C
-    is provably below the floor are bounded, not integrated; the others go
+    z (n, 2) of items ``item``, each to its tolerance ``tol`` (n,): nodes
+    where the conditional mass of A or C is provably below the floor, or
+    within twice the node's tolerance, are bounded, not integrated; the others go
     to the compiled pair kernel on polygons whitened once per item and
     translated per node (items whose conditional laws are singular go to
     the pair driver, which handles every degenerate case)."""
@@ -161,7 +170,7 @@ def _inner(law, item, z, tol):
         h = np.max(off - np.einsum("nvk,nk->nv", nrm, d), axis=1)
         ub = np.minimum(ub, np.where(h > 0, ndtr(-h), 1.0))
     ub = np.where(law["generic"][item], ub, 1.0)
-    far = ub <= law["floor"][item]
+    far = (ub <= law["floor"][item]) | (ub <= 2.0 * tol)
     g = 0.5 * np.where(far, ub, 0.0)
     ge = g.copy()
     live = np.flatnonzero(~far & law["generic"][item])
@@ -173,17 +182,17 @@ def _inner(law, item, z, tol):
         # the conditional masses to a thousandth of the node's tolerance (each
         # skipped edge within it over the polygon's edges: they enter the
         # pair mass's error as p_c e_a + p_a e_c)
-        acc = 1e-3 * tol[k] / max(zs.shape[1], ct.shape[1])
+        acc = np.minimum(1e-3 * tol[live] / max(zs.shape[1], ct.shape[1]), 1e-3)
         pa, ea = std_polygon_masses(zs, acc)
         pc, ec = std_polygon_masses(ct, acc)
-        g[live], ge[live], _ = std_pair_mass(zs, wt, law["K"][k], tol[k], (pa, ea, pc, ec), screen=False)
+        g[live], ge[live], _ = std_pair_mass(zs, wt, law["K"][k], tol[live], (pa, ea, pc, ec), screen=False)
     rest = np.flatnonzero(~far & ~law["generic"][item])
     if rest.size:
         k = item[rest]
         m_r = law["m_r"][k] + np.einsum("nij,nj->ni", law["M_r"][k], z[rest])
         m_t = law["m_t"][k] + np.einsum("nij,nj->ni", law["M_t"][k], z[rest])
         g[rest], ge[rest], _ = _polygon_pair_mass(m_r, law["S_r"][k], law["A"][k], m_t, law["S_t"][k], law["C"][k],
-                                                  law["X_rt"][k], tol[k])
+                                                  law["X_rt"][k], tol[rest])
     return g, ge
 
 
