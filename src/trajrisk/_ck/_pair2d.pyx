@@ -974,28 +974,32 @@ cdef double HP_RHO = 0.999  # beyond, the check is not tried (the correlation's 
 cdef int HP_FROM = 6        # Mehler pairs asking for fewer orders cost less than the check
 
 
+cdef inline bint _unit_edge(const double* P, int V, int i, double* m1, double* m2, double* off) noexcept nogil:
+    """Edge i of a ccw polygon P (V, 2): unit outward normal m and offset
+    off = m.v_i (P in {m.x <= off}); False for an edge of zero length."""
+    cdef int j = i + 1 if i + 1 < V else 0
+    cdef double ex = P[2 * j] - P[2 * i], ey = P[2 * j + 1] - P[2 * i + 1]
+    cdef double L = hypot(ex, ey)
+    if not L > 0.0:
+        return False
+    m1[0], m2[0] = ey / L, -ex / L
+    off[0] = m1[0] * P[2 * i] + m2[0] * P[2 * i + 1]
+    return True
+
+
 cdef void _best_halfplane(const double* P, int V, double* n1, double* n2, double* d) noexcept nogil:
     """The edge line of a ccw convex polygon P (V, 2) whose half-plane
     {x : n.x <= d} (n the unit outward normal) contains P and has the
     smallest offset d; d padded by 8 ulps of the largest coordinate for its
     rounding, 1e308 when no edge has positive length."""
-    cdef int i, j
-    cdef double ex, ey, L, c, vmax = 0.0
+    cdef int i
+    cdef double m1, m2, c, vmax = 0.0
     d[0] = 1e308
     n1[0] = n2[0] = 0.0
     for i in range(V):
-        j = i + 1 if i + 1 < V else 0
         vmax = fmax2(vmax, fmax2(fabs(P[2 * i]), fabs(P[2 * i + 1])))
-        ex = P[2 * j] - P[2 * i]
-        ey = P[2 * j + 1] - P[2 * i + 1]
-        L = hypot(ex, ey)
-        if not L > 0.0:
-            continue
-        c = (ey * P[2 * i] - ex * P[2 * i + 1]) / L
-        if c < d[0]:
-            d[0] = c
-            n1[0] = ey / L
-            n2[0] = -ex / L
+        if _unit_edge(P, V, i, &m1, &m2, &c) and c < d[0]:
+            d[0], n1[0], n2[0] = c, m1, m2
     d[0] += 8.0 * EPS * (vmax + 1.0)
 
 
@@ -1031,6 +1035,20 @@ cdef inline double _phi_upper(double x) noexcept nogil:
     return 0.5 * erfc(-x * INV_SQRT2) * (1.0 + 16.0 * EPS)
 
 
+cdef inline double _min_dot(double w1, double w2, const double* Q, int V, double* size) noexcept nogil:
+    """min over the vertices v of Q (V, 2) of w.v, and in size the largest
+    |w1 v1| + |w2 v2| (the scale of its rounding)."""
+    cdef int v
+    cdef double d, pr = 1e308
+    size[0] = 0.0
+    for v in range(V):
+        d = w1 * Q[2 * v] + w2 * Q[2 * v + 1]
+        if d < pr:
+            pr = d
+        size[0] = fmax2(size[0], fabs(w1 * Q[2 * v]) + fabs(w2 * Q[2 * v + 1]))
+    return pr
+
+
 cdef double product_bound(const double* zs, int VA, const double* wt, int VB, const double* K,
                           double ps_hi, double pt_hi) noexcept nogil:
     """A rigorous upper bound on P(z in A, K z + u in B) from one marginal
@@ -1046,28 +1064,16 @@ cdef double product_bound(const double* zs, int VA, const double* wt, int VB, co
     ps_hi, pt_hi are upper bounds of the two masses. The arguments are
     padded for rounding (64 ulps of their terms, times the condition of
     the 2x2 inverses), Phi by 16 ulps."""
-    cdef int i, j, v, jn
-    cdef double ex, ey, L, m1, m2, e, w1, w2, pr, x, best = 1e308, arg, b1, b2
-    cdef double s11, s12, s22, det, kap, i11, i12, i22, g00, g01, g10, g11, c00, c01, c11, dA, sd
+    cdef int i
+    cdef double m1, m2, e, w1, w2, pr, x, best = 1e308, arg, b1, b2
+    cdef double s11, s12, s22, det, kap, i11, i12, i22, g00, g01, g10, g11, c00, c01, c11, sd
     # bound from p_A: the smallest e - min_v (K^T m).v over B's edges
-    for j in range(VB):
-        jn = j + 1 if j + 1 < VB else 0
-        ex = wt[2 * jn] - wt[2 * j]
-        ey = wt[2 * jn + 1] - wt[2 * j + 1]
-        L = hypot(ex, ey)
-        if not L > 0.0:
+    for i in range(VB):
+        if not _unit_edge(wt, VB, i, &m1, &m2, &e):
             continue
-        m1, m2 = ey / L, -ex / L
-        e = m1 * wt[2 * j] + m2 * wt[2 * j + 1]
         w1 = K[0] * m1 + K[2] * m2
         w2 = K[1] * m1 + K[3] * m2
-        pr = 1e308
-        x = 0.0
-        for v in range(VA):
-            arg = w1 * zs[2 * v] + w2 * zs[2 * v + 1]
-            if arg < pr:
-                pr = arg
-            x = fmax2(x, fabs(w1 * zs[2 * v]) + fabs(w2 * zs[2 * v + 1]))
+        pr = _min_dot(w1, w2, zs, VA, &x)
         arg = e - pr + 64.0 * EPS * (fabs(e) + x + 1.0)
         if arg < best:
             best = arg
@@ -1090,26 +1096,14 @@ cdef double product_bound(const double* zs, int VA, const double* wt, int VB, co
     c00, c01, c11 = c11 / det, -c01 / det, c00 / det
     best = 1e308
     for i in range(VA):
-        jn = i + 1 if i + 1 < VA else 0
-        ex = zs[2 * jn] - zs[2 * i]
-        ey = zs[2 * jn + 1] - zs[2 * i + 1]
-        L = hypot(ex, ey)
-        if not L > 0.0:
+        if not _unit_edge(zs, VA, i, &m1, &m2, &e):
             continue
-        m1, m2 = ey / L, -ex / L
-        dA = m1 * zs[2 * i] + m2 * zs[2 * i + 1]
         w1 = g00 * m1 + g10 * m2  # G^T n
         w2 = g01 * m1 + g11 * m2
         sd = sqrt(c00 * m1 * m1 + 2.0 * c01 * m1 * m2 + c11 * m2 * m2)
-        pr = 1e308
-        x = 0.0
-        for v in range(VB):
-            arg = w1 * wt[2 * v] + w2 * wt[2 * v + 1]
-            if arg < pr:
-                pr = arg
-            x = fmax2(x, fabs(w1 * wt[2 * v]) + fabs(w2 * wt[2 * v + 1]))
+        pr = _min_dot(w1, w2, wt, VB, &x)
         # G, C and s carry a relative rounding of some ulps times kap per entry
-        arg = (dA - pr + 64.0 * EPS * kap * (fabs(dA) + x + 1.0)) / sd
+        arg = (e - pr + 64.0 * EPS * kap * (fabs(e) + x + 1.0)) / sd
         arg += 64.0 * EPS * kap * fabs(arg)
         if arg < best:
             best = arg
