@@ -13,8 +13,8 @@ the largest |difference| / (sum of the two error bounds), and the share of
 pair values whose error is certified. Calls are interleaved round by round
 (none, REV, this) so that the load of this shared machine hits all alike.
 
-``--against REV`` builds ``_pair2d``, ``_bvn2d`` (when REV has it) and
-``_events2d`` of that revision into a temporary package (about two minutes)
+``--against REV`` builds the compiled modules of that revision's
+``src/trajrisk/_ck`` into a temporary package (about two minutes)
 and swaps its ``std_pair_mass`` and ``whiten_pairs`` in at the seam
 trajrisk.events uses.
 """
@@ -43,7 +43,7 @@ STATS = {"n": 0, "certified": 0}
 SETUP = '''
 from Cython.Build import cythonize
 from setuptools import Extension, setup
-ext = [Extension(f"{pkg}.{{n}}", [f"{pkg}/{{n}}.pyx"], extra_compile_args=["-O3"]) for n in {names!r}]
+ext = [Extension(f"{pkg}.{{n}}", [f"{pkg}/{{n}}.pyx"], extra_compile_args=["-O3", "-ffp-contract=off"]) for n in {names!r}]
 setup(ext_modules=cythonize(ext, compiler_directives={{"language_level": 3, "boundscheck": False, "wraparound": False,
       "cdivision": True, "initializedcheck": False}}))
 '''
@@ -56,28 +56,27 @@ def build_revision(rev: str, where: Path):
     pkg = "ck_" + "".join(c if c.isalnum() else "_" for c in rev)
     d = where / pkg
     d.mkdir()
-    (d / "__init__.py").write_text("")
+    # the revision's own entry points (std_pair_mass with its defaults), relative imports only
+    init = subprocess.run(["git", "-C", str(root), "show", f"{rev}:src/trajrisk/_ck/__init__.py"],
+                          capture_output=True, text=True, check=True).stdout
+    (d / "__init__.py").write_text(init)
     names = []
-    for name in ("_bvn2d", "_pair2d", "_events2d"):
-        for ext in ("pyx", "pxd"):
-            got = subprocess.run(["git", "-C", str(root), "show", f"{rev}:src/trajrisk/_ck/{name}.{ext}"],
-                                 capture_output=True, text=True)
-            if got.returncode == 0:
-                # the revision's own modules cimport one another under its package name
-                (d / f"{name}.{ext}").write_text(got.stdout.replace("trajrisk._ck.", f"{pkg}."))
-                if ext == "pyx":
-                    names.append(name)
+    files = subprocess.run(["git", "-C", str(root), "ls-tree", "--name-only", f"{rev}:src/trajrisk/_ck"],
+                           capture_output=True, text=True, check=True).stdout.split()
+    for file in files:
+        if file.endswith((".pyx", ".pxd")):
+            got = subprocess.run(["git", "-C", str(root), "show", f"{rev}:src/trajrisk/_ck/{file}"],
+                                 capture_output=True, text=True, check=True)
+            # the revision's own modules cimport one another under its package name
+            (d / file).write_text(got.stdout.replace("trajrisk._ck.", f"{pkg}."))
+            if file.endswith(".pyx"):
+                names.append(file[:-4])
     (where / "setup.py").write_text(SETUP.format(pkg=pkg, names=tuple(names)))
     subprocess.run([sys.executable, "setup.py", "build_ext", "--inplace"], cwd=where, check=True, capture_output=True)
     sys.path.insert(0, str(where))
-    pair = importlib.import_module(f"{pkg}._pair2d")
+    ck = importlib.import_module(pkg)
     events = importlib.import_module(f"{pkg}._events2d")
-
-    def kernel(zs, wt, K, tol, marginals):
-        val, err, flag = pair._batch(0, zs, wt, K, tol, marginals)
-        return val, err, flag.astype(bool)
-
-    return kernel, events.whiten_pairs
+    return ck.std_pair_mass, events.whiten_pairs
 
 
 def counting(kernel):

@@ -17,7 +17,10 @@ from scipy.spatial import ConvexHull
 
 from trajrisk import _ck as CK
 from trajrisk._ck import _bvn2d as B2
-from trajrisk._ck import _pair2d as C2
+from trajrisk._ck import _mehler2d as M2
+from trajrisk._ck import _plackett2d as P2
+from trajrisk._ck import _polygon2d as G2
+from trajrisk._ck import _screen2d as S2
 from trajrisk._linalg import RANK_TOL
 import oracles.plackett_numpy as PK
 from trajrisk.gaussian._frames import chol2 as _chol2
@@ -42,7 +45,7 @@ def owen_upper(h, k, r):
 
 
 def test_rules_are_the_numpy_kernels():
-    for r, (x, wk, wg) in enumerate(C2._rules()):
+    for r, (x, wk, wg) in enumerate(P2._rules()):
         X, WK, WG = PK.RULES[r]
         assert np.array_equal(x, X) and np.array_equal(wk, WK) and np.array_equal(wg, WG)
 
@@ -212,7 +215,7 @@ def test_moments_against_mpmath():
     # He_n(x) = 2^(-n/2) H_n(x / sqrt 2): mpmath's physicists' Hermite
     mpmath.mp.dps = 20
     P = np.array([[-0.7, -0.4], [1.3, -0.9], [1.6, 0.8], [0.1, 1.2]])
-    M, eM = C2.polygon_moments(P, 6)
+    M, eM = M2.polygon_moments(P, 6)
     for a, c in [(1, 0), (0, 1), (2, 1), (1, 3), (4, 2), (0, 6), (5, 0)]:
         want = hermite_moment_mp(P, a, c)
         assert abs(M[a, c] - want) <= max(eM[a, c], 1e-16) + 1e-15, (a, c, M[a, c], want, eM[a, c])
@@ -232,7 +235,7 @@ def test_moments_high_order_against_quadrature():
     # integrands): the running error bounds cover the differences
     P = np.array([[-1.1, -0.6], [0.9, -1.2], [1.8, 0.4], [0.2, 1.5], [-1.4, 0.7]])
     nmax = 40
-    M, eM = C2.polygon_moments(P, nmax)
+    M, eM = M2.polygon_moments(P, nmax)
     x, w = np.polynomial.legendre.leggauss(120)
     u = 0.5 * (x + 1)
     U, V = np.meshgrid(u, u, indexing="ij")
@@ -263,7 +266,7 @@ def test_parseval_of_the_moments():
     # partial sums stay below it and approach it (slowly: an indicator's
     # coefficients decay slowly, which is why the bound needs r1^n)
     P = np.array([[-0.5, -0.4], [0.8, -0.3], [0.6, 0.9], [-0.3, 0.5]])
-    M, _ = C2.polygon_moments(P, 60)
+    M, _ = M2.polygon_moments(P, 60)
     p, _ = _fast_std_polygon_mass(P[None])
     s = np.sum(M**2)
     assert s <= p[0] * (1 - p[0]) + 1e-14
@@ -274,7 +277,7 @@ def test_mehler_frames():
     rng = np.random.default_rng(5)
     for _ in range(50):
         K = rng.normal(size=(2, 2)) * rng.uniform(0.01, 5)
-        MA, MB, r1, r2 = C2.mehler_frames(K)
+        MA, MB, r1, r2 = M2.mehler_frames(K)
         # MA and MB whiten: cov(MA z) = I, cov(MB y) = I with y = K z + u
         assert np.allclose(MA @ MA.T, np.eye(2), atol=1e-14)
         assert np.allclose(MB @ (np.eye(2) + K @ K.T) @ MB.T, np.eye(2), atol=1e-13)
@@ -376,7 +379,7 @@ def test_halfplane_bound_of_boxes_is_owens_formula():
         sd = np.sqrt(1 + K[0] @ K[0])
         wt = box(np.array([c * sd, -0.5]), np.array([c * sd + 2, 0.5]))[None]
         want = owen_upper(a, c, K[0, 0] / sd)
-        got = C2.halfplane_bounds(zs, wt, K[None])[0]
+        got = S2.halfplane_bounds(zs, wt, K[None])[0]
         assert want <= got <= want * (1 + 1e-9) + 1e-14, (got, want)
 
 
@@ -403,7 +406,7 @@ def test_screen_agrees_with_the_quadrature(seed):
     tol = np.full(len(K), 1e-10)
     ref, eref, _ = CK.plackett_pair_mass(zs, wt, K, np.full(len(K), 1e-13), m)
     ps, pse, pt, pte = m
-    bound = np.minimum(C2.halfplane_bounds(zs, wt, K), C2.product_bounds(zs, wt, K, ps + pse, pt + pte))
+    bound = np.minimum(S2.halfplane_bounds(zs, wt, K), S2.product_bounds(zs, wt, K, ps + pse, pt + pte))
     assert np.all(bound >= ref - eref)  # an upper bound
     p, e, cert = CK.std_pair_mass(zs, wt, K, tol, m)
     q, eq, _ = CK.std_pair_mass(zs, wt, K, tol, m, screen=False)
@@ -422,8 +425,8 @@ def test_random_pairs_screen_bounds_hold():
         zs, wt, K = random_pairs(kmag, 40, seed=int(10 * kmag) + 77)
         ps, pse, pt, pte = m = marginals(zs, wt, K)
         ref, eref, _ = CK.plackett_pair_mass(zs, wt, K, np.full(len(K), 1e-13), m)
-        assert np.all(C2.halfplane_bounds(zs, wt, K) >= ref - eref)
-        assert np.all(C2.product_bounds(zs, wt, K, ps + pse, pt + pte) >= ref - eref)
+        assert np.all(S2.halfplane_bounds(zs, wt, K) >= ref - eref)
+        assert np.all(S2.product_bounds(zs, wt, K, ps + pse, pt + pte) >= ref - eref)
 
 
 def test_product_bound_closed_forms():
@@ -434,13 +437,13 @@ def test_product_bound_closed_forms():
         # independent (K = 0): the smaller mass times the other polygon's best half-plane
         best = [min(ndtr(-h) for h in edge_offsets(P)) for P in (zs[0], wt[0])]
         want = min(pa * best[1], pb * best[0])
-        got = C2.product_bounds(zs, wt, np.zeros((1, 2, 2)), [pa], [pb])[0]
+        got = S2.product_bounds(zs, wt, np.zeros((1, 2, 2)), [pa], [pb])[0]
         assert want <= got <= want * (1 + 1e-11)  # the rounding pads
         # with correlation (the second bound made void by a huge p_B): p_A times
         # min over B's edge lines of the largest P(m.u <= e - m.K z) over z in A,
         # attained at a vertex (no sampled point of A beats the vertices)
         K = rng.normal(size=(2, 2))
-        got = C2.product_bounds(zs, wt, K[None], [pa], [1e300])[0]
+        got = S2.product_bounds(zs, wt, K[None], [pa], [1e300])[0]
         pts = rng.dirichlet(np.ones(zs.shape[1]), 200) @ zs[0]  # points of A (convex combinations)
         per_edge = []
         for h, m in zip(edge_offsets(wt[0]), edge_normals(wt[0])):
@@ -451,7 +454,7 @@ def test_product_bound_closed_forms():
         # and the other: z | y ~ N(G y, C), G = K^T (I + K K^T)^-1, C = I - G K
         G = K.T @ np.linalg.inv(np.eye(2) + K @ K.T)
         C = np.eye(2) - G @ K
-        got = C2.product_bounds(zs, wt, K[None], [1e300], [pb])[0]
+        got = S2.product_bounds(zs, wt, K[None], [1e300], [pb])[0]
         per_edge = [pb * ndtr((-h - wt[0] @ (G.T @ n)) / np.sqrt(n @ C @ n)).max()
                     for h, n in zip(edge_offsets(zs[0]), edge_normals(zs[0]))]
         assert min(per_edge) <= got <= min(per_edge) * (1 + 1e-9)  # pads of ~1e-12 on arguments near -13
@@ -629,7 +632,7 @@ def test_compiled_polygon_masses_are_the_numpy_ones():
     pad = lambda P: np.concatenate([P, np.repeat(P[-1:], 7 - len(P), axis=0)])  # noqa: E731
     W = np.concatenate([W, np.stack([pad(sq), pad(tri), pad(sq - [1, 0]), pad(sq + [20, 0])])])
     a, ea = _fast_std_polygon_mass(W)
-    b, eb = B2.std_polygon_masses(W)
+    b, eb = G2.std_polygon_masses(W)
     assert np.all(np.abs(a - b) <= 1e-15) and np.allclose(ea, eb, rtol=0, atol=1e-18)
     ref, eref = std_polygon_mass(W)
     assert np.all(np.abs(b - ref) <= eb + eref)
@@ -646,9 +649,9 @@ def test_polygon_masses_to_an_accuracy(accuracy):
 
     rng = np.random.default_rng(int(-np.log10(accuracy)))
     W = np.stack([rand_poly(rng, rng.normal(0, 4, 2), rng.uniform(0.1, 3)) for _ in range(2000)])
-    p, e = B2.std_polygon_masses(W, accuracy)
+    p, e = G2.std_polygon_masses(W, accuracy)
     ref, eref = std_polygon_mass(W)
     assert np.all(np.abs(p - ref) <= e + eref)
     assert np.all(e <= 1e-14 + 7 * accuracy)
-    full, _ = B2.std_polygon_masses(W)
+    full, _ = G2.std_polygon_masses(W)
     assert np.any(p != full)  # something was bounded

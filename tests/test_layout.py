@@ -107,7 +107,9 @@ def test_no_import_cycle():
 
 
 def test_modules_are_small():
-    for name, path in modules():
+    compiled = [(str(p.relative_to(SRC)), p) for p in sorted(SRC.rglob("*.pyx"))]
+    assert compiled, "the compiled kernels' sources are part of the layout"
+    for name, path in [*modules(), *compiled]:
         lines = len(path.read_text().splitlines())
         assert lines <= 600, f"{name}: {lines} lines (at most 600: one idea per module)"
 
@@ -169,3 +171,28 @@ def test_readme_layout_is_the_design_of_record():
     for layer, names in LAYERS:
         listed = table[layer]
         assert listed == set(names) - {"__init__", "__main__"}, layer
+
+
+def test_compiled_modules_cimport_without_a_cycle():
+    """The compiled kernels' .pyx/.pxd cimport one another only one way."""
+    pattern = re.compile(r"^(?:from\s+trajrisk\.(_ck3?\.\w+)\s+c?import|cimport\s+trajrisk\.(_ck3?\.\w+))", re.M)
+    graph: dict[str, set[str]] = {}
+    for path in sorted([*SRC.rglob("*.pyx"), *SRC.rglob("*.pxd")]):
+        name = ".".join(path.relative_to(SRC).with_suffix("").parts)
+        deps = {a or b for a, b in pattern.findall(path.read_text())}
+        graph.setdefault(name, set()).update(deps - {name})
+    assert "_ck._pair2d" in graph and graph["_ck._pair2d"], "the pair driver cimports its methods"
+    state: dict[str, int] = {}
+
+    def visit(n, stack):
+        state[n] = 1
+        for m in graph.get(n, ()):
+            if state.get(m) == 1:
+                pytest.fail(f"cimport cycle: {' -> '.join(stack + [m])}")
+            if state.get(m) is None:
+                visit(m, stack + [m])
+        state[n] = 2
+
+    for n in list(graph):
+        if state.get(n) is None:
+            visit(n, [n])

@@ -41,7 +41,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._ck._pair2d import pair_bounds as _pair_bounds
+from ._ck._screen2d import pair_bounds as _pair_bounds
 from ._ck._events2d import screen_obstacle_pairs
 
 __all__ = ["FLOOR", "PAIR_SHARE", "KERNEL_SHARE", "SEP_SHARE", "greedy_skip", "screen_pairs", "PairWork",
@@ -161,7 +161,7 @@ def pair_bounds(zs: np.ndarray, wt: np.ndarray, K: np.ndarray, ps_hi: np.ndarray
     """Rigorous upper bounds on P(z in zs, K z + u in wt), z, u ~ N(0, I_2).
 
     The smaller of the compiled kernel's two screening bounds
-    (``_ck/_pair2d.pyx``): p_A times max over z in A of P(m.u <= e - m.K z)
+    (``_ck/_screen2d.pyx``): p_A times max over z in A of P(m.u <= e - m.K z)
     for the edge lines {m.y <= e} of B (and the same from B's side, with
     the conditional law of z given y), and P(n.z <= d, m.y <= e) for the
     edge lines of smallest offset of A and B, a bivariate normal

@@ -2,10 +2,13 @@
 
 :func:`std_pair_mass` -- the 2D pair mass P(z in A, K z + u in B) on
 whitened polygons (the kernel behind :func:`trajrisk.gaussian.polygon_pair_mass`):
-Mehler's series with a proven error bound for weakly correlated pairs,
-Plackett's identity with the bivariate normal CDF of ``_bvn2d.pyx`` for
-the others (see ``_pair2d.pyx``). ``_events2d.pyx`` holds the compiled screening and
-whitening of the pair driver (:mod:`trajrisk.events`).
+Mehler's series with a proven error bound for weakly correlated pairs
+(``_mehler2d.pyx``), Plackett's identity with the bivariate normal CDF of
+``_bvn2d.pyx`` for the others (``_plackett2d.pyx``), after the rigorous
+bounds of ``_screen2d.pyx``; ``_pair2d.pyx`` chooses per pair, ``_work2d.pyx``
+holds the scratch memory. ``_polygon2d.pyx`` is the polygon mass to absolute
+accuracy (the triples' inner masses); ``_events2d.pyx`` holds the compiled
+screening and whitening of the pair driver (:mod:`trajrisk.events`).
 """
 
 from __future__ import annotations

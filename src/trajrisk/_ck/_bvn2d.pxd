@@ -1,6 +1,14 @@
 # cython: language_level=3
 """C-level entry points of the standard bivariate normal probabilities (see _bvn2d.pyx)."""
 
+from libc.math cimport erfc
+
+
+cdef inline double Q(double x) noexcept nogil:
+    """P(X > x), X ~ N(0, 1)."""
+    return 0.5 * erfc(x * 0.7071067811865476)
+
+
 cdef double owens_t_core(double h, double a, double ah) noexcept nogil
 cdef double bvn_upper(double h, double k, double r) noexcept nogil
 cdef double bvn_rect(double a1, double b1, double a2, double b2, double r) noexcept nogil

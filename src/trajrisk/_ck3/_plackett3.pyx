@@ -37,7 +37,8 @@ from libc.stdlib cimport malloc, free
 import numpy as np
 
 from ._special cimport owens_t, phic
-from trajrisk._ck._pair2d cimport PairWork, work_init, work_free, pair_mass_2d
+from trajrisk._ck._pair2d cimport pair_mass_2d
+from trajrisk._ck._work2d cimport PairWork, work_free, work_init
 
 cdef double EPS = 2.220446049250313e-16
 cdef double SCREEN_FRAC = 0.25

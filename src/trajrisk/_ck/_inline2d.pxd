@@ -1,0 +1,37 @@
+# cython: language_level=3
+"""Inline arithmetic shared by the 2D kernels (``_plackett2d``, ``_mehler2d``,
+``_screen2d``, ``_pair2d``)."""
+
+from libc.math cimport sqrt
+
+cdef extern from "float.h":
+    double DBL_EPSILON
+
+
+cdef inline double fmax2(double a, double b) noexcept nogil:
+    return a if a > b else b
+
+
+cdef inline double fmin40(double x) noexcept nogil:
+    """x clipped to [-40, 40] (beyond, every normal tail is below 1e-300)."""
+    return 40.0 if x > 40.0 else (-40.0 if x < -40.0 else x)
+
+
+cdef inline double spectral_norm(const double* K) noexcept nogil:
+    """|K|_2 of a row-major 2x2 matrix, in closed form."""
+    cdef double fro = K[0] * K[0] + K[1] * K[1] + K[2] * K[2] + K[3] * K[3]
+    cdef double det = K[0] * K[3] - K[1] * K[2]
+    cdef double disc = fro * fro - 4.0 * det * det
+    return sqrt(0.5 * (fro + sqrt(disc if disc > 0.0 else 0.0)))
+
+
+cdef inline double pq_upper(double p, double e) noexcept nogil:
+    """Upper bound of q (1 - q) over q in [p - e, p + e] intersected with [0, 1]."""
+    cdef double lo = p - e, hi = p + e
+    lo = lo if lo > 0.0 else 0.0
+    hi = hi if hi < 1.0 else 1.0
+    if lo <= 0.5 <= hi:
+        return 0.25
+    if hi < 0.5:
+        return hi * (1.0 - hi) * (1.0 + 4.0 * DBL_EPSILON)
+    return lo * (1.0 - lo) * (1.0 + 4.0 * DBL_EPSILON)

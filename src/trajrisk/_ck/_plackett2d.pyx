@@ -1,0 +1,419 @@
+# cython: language_level=3, boundscheck=False, wraparound=False, cdivision=True, initializedcheck=False
+"""Plackett's identity for the 2D pair mass P(z in A, K z + u in B),
+z, u ~ N(0, I_2) (Plackett 1954): the mass's derivative in the
+cross-covariance is a sum over edge pairs of a density times a conditional
+rectangle probability, integrated from 0 to K.
+
+The algorithm of the numpy reference tests/oracles/plackett_numpy.py
+per polygon pair in C (same screening, graded mesh, (3, 7) / (7, 15)
+Gauss-Kronrod rules, global acceptance, Frechet node skipping), with the
+rectangle probabilities of ``_bvn2d`` (Genz's Gauss-Legendre form for
+|rho| < 0.925, Owen's formula on Patefield and Tandy's T above; the tail
+masses of the four limits shared with the Frechet bounds; a limit beyond
+9 counts as infinite, within Q(9) = 1.1e-19 each, inside RECT_ERR). Its
+error is rigorous parts plus the a-posteriori |Kronrod - Gauss| estimate.
+"""
+
+from libc.math cimport asin, ceil, cos, erfc, exp, fabs, hypot, log2, sin, sqrt
+
+from trajrisk._ck._bvn2d cimport phi_diff, rect_q
+from trajrisk._ck._inline2d cimport DBL_EPSILON, fmax2, fmin40, spectral_norm
+from trajrisk._ck._work2d cimport Interval, PairWork, grow_edges, grow_idx, grow_iv
+
+cdef double EPS = DBL_EPSILON
+cdef double TWO_PI = 6.283185307179586
+cdef double INV_SQRT2 = 0.7071067811865476
+cdef double BIG = 9.0  # as in _bvn2d.rect_q: Q(9) = 1.1e-19, a limit beyond counts as infinite
+
+# tuning (the values of tests/oracles/plackett_numpy.py)
+cdef int LEVELS = 12
+cdef double GRADE = 4.0
+cdef double K15_FROM = 1.5
+cdef double SCREEN_FRAC = 0.25
+cdef double TARGET_FRAC = 0.4
+cdef double SKIP_FRAC = 0.25
+cdef double RECT_ERR = 2e-15  # absolute error of one bvn_rect (tests/test_ck_pair2d.py measures < 1e-15)
+
+# Gauss-Kronrod rules on [-1, 1]: (7, 15) (QUADPACK qk15) and (3, 7) (Kronrod 1965),
+# the same tables as tests/oracles/plackett_numpy.py (RULES)
+cdef double RX[2][15]
+cdef double RWK[2][15]
+cdef double RWG[2][15]
+cdef int RN[2]
+RN[0] = 7
+RN[1] = 15
+
+
+_xgk = (0.991455371120812639206854697526329, 0.949107912342758524526189684047851,
+        0.864864423359769072789712788640926, 0.741531185599394439863864773280788,
+        0.586087235467691130294144845693013, 0.405845151377397166906606412076961,
+        0.207784955007898467600689403773245, 0.0)
+_wgk = (0.022935322010529224963732008058970, 0.063092092629978553290700663189204,
+        0.104790010322250183839876322541518, 0.140653259715525918745189590510238,
+        0.169004726639267902826583426598550, 0.190350578064785409913256402421014,
+        0.204432940075298892414161999234649, 0.209482141084727828012999174891714)
+_wg7 = (0.0, 0.129484966168869693270611432679082, 0.0, 0.279705391489276667901467771423780,
+        0.0, 0.381830050505118944950369775488975, 0.0, 0.417959183673469387755102040816327)
+_xk7 = (0.9604912687080202, 0.7745966692414834, 0.4342437493468026, 0.0)
+_wk7 = (0.1046562260264673, 0.2684880898683334, 0.4013974147759622, 0.4509165386584741)
+_w3 = (0.0, 5.0 / 9.0, 0.0, 8.0 / 9.0)
+for _r, (_x, _wk, _wg) in enumerate(((_xk7, _wk7, _w3), (_xgk, _wgk, _wg7))):
+    _m = len(_x) - 1
+    for _k in range(2 * _m + 1):  # nodes -x_0 .. -x_{m-1}, 0, x_{m-1} .. x_0
+        _i = _k if _k <= _m else 2 * _m - _k
+        RX[_r][_k] = -_x[_i] if _k < _m else _x[_i]
+        RWK[_r][_k] = _wk[_i]
+        RWG[_r][_k] = _wg[_i]
+
+
+def _rules():
+    """The Gauss-Kronrod tables as held (for the tests): ((X, WK, WG), ...)."""
+    return tuple((tuple(RX[r][q] for q in range(RN[r])), tuple(RWK[r][q] for q in range(RN[r])),
+                  tuple(RWG[r][q] for q in range(RN[r]))) for r in range(2))
+
+
+cdef inline double _qa(double x) noexcept nogil:
+    """Q(|x|) = P(X > |x|), 0 beyond BIG (where :c:func:`rect_q` counts the limit as infinite)."""
+    x = fabs(x)
+    return 0.5 * erfc(x * INV_SQRT2) if x < BIG else 0.0
+
+
+cdef void _sort_by(const double* key, int* idx, int n) noexcept nogil:
+    """idx[0..n) reordered so that key[idx] increases (insertion sort, stable)."""
+    cdef int i, j, t
+    for i in range(1, n):
+        t = idx[i]
+        j = i - 1
+        while j >= 0 and key[idx[j]] > key[t]:
+            idx[j + 1] = idx[j]
+            j -= 1
+        idx[j + 1] = t
+
+
+cdef inline double _min_quadratic(double al, double be, double r) noexcept nogil:
+    """min over rho in [0, |r|] of (al^2 - 2 rho s al be + be^2) / (1 - rho^2),
+    s = sign(r) (tests/oracles/plackett_numpy.py)."""
+    cdef double b = be if r >= 0.0 else -be
+    cdef double aa = fabs(al), ab = fabs(b), big, rho = 0.0
+    if r == 0.0:
+        b = 0.0 * be  # np.sign(0) = 0
+        ab = 0.0
+    if al * b > 0.0:
+        big = aa if aa > ab else ab
+        rho = (aa if aa < ab else ab) / big
+        rho = rho if rho < fabs(r) else fabs(r)
+        return (al * al - 2.0 * rho * fabs(al * b) + b * b) / (1.0 - rho * rho)
+    return al * al + b * b
+
+
+cdef int _frames(const double* P, int V, double* F) noexcept nogil:
+    """Edge frames of a ccw polygon P (V, 2): F (8, V) rows outward normal
+    (2), tangent (2), offset a.v, tangential range lo, hi, and 1.0 where the
+    edge has positive length. Returns the number of such edges."""
+    cdef int i, j, n = 0
+    cdef double ex, ey, L, tx, ty
+    for i in range(V):
+        j = i + 1 if i + 1 < V else 0
+        ex = P[2 * j] - P[2 * i]
+        ey = P[2 * j + 1] - P[2 * i + 1]
+        L = hypot(ex, ey)
+        if L > 0.0:
+            tx, ty = ex / L, ey / L
+            n += 1
+            F[7 * V + i] = 1.0
+        else:
+            tx, ty = ex, ey
+            F[7 * V + i] = 0.0
+        F[i] = ty
+        F[V + i] = -tx
+        F[2 * V + i] = tx
+        F[3 * V + i] = ty
+        F[4 * V + i] = ty * P[2 * i] - tx * P[2 * i + 1]
+        F[5 * V + i] = tx * P[2 * i] + ty * P[2 * i + 1]
+        F[6 * V + i] = F[5 * V + i] + L
+    return n
+
+
+# ---------------------------------------------------------------- Plackett
+DEF NE = 14  # constants per live edge pair
+
+
+cdef void _interval_rule(const double* Er, double lo, double hi, double target, int stage,
+                         double* vK_out, double* est_out, double* floor_out) noexcept nogil:
+    """Kronrod value and error estimate of int_lo^hi c f_y R d lam over one
+    interval in theta = asin(rho) (tests/oracles/plackett_numpy.py is the numpy
+    reference): nodes with provably small contributions take the midpoint of
+    their bounds (R in [0, 1], or the Frechet bounds of R from the two
+    interval masses), with half its width as error, while those errors add
+    up to at most SKIP_FRAC of the target."""
+    cdef int n = RN[stage], q, i, m
+    cdef double half = 0.5 * (hi - lo), mid = 0.5 * (hi + lo)
+    cdef double cE = Er[0], v2 = Er[1], A_ = Er[2], B_ = Er[3]
+    cdef double cww = Er[4], cw1y2 = Er[5], cw2y1 = Er[6], s22 = Er[7], vw2 = Er[8]
+    cdef double l1 = Er[9], u1 = Er[10], l2 = Er[11], u2 = Er[12], re = Er[13]
+    cdef double sgn = 1.0 if cE > 0.0 else -1.0
+    cdef double th, lam, cl, det, Qf, thr = SKIP_FRAC / n * target
+    cdef double s12, s21, i11, i12, i22, t1, t2, m1, m2, P11, P12, P21, P22, c11, c12, c22, sd1, sd2
+    cdef double nA1, nB1, nA2, nB2, P1, P2, rho, used, Rv
+    cdef double g[15]
+    cdef double gw[15]
+    cdef double wk[15]
+    cdef double R[15]
+    cdef double Rerr[15]
+    cdef double Bk[15]
+    cdef double lim[15][9]  # A1, B1, A2, B2, rho and Q(|.|) of the four limits, of candidate nodes
+    cdef double mp[15]      # Frechet midpoint
+    cdef int cand[15]
+    cdef int order[15]
+    cdef double vK = 0.0, vG = 0.0, est = 0.0, sgw = 0.0, floor = 0.0
+    for q in range(n):
+        th = mid + half * RX[stage][q]
+        lam = sin(th) / re
+        cl = lam * cE
+        det = cos(th)
+        det = v2 * det * det  # v2 - cl^2 without the cancellation near rho = 1
+        Qf = (v2 * A_ * A_ - 2.0 * cl * A_ * B_ + B_ * B_) / det
+        g[q] = sgn * exp(-0.5 * Qf) / TWO_PI
+        wk[q] = half * RWK[stage][q]
+        gw[q] = fabs(g[q]) * wk[q]
+        sgw += gw[q]
+        R[q] = 0.5
+        Rerr[q] = 0.5 * gw[q]
+        Bk[q] = gw[q]
+        cand[q] = gw[q] > thr
+        if cand[q]:
+            # conditional law of the tangential coordinates w given y = (alpha, beta)
+            s12 = lam * cw1y2
+            s21 = lam * cw2y1
+            i11 = v2 / det
+            i12 = -cl / det
+            i22 = 1.0 / det
+            t1 = i11 * A_ + i12 * B_
+            t2 = i12 * A_ + i22 * B_
+            m1 = s12 * t2
+            m2 = s21 * t1 + s22 * t2
+            P11 = s12 * i12
+            P12 = s12 * i22
+            P21 = s21 * i11 + s22 * i12
+            P22 = s21 * i12 + s22 * i22
+            c11 = 1.0 - P12 * s12
+            c11 = c11 if c11 > 1e-300 else 1e-300
+            c12 = lam * cww - (P11 * s21 + P12 * s22)
+            c22 = vw2 - (P21 * s21 + P22 * s22)
+            c22 = c22 if c22 > 1e-300 else 1e-300
+            sd1 = sqrt(c11)
+            sd2 = sqrt(c22)
+            lim[q][0] = fmin40((l1 - m1) / sd1)
+            lim[q][1] = fmin40((u1 - m1) / sd1)
+            lim[q][2] = fmin40((l2 - m2) / sd2)
+            lim[q][3] = fmin40((u2 - m2) / sd2)
+            rho = c12 / (sd1 * sd2)
+            lim[q][4] = 1.0 if rho > 1.0 else (-1.0 if rho < -1.0 else rho)
+            # Frechet bounds of R from the two interval masses
+            for i in range(4):
+                lim[q][5 + i] = _qa(lim[q][i])
+            P1 = phi_diff(lim[q][0], lim[q][1], lim[q][5], lim[q][6])
+            P2 = phi_diff(lim[q][2], lim[q][3], lim[q][7], lim[q][8])
+            Rv = (P1 if P1 < P2 else P2) + 4e-16
+            nA1 = P1 + P2 - 1.0 - 4e-16
+            nA1 = nA1 if nA1 > 0.0 else 0.0
+            mp[q] = 0.5 * (Rv + nA1)
+            Bk[q] = gw[q] * (Rv - nA1)
+    # greedy: skip the smallest 0.5 Bk (in increasing order) while they add up to
+    # at most SKIP_FRAC of the target; the other candidates get the rectangle
+    for q in range(n):
+        order[q] = q
+    _sort_by(Bk, order, n)
+    used = 0.0
+    m = 0
+    for i in range(n):
+        q = order[i]
+        used += 0.5 * Bk[q]
+        if used > SKIP_FRAC * target:
+            break
+        if cand[q]:
+            R[q] = mp[q]
+            Rerr[q] = 0.5 * Bk[q]
+        m = i + 1
+    for i in range(m, n):
+        q = order[i]
+        if cand[q]:
+            Rv = rect_q(lim[q][0], lim[q][1], lim[q][2], lim[q][3], lim[q][4], lim[q][5], lim[q][6], lim[q][7], lim[q][8])
+            R[q] = 0.0 if Rv < 0.0 else (1.0 if Rv > 1.0 else Rv)
+            Rerr[q] = gw[q] * RECT_ERR
+            floor += gw[q] * RECT_ERR
+    for q in range(n):
+        vK += g[q] * R[q] * wk[q]
+        vG += g[q] * R[q] * half * RWG[stage][q]
+        est += Rerr[q]
+    vK_out[0] = vK
+    est_out[0] = fabs(vK - vG) + est + 16.0 * EPS * sgw
+    # the rectangles' absolute errors and the rounding scale with the interval's
+    # weight, so halving the interval leaves their sum where it is
+    floor_out[0] = floor + 16.0 * EPS * sgw
+
+
+cdef int plackett_pair(const double* zs, int VA, const double* wt, int VB, const double* K, double tol,
+                       double ps, double pse, double pt, double pte, PairWork* w,
+                       double* val, double* err) noexcept nogil:
+    """One polygon pair by Plackett's identity (tests/oracles/plackett_numpy.py for one
+    pair). Returns 1 when the error is rigorous (no edge pair needed the
+    quadrature), 0 when it includes the a-posteriori estimate, -1 when out
+    of memory."""
+    cdef int i, j, e, nE = 0, k, D, nI, nN, level, stage0
+    cdef double* FA
+    cdef double* FB
+    cdef double* KA
+    cdef double* KB
+    cdef double* E
+    cdef double* bound
+    cdef double ax, ay, tx, ty, bx, by, sx, sy, c, v2, sv2, Qmin, re, cum, budget, spent, tot
+    cdef double llo, lhi
+    cdef double* Er
+    cdef Interval* cur
+    cdef Interval* nxt
+    cdef int NP = VA * VB
+    if grow_edges(w, 8 * VA + 8 * VB + 4 * VA + 4 * VB + NP * (NE + 1)) or grow_idx(w, NP):
+        return -1
+    FA = w.edges
+    FB = FA + 8 * VA
+    KA = FB + 8 * VB  # K a (2, VA), K tau (2, VA)
+    KB = KA + 4 * VA  # K^T b (2, VB), K^T sigma (2, VB)
+    E = KB + 4 * VB
+    bound = E + NP * NE
+    _frames(zs, VA, FA)
+    _frames(wt, VB, FB)
+    for i in range(VA):
+        ax, ay, tx, ty = FA[i], FA[VA + i], FA[2 * VA + i], FA[3 * VA + i]
+        KA[i] = K[0] * ax + K[1] * ay
+        KA[VA + i] = K[2] * ax + K[3] * ay
+        KA[2 * VA + i] = K[0] * tx + K[1] * ty
+        KA[3 * VA + i] = K[2] * tx + K[3] * ty
+    for j in range(VB):
+        bx, by, sx, sy = FB[j], FB[VB + j], FB[2 * VB + j], FB[3 * VB + j]
+        KB[j] = K[0] * bx + K[2] * by
+        KB[VB + j] = K[1] * bx + K[3] * by
+        KB[2 * VB + j] = K[0] * sx + K[2] * sy
+        KB[3 * VB + j] = K[1] * sx + K[3] * sy
+    # a-priori bound per edge pair (tests/oracles/plackett_numpy.py)
+    for i in range(VA):
+        if FA[7 * VA + i] == 0.0:
+            continue
+        for j in range(VB):
+            if FB[7 * VB + j] == 0.0:
+                continue
+            c = KA[i] * FB[j] + KA[VA + i] * FB[VB + j]
+            if c == 0.0:
+                continue
+            v2 = 1.0 + KB[j] * KB[j] + KB[VB + j] * KB[VB + j]
+            sv2 = sqrt(v2)
+            Qmin = _min_quadratic(FA[4 * VA + i], FB[4 * VB + j] / sv2, c / sv2)
+            re = fabs(c) / sv2
+            Er = E + nE * NE
+            Er[0] = c
+            Er[1] = v2
+            Er[2] = FA[4 * VA + i]
+            Er[3] = FB[4 * VB + j]
+            Er[4] = KA[2 * VA + i] * FB[2 * VB + j] + KA[3 * VA + i] * FB[3 * VB + j]  # tau^T C sigma
+            Er[5] = KA[2 * VA + i] * FB[j] + KA[3 * VA + i] * FB[VB + j]  # tau^T C b
+            Er[6] = KA[i] * FB[2 * VB + j] + KA[VA + i] * FB[3 * VB + j]  # a^T C sigma
+            Er[7] = KB[j] * KB[2 * VB + j] + KB[VB + j] * KB[3 * VB + j]  # b^T Cov(y) sigma
+            Er[8] = 1.0 + KB[2 * VB + j] * KB[2 * VB + j] + KB[3 * VB + j] * KB[3 * VB + j]  # var(sigma.y)
+            Er[9] = FA[5 * VA + i]
+            Er[10] = FA[6 * VA + i]
+            Er[11] = FB[5 * VB + j]
+            Er[12] = FB[6 * VB + j]
+            Er[13] = re if re < 1.0 else 1.0
+            bound[nE] = asin(Er[13]) * exp(-0.5 * Qmin) / TWO_PI
+            w.idx[nE] = nE
+            nE += 1
+    val[0] = ps * pt
+    err[0] = pse * pt + pte * ps + pse * pte + 4.0 * EPS
+    # greedy screening of the edge pairs: the smallest bounds while they add up to SCREEN_FRAC tol
+    _sort_by(bound, w.idx, nE)
+    cum = 0.0
+    k = 0
+    while k < nE and cum + bound[w.idx[k]] <= SCREEN_FRAC * tol:
+        cum += bound[w.idx[k]]
+        k += 1
+    err[0] += cum
+    if k == nE:
+        return 1
+    # the quadrature's share of tol, with what the screening left of its own
+    budget = TARGET_FRAC * tol + (SCREEN_FRAC * tol - cum)
+    # live edge pairs: idx[k..nE); graded mesh in lam, mapped to theta
+    stage0 = 1 if spectral_norm(K) > K15_FROM else 0
+    nI = 0
+    for i in range(k, nE):
+        re = E[w.idx[i] * NE + 13]
+        D = <int> fmin40(ceil(log2(1.0 / (1.0 - re)) / GRADE)) if re < 1.0 else 40
+        D = 1 if D < 1 else D
+        nI += D
+    if grow_iv(w, nI):
+        return -1
+    nI = 0
+    for i in range(k, nE):
+        e = w.idx[i]
+        re = E[e * NE + 13]
+        D = <int> fmin40(ceil(log2(1.0 / (1.0 - re)) / GRADE)) if re < 1.0 else 40
+        D = 1 if D < 1 else D
+        for j in range(D):
+            llo = 0.0 if j == 0 else 1.0 - 2.0 ** (-GRADE * j)
+            lhi = 1.0 if j == D - 1 else 1.0 - 2.0 ** (-GRADE * (j + 1))
+            w.iv[nI].e = e
+            w.iv[nI].stage = stage0
+            w.iv[nI].lo = asin(llo * re)
+            w.iv[nI].hi = asin(lhi * re)
+            w.iv[nI].target = budget / ((nE - k) * D)
+            nI += 1
+    spent = 0.0
+    for level in range(LEVELS + 2):
+        cur = w.iv
+        tot = 0.0
+        for i in range(nI):
+            _interval_rule(E + cur[i].e * NE, cur[i].lo, cur[i].hi, cur[i].target, cur[i].stage,
+                           &cur[i].vK, &cur[i].est, &cur[i].floor)
+            tot += cur[i].est
+        # accept every interval when the estimates fit in what is left of the
+        # budget together (global acceptance, as in QUADPACK's qag), else those
+        # meeting their own target; the others get the (7, 15) rule, then halves
+        if spent + tot <= budget or level == LEVELS + 1:
+            for i in range(nI):
+                val[0] += cur[i].vK
+                spent += cur[i].est
+            break
+        # an interval is also done when only its floor misses the target, or when
+        # what is left above the floor is no larger than the floor itself (a tol
+        # below what doubles deliver): refining could not lower either much
+        nN = 0
+        for i in range(nI):
+            if cur[i].est <= cur[i].target or cur[i].est <= fmax2(cur[i].floor + 0.5 * cur[i].target, 2.0 * cur[i].floor):
+                val[0] += cur[i].vK
+                spent += cur[i].est
+            else:
+                nN += 1 if cur[i].stage == 0 else 2
+        if nN == 0:
+            break
+        if grow_iv(w, nN):
+            return -1
+        cur = w.iv
+        nxt = w.iv_next
+        nN = 0
+        for i in range(nI):
+            if cur[i].est <= cur[i].target or cur[i].est <= fmax2(cur[i].floor + 0.5 * cur[i].target, 2.0 * cur[i].floor):
+                continue
+            nxt[nN] = cur[i]
+            if cur[i].stage == 0:
+                nxt[nN].stage = 1
+                nN += 1
+            else:
+                nxt[nN].hi = 0.5 * (cur[i].lo + cur[i].hi)
+                nxt[nN].target = 0.5 * cur[i].target
+                nxt[nN + 1] = nxt[nN]
+                nxt[nN + 1].lo = nxt[nN].hi
+                nxt[nN + 1].hi = cur[i].hi
+                nN += 2
+        w.iv, w.iv_next = nxt, cur
+        nI = nN
+    err[0] += spent
+    return 0
