@@ -28,7 +28,7 @@ for rho < -1/2), where 1 -+ rho and, in the cancelling case, k -+ h are
 exact (Sterbenz), so that a_h keeps a few ulps of relative accuracy for
 every rho. The absolute error of one rectangle probability (four corners)
 is measured against mpmath and Owen's formula on scipy's owens_t in
-tests/test_ck_pair2d.py (below RECT_ERR of the Plackett path).
+tests/test_ck_bvn2d.py (below RECT_ERR of the Plackett path).
 """
 
 from libc.math cimport asin, atan, atan2, cos, erf, erfc, exp, expm1, fabs, hypot, sin, sqrt
@@ -330,7 +330,7 @@ cdef double bvn_upper(double h, double k, double r) noexcept nogil:
     """P(X > h, Y > k) for a standard bivariate normal of correlation r:
     Genz's Gauss-Legendre form (:c:func:`_gl_corners`) for |r| < GL_TO,
     Owen's formula (module docstring) above, r = +-1 the degenerate limits.
-    Absolute accuracy about 1e-16 (tests/test_ck_pair2d.py)."""
+    Absolute accuracy about 1e-16 (tests/test_ck_bvn2d.py)."""
     cdef double qh, qk, d, one = 1.0
     if r >= 1.0:
         return Q(h if h > k else k)

@@ -32,7 +32,7 @@ cdef double K15_FROM = 1.5
 cdef double SCREEN_FRAC = 0.25
 cdef double TARGET_FRAC = 0.4
 cdef double SKIP_FRAC = 0.25
-cdef double RECT_ERR = 2e-15  # absolute error of one bvn_rect (tests/test_ck_pair2d.py measures < 1e-15)
+cdef double RECT_ERR = 2e-15  # absolute error of one bvn_rect (tests/test_ck_bvn2d.py measures < 1e-15)
 
 # Gauss-Kronrod rules on [-1, 1]: (7, 15) (QUADPACK qk15) and (3, 7) (Kronrod 1965),
 # the same tables as tests/oracles/plackett_numpy.py (RULES)

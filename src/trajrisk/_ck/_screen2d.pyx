@@ -21,7 +21,7 @@ cdef double EPS = DBL_EPSILON
 cdef double TWO_PI = 6.283185307179586
 cdef double INV_SQRT2 = 0.7071067811865476
 
-cdef double HP_BVN_ERR = 2e-16  # bvn_upper's absolute error (about 1e-16, tests/test_ck_pair2d.py)
+cdef double HP_BVN_ERR = 2e-16  # bvn_upper's absolute error (about 1e-16, tests/test_ck_bvn2d.py)
 cdef double HP_RHO = 0.999  # beyond, the check is not tried (the correlation's rounding would matter)
 
 
