@@ -194,3 +194,37 @@ def test_whitening_is_the_numpy_one():
     k1 = B[:, 0, :] / c11[:, None]
     assert np.allclose(K[g], np.stack([k1, (B[:, 1, :] - c21[:, None] * k1) / c22[:, None]], axis=1), rtol=1e-13, atol=1e-13)
     assert np.all(_eig2_values(cov[s[~ok]])[0] <= RANK_TOL * np.maximum(_eig2_values(cov[s[~ok]])[1], 0) + 1e-300)
+
+
+# ------------------------------------------------------------ threads
+def test_threads_do_not_change_the_values():
+    # a mixed batch (weak and strong correlations), large enough to be split
+    parts = [random_pairs(k, 150, seed=70 + i) for i, k in enumerate((0.05, 0.5, 4.0))]
+    zs, wt, K = (np.concatenate([p[j] for p in parts]) for j in range(3))
+    m = marginals(zs, wt, K)
+    tol = np.full(len(K), 1e-10)
+    one = CK.std_pair_mass(zs, wt, K, tol, m, threads=1)
+    for n in (2, 3):
+        got = CK.std_pair_mass(zs, wt, K, tol, m, threads=n)
+        for a, b in zip(one, got):
+            assert np.array_equal(a, b)
+
+
+def test_kernel_threads_follow_omp_num_threads(monkeypatch):
+    monkeypatch.setenv("OMP_NUM_THREADS", "3")
+    assert CK.kernel_threads() == 3
+    monkeypatch.setenv("OMP_NUM_THREADS", "1")
+    assert CK.kernel_threads() == 1
+    monkeypatch.delenv("OMP_NUM_THREADS")
+    assert 1 <= CK.kernel_threads() <= CK.MAX_THREADS
+    for bad in ("zero", "0", "-2"):
+        monkeypatch.setenv("OMP_NUM_THREADS", bad)
+        with pytest.raises(ValueError, match="OMP_NUM_THREADS"):
+            CK.kernel_threads()
+
+
+def test_a_failing_thread_raises_in_the_caller():
+    zs, wt, K = random_pairs(0.5, 300, seed=80)
+    m = marginals(zs, wt, K)
+    with pytest.raises(ValueError, match="expected zs"):
+        CK.std_pair_mass(zs, wt[:, :, :1], K, 1e-10, m, threads=2)

@@ -13,13 +13,84 @@ screening and whitening of the pair driver (:mod:`trajrisk.events`).
 
 from __future__ import annotations
 
+import os
+import threading
+
+import numpy as np
 
 from ._pair2d import _batch
 
-__all__ = ["std_pair_mass", "plackett_pair_mass", "mehler_pair_mass"]
+__all__ = ["std_pair_mass", "plackett_pair_mass", "mehler_pair_mass", "kernel_threads"]
+
+#: Fewest pairs per thread: below, a batch runs in the calling thread (a
+#: thread's start and join, 0.1 to 0.2 ms, against 10 to 40 us per pair of
+#: consecutive steps, the pairs of the smallest batches).
+MIN_PAIRS_PER_THREAD = 32
+MAX_THREADS = 16
 
 
-def std_pair_mass(zs, wt, K, tol, marginals, screen=True):
+def kernel_threads() -> int:
+    """Threads a batch of pairs may use: ``OMP_NUM_THREADS`` when set (the
+    convention of compiled numerical libraries; Dask's workers set it to 1,
+    so a sweep on a cluster does not oversubscribe its cores), else the CPUs
+    this process may run on, at most MAX_THREADS."""
+    env = os.environ.get("OMP_NUM_THREADS", "").strip()
+    if env:
+        try:
+            n = int(env.split(",")[0])
+        except ValueError:
+            raise ValueError(f"OMP_NUM_THREADS: expected a positive integer, got {env!r}") from None
+        if n < 1:
+            raise ValueError(f"OMP_NUM_THREADS: expected a positive integer, got {env!r}")
+        return min(n, MAX_THREADS)
+    try:
+        n = len(os.sched_getaffinity(0))
+    except AttributeError:  # (not on every platform)
+        n = os.cpu_count() or 1
+    return max(1, min(n, MAX_THREADS))
+
+
+def _threaded(method, zs, wt, K, tol, marginals, threads=None, **kw):
+    """``_batch`` over the pairs, shared among threads (the compiled loop
+    releases the GIL; each call has its own scratch memory). Pair i goes to
+    thread i mod n, so that runs of costly neighbouring pairs are shared out
+    (on the consecutive pairs of the demo with its noise tripled or
+    sextupled, the two halves' costs within 25% of each other). Every value
+    is computed as in one thread: the result does not depend on n."""
+    N = len(zs)
+    n = kernel_threads() if threads is None else max(1, int(threads))
+    n = min(n, N // MIN_PAIRS_PER_THREAD)
+    if n <= 1:
+        return _batch(method, zs, wt, K, tol, marginals, **kw)
+    zs, wt, K = np.asarray(zs), np.asarray(wt), np.asarray(K)
+    tol = np.broadcast_to(np.asarray(tol, dtype=float), (N,))
+    marginals = [np.broadcast_to(np.asarray(m, dtype=float), (N,)) for m in marginals]
+    parts = [np.arange(j, N, n) for j in range(n)]
+    out: list = [None] * n
+
+    def run(j):
+        try:
+            p = parts[j]
+            out[j] = _batch(method, zs[p], wt[p], K[p], tol[p], [m[p] for m in marginals], **kw)
+        except BaseException as exc:  # re-raised in the calling thread
+            out[j] = exc
+
+    workers = [threading.Thread(target=run, args=(j,), daemon=True) for j in range(1, n)]
+    for w in workers:
+        w.start()
+    run(0)
+    for w in workers:
+        w.join()
+    for r in out:
+        if isinstance(r, BaseException):
+            raise r
+    val, err, flag = np.empty(N), np.empty(N), np.empty(N, dtype=np.int8)
+    for p, (v, e, f) in zip(parts, out):
+        val[p], err[p], flag[p] = v, e, f
+    return val, err, flag
+
+
+def std_pair_mass(zs, wt, K, tol, marginals, screen=True, threads=None):
     """P(z in zs, K z + u in wt) for z, u ~ N(0, I_2) independent.
 
     Per pair Mehler's series where the largest canonical correlation
@@ -46,6 +117,10 @@ def std_pair_mass(zs, wt, K, tol, marginals, screen=True):
         (p_s, err_s, p_t, err_t): the two marginal masses and their error bounds.
     screen : bool
         Try the two bounds first (default).
+    threads : int, optional
+        Threads to share the pairs among (default :func:`kernel_threads`;
+        at most one per MIN_PAIRS_PER_THREAD pairs). The values do not
+        depend on it.
 
     Returns
     -------
@@ -55,7 +130,7 @@ def std_pair_mass(zs, wt, K, tol, marginals, screen=True):
         rigorous parts plus a Gauss-Kronrod estimate.
     certified : ndarray of bool, shape (N,)
     """
-    val, err, flag = _batch(3 if screen else 0, zs, wt, K, tol, marginals)
+    val, err, flag = _threaded(3 if screen else 0, zs, wt, K, tol, marginals, threads)
     return val, err, flag.astype(bool)
 
 
