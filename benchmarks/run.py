@@ -22,6 +22,8 @@ Workloads (the plan resampled to 1000 steps as well, except in 3D):
   bound <= 3x Boole, and the fine-step targets;
 * ``demo``: the bundled demo, 64 steps, 7 polygons, four narrow gaps;
 * ``hard``: the demo with its noise tripled (Z = V = 3e-3; risk about 0.47);
+* ``hard x4``, ``hard x6``: the demo with 4 and 6 times its noise, against
+  the targets of ``hard`` (at the plan's own 64 steps only);
 * ``cluttered``: a random environment with 12 polygons and a plan at the 50%
   instantaneous safety level (``benchmarks/data/cluttered.yaml``);
 * ``aerial``: a drone between two boxes (the bundled ``aerial`` scenario, 45 steps).
@@ -75,9 +77,10 @@ def process_time(args, repeat):
 class Workload:
     """A scenario whose plan can be resampled, each distribution built afresh."""
 
-    def __init__(self, name, scenario, waypoints):
+    def __init__(self, name, scenario, waypoints, fine=True):
         self.name, self.scenario, self.waypoints = name, scenario, np.asarray(waypoints, float)
         self.env = scenario.environment
+        self.fine = fine  # also at 50 to 1000 steps
 
     def make(self, steps=None):
         plan = self.scenario.plan if steps is None else Plan.from_waypoints(self.waypoints, steps=steps)
@@ -95,6 +98,10 @@ def workloads():
     out = [Workload("paper-like", paper_like, bench_events.WAYPOINTS)]
     for name, data in (("demo", demo_data), ("hard", hard_data)):
         out.append(Workload(name, parse_scenario(data), data["plan"]["waypoints"]))
+    # harder than the issue's workloads, against the same targets (at the plan's own steps)
+    for k in (4, 6):
+        data = dict(demo_data, noise={"Z": k * 1e-3, "V": k * 1e-3})
+        out.append(Workload(f"hard x{k}", parse_scenario(data), data["plan"]["waypoints"], fine=False))
     for name, path in (("cluttered", HERE / "data" / "cluttered.yaml"), ("aerial", bundled_path("aerial"))):
         sc = load_scenario(path)
         out.append(Workload(name, sc, sc.data["plan"]["waypoints"]))
@@ -106,6 +113,8 @@ TARGETS = {
     "paper-like": {"ratio": {"hunter": 20, "hunter_chain": 3}, "fine": {206: (0.3, 0.010), 1000: (2.0, 0.050)}},
     "demo": {"all": 0.05},
     "hard": {"all": 0.05, "ratio": {"hunter": 20, "hunter_chain": 3}, "fine": {1000: (1.0, None)}},
+    "hard x4": {"all": 0.05, "ratio": {"hunter": 20, "hunter_chain": 3}},
+    "hard x6": {"all": 0.05, "ratio": {"hunter": 20, "hunter_chain": 3}},
     "cluttered": {"all": 0.05, "ratio": {"hunter": 20, "hunter_chain": 3}, "fine": {1000: (1.0, None)}},
     "aerial": {"all": 0.3, "alone": {"hunter_chain": 0.05, "boole": 0.02}},
 }
@@ -159,7 +168,7 @@ def bench_workload(tab, wl, rep, quick, n_mc):
     tab.add(f"{label}: all eight bounds", t_all, m_all, f"Monte Carlo {n_mc:.0e}", t_mc,
             f"<= {lim * 1e3:g} ms" if lim else "", (t_all <= lim) if lim else None)
     tab.add(f"{label}: closed-loop distribution", median(wl.make, rep), peak_mb(wl.make))
-    if dist.dim != 2:
+    if dist.dim != 2 or not wl.fine:
         return None
     sizes = [50, 100, 200, 206, 500, 1000]
     if quick:

@@ -9,6 +9,8 @@ import numpy as np
 from libc.math cimport hypot, sqrt
 from libc.stdlib cimport free, malloc
 
+from trajrisk._ck._inline2d cimport sort_by
+
 
 
 cdef int _greedy(const double* a, const double* b, int L, double budget, double* key, int* idx,
@@ -19,7 +21,7 @@ cdef int _greedy(const double* a, const double* b, int L, double budget, double*
     Only bounds <= budget can be skipped, so only those are sorted. Leaves
     in key[0..L*L) the bound of each entry, negated where skipped; returns
     the number skipped, their sum in skipped."""
-    cdef int l, m, n = 0, i, j, t
+    cdef int l, m, n = 0, i, j
     cdef double u, cum = 0.0
     for l in range(L):
         for m in range(L):
@@ -36,13 +38,7 @@ cdef int _greedy(const double* a, const double* b, int L, double budget, double*
             key[idx[i]] = -1.0 - key[idx[i]]
         skipped[0] = cum
         return n
-    for i in range(1, n):  # insertion sort, stable
-        t = idx[i]
-        j = i - 1
-        while j >= 0 and key[idx[j]] > key[t]:
-            idx[j + 1] = idx[j]
-            j -= 1
-        idx[j + 1] = t
+    sort_by(key, idx, n)
     cum = 0.0
     j = 0
     for i in range(n):

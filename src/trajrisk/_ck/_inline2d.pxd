@@ -8,6 +8,19 @@ cdef extern from "float.h":
     double DBL_EPSILON
 
 
+cdef inline void sort_by(const double* key, int* idx, int n) noexcept nogil:
+    """idx[0..n) reordered so that key[idx] increases (insertion sort, stable:
+    the batches are short, mostly under 50 entries)."""
+    cdef int i, j, t
+    for i in range(1, n):
+        t = idx[i]
+        j = i - 1
+        while j >= 0 and key[idx[j]] > key[t]:
+            idx[j + 1] = idx[j]
+            j -= 1
+        idx[j + 1] = t
+
+
 cdef inline double fmax2(double a, double b) noexcept nogil:
     return a if a > b else b
 

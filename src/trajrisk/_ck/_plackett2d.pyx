@@ -17,7 +17,7 @@ error is rigorous parts plus the a-posteriori |Kronrod - Gauss| estimate.
 from libc.math cimport asin, ceil, cos, erfc, exp, fabs, hypot, log2, sin, sqrt
 
 from trajrisk._ck._bvn2d cimport phi_diff, rect_q
-from trajrisk._ck._inline2d cimport DBL_EPSILON, fmax2, fmin40, spectral_norm
+from trajrisk._ck._inline2d cimport DBL_EPSILON, fmax2, fmin40, sort_by, spectral_norm
 from trajrisk._ck._work2d cimport Interval, PairWork, grow_edges, grow_idx, grow_iv
 
 cdef double EPS = DBL_EPSILON
@@ -76,18 +76,6 @@ cdef inline double _qa(double x) noexcept nogil:
     """Q(|x|) = P(X > |x|), 0 beyond BIG (where :c:func:`rect_q` counts the limit as infinite)."""
     x = fabs(x)
     return 0.5 * erfc(x * INV_SQRT2) if x < BIG else 0.0
-
-
-cdef void _sort_by(const double* key, int* idx, int n) noexcept nogil:
-    """idx[0..n) reordered so that key[idx] increases (insertion sort, stable)."""
-    cdef int i, j, t
-    for i in range(1, n):
-        t = idx[i]
-        j = i - 1
-        while j >= 0 and key[idx[j]] > key[t]:
-            idx[j + 1] = idx[j]
-            j -= 1
-        idx[j + 1] = t
 
 
 cdef inline double _min_quadratic(double al, double be, double r) noexcept nogil:
@@ -223,7 +211,7 @@ cdef void _interval_rule(const double* Er, double lo, double hi, double target, 
     # at most SKIP_FRAC of the target; the other candidates get the rectangle
     for q in range(n):
         order[q] = q
-    _sort_by(Bk, order, n)
+    sort_by(Bk, order, n)
     used = 0.0
     m = 0
     for i in range(n):
@@ -330,7 +318,7 @@ cdef int plackett_pair(const double* zs, int VA, const double* wt, int VB, const
     val[0] = ps * pt
     err[0] = pse * pt + pte * ps + pse * pte + 4.0 * EPS
     # greedy screening of the edge pairs: the smallest bounds while they add up to SCREEN_FRAC tol
-    _sort_by(bound, w.idx, nE)
+    sort_by(bound, w.idx, nE)
     cum = 0.0
     k = 0
     while k < nE and cum + bound[w.idx[k]] <= SCREEN_FRAC * tol:

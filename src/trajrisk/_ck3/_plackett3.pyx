@@ -38,6 +38,7 @@ import numpy as np
 
 from ._special cimport owens_t, phic
 from trajrisk._ck._pair2d cimport pair_mass_2d
+from trajrisk._ck._inline2d cimport sort_by
 from trajrisk._ck._work2d cimport PairWork, work_free, work_init
 
 cdef double EPS = 2.220446049250313e-16
@@ -385,13 +386,7 @@ def plackett3_batch(const double[:, ::1] mean_s, const double[:, :, ::1] cov_s, 
             # greedy screening: the smallest bounds while their sum stays <= SCREEN_FRAC tol
             for i in range(np_):
                 order[i] = i
-            for i in range(1, np_):
-                k = order[i]
-                j = i - 1
-                while j >= 0 and bound[order[j]] > bound[k]:
-                    order[j + 1] = order[j]
-                    j -= 1
-                order[j + 1] = k
+            sort_by(bound, order, np_)
             acc = 0.0
             nlive = np_
             for i in range(np_):
