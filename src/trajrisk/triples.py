@@ -129,7 +129,6 @@ def _obstacle_pair_bounds(distribution, verts, po, i, j, floor):
     """Upper ends of P(x_i in O_a, x_j in O_b), shape (K, L, L), for step
     pairs (i[k], j[k]): the pair kernel where the smaller mass exceeds
     ``floor`` (to an accuracy of ``floor``), the smaller mass elsewhere."""
-    K, L = i.size, po.shape[1]
     ub = np.minimum(po[i][:, :, None], po[j][:, None, :])
     pairs, inv = np.unique(np.stack([i, j], axis=1), axis=0, return_inverse=True)
     inv = inv.reshape(-1)
