@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import trajrisk
-from trajrisk.bounds import BOUNDS, default_bounds
+from trajrisk.bounds import default_bounds
 from trajrisk.scenario import bundled_path, load_scenario
 
 SCENARIOS = [bundled_path(n) for n in ("demo", "rare", "corridor", "double_integrator")]

@@ -3,7 +3,6 @@ the demo with its triples, in the report and its JSON, and their fallbacks."""
 
 import json
 
-import numpy as np
 import pytest
 
 import trajrisk
