@@ -118,6 +118,7 @@ def main(argv=None) -> int:
     def use(k):
         EV.std_pair_mass, EV.whiten_pairs = k
 
+    print(f"pair kernel threads: {_ck.kernel_threads()} (OMP_NUM_THREADS sets it; a REV before the threads runs in one)")
     print(f"{'workload':22s} {'pairs':12s} {'none s':>8s} {'rev s':>8s} {'this s':>8s} {'rev/none':>8s} "
           f"{'this/none':>9s} {'rev/this':>8s} {'max|d|/(e+e)':>12s} {'certified':>9s}")
     for name, env, make in workloads(args.quick):

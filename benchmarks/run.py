@@ -45,6 +45,7 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 import bench_events  # noqa: E402  (the paper-like workload and the naive mvncdf baseline)
 
+from trajrisk._ck import kernel_threads  # noqa: E402
 from trajrisk.bounds import BOUNDS, pairs_needed  # noqa: E402
 from trajrisk.estimators import monte_carlo  # noqa: E402
 from trajrisk.events import event_probabilities  # noqa: E402
@@ -100,7 +101,7 @@ def workloads():
         out.append(Workload(name, parse_scenario(data), data["plan"]["waypoints"]))
     # harder than the workloads, against the same targets (at the plan's own steps)
     for k in (4, 6):
-        data = dict(demo_data, noise={"Z": k * 1e-3, "V": k * 1e-3})
+        data = dict(demo_data, noise={"Z": k * 1e-3, "V": k * 1e-3}, name=f"hard x{k}")
         out.append(Workload(f"hard x{k}", parse_scenario(data), data["plan"]["waypoints"], fine=False))
     for name, path in (("cluttered", HERE / "data" / "cluttered.yaml"), ("aerial", bundled_path("aerial"))):
         sc = load_scenario(path)
@@ -199,6 +200,7 @@ def main(argv=None) -> int:
     ap.add_argument("--only", metavar="NAMES", help="comma-separated workloads (default: all)")
     args = ap.parse_args(argv)
     rep = 3 if args.quick else 7
+    print(f"pair kernel threads: {kernel_threads()} (OMP_NUM_THREADS sets it)\n")
     tab = Table()
     py = sys.executable
 

@@ -1,5 +1,7 @@
 """Shared fixtures: small systems used across the test modules."""
 
+import os
+
 import numpy as np
 import pytest
 from hypothesis import settings
@@ -12,6 +14,10 @@ settings.register_profile("stress", max_examples=1000, deadline=None)
 def pytest_configure(config):
     marks = config.getoption("markexpr", "") or ""
     settings.load_profile("stress" if "slow" in marks and "not slow" not in marks else "fast")
+    # pytest-xdist runs a worker per CPU already: one pair-kernel thread each
+    # (the tests of the threads pass ``threads=`` explicitly)
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 from trajrisk.plans import Plan
 from trajrisk.models import ground_robot

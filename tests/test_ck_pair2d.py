@@ -4,6 +4,10 @@
 separable boxes (scipy.integrate.quad), degenerate inputs, and the driver's
 screening and whitening against their numpy versions."""
 
+from __future__ import annotations
+
+import threading
+
 import numpy as np
 import pytest
 from scipy.spatial import ConvexHull
@@ -197,17 +201,48 @@ def test_whitening_is_the_numpy_one():
 
 
 # ------------------------------------------------------------ threads
-def test_threads_do_not_change_the_values():
-    # a mixed batch (weak and strong correlations), large enough to be split
-    parts = [random_pairs(k, 150, seed=70 + i) for i, k in enumerate((0.05, 0.5, 4.0))]
+def _mixed_batch(n_each=150):
+    # weak and strong correlations, large enough to be split among threads
+    parts = [random_pairs(k, n_each, seed=70 + i) for i, k in enumerate((0.05, 0.5, 4.0))]
     zs, wt, K = (np.concatenate([p[j] for p in parts]) for j in range(3))
-    m = marginals(zs, wt, K)
+    return zs, wt, K, marginals(zs, wt, K)
+
+
+def _counting_batch(monkeypatch, fail_in_workers=False):
+    """CK._batch wrapped: the calls per thread, and optionally a failure in
+    every thread but the calling one."""
+    calls = []
+    inner = CK._batch
+
+    def batch(*a, **kw):
+        calls.append(threading.get_ident())
+        if fail_in_workers and threading.current_thread() is not threading.main_thread():
+            raise RuntimeError("worker failed")
+        return inner(*a, **kw)
+
+    monkeypatch.setattr(CK, "_batch", batch)
+    return calls
+
+
+def test_threads_do_not_change_the_values(monkeypatch):
+    zs, wt, K, m = _mixed_batch()
     tol = np.full(len(K), 1e-10)
+    calls = _counting_batch(monkeypatch)
     one = CK.std_pair_mass(zs, wt, K, tol, m, threads=1)
+    assert len(calls) == 1
     for n in (2, 3):
+        calls.clear()
         got = CK.std_pair_mass(zs, wt, K, tol, m, threads=n)
+        assert len(calls) == n and len(set(calls)) == n  # n parts, in n threads
         for a, b in zip(one, got):
             assert np.array_equal(a, b)
+
+
+def test_small_batches_stay_in_the_calling_thread(monkeypatch):
+    zs, wt, K, m = _mixed_batch(20)  # 60 pairs: fewer than two threads' worth
+    calls = _counting_batch(monkeypatch)
+    CK.std_pair_mass(zs, wt, K, 1e-10, m, threads=4)
+    assert calls == [threading.get_ident()]
 
 
 def test_kernel_threads_follow_omp_num_threads(monkeypatch):
@@ -216,15 +251,25 @@ def test_kernel_threads_follow_omp_num_threads(monkeypatch):
     monkeypatch.setenv("OMP_NUM_THREADS", "1")
     assert CK.kernel_threads() == 1
     monkeypatch.delenv("OMP_NUM_THREADS")
-    assert 1 <= CK.kernel_threads() <= CK.MAX_THREADS
-    for bad in ("zero", "0", "-2"):
+    default = CK.kernel_threads()
+    assert 1 <= default <= CK.MAX_THREADS
+    for bad in ("zero", "0", "-2"):  # ignored with a warning, as OpenMP runtimes do
         monkeypatch.setenv("OMP_NUM_THREADS", bad)
-        with pytest.raises(ValueError, match="OMP_NUM_THREADS"):
-            CK.kernel_threads()
+        with pytest.warns(RuntimeWarning, match="OMP_NUM_THREADS"):
+            assert CK.kernel_threads() == default
 
 
-def test_a_failing_thread_raises_in_the_caller():
-    zs, wt, K = random_pairs(0.5, 300, seed=80)
-    m = marginals(zs, wt, K)
-    with pytest.raises(ValueError, match="expected zs"):
-        CK.std_pair_mass(zs, wt[:, :, :1], K, 1e-10, m, threads=2)
+def test_a_failing_thread_raises_in_the_caller(monkeypatch):
+    zs, wt, K, m = _mixed_batch()
+    _counting_batch(monkeypatch, fail_in_workers=True)
+    with pytest.raises(RuntimeError, match="worker failed"):
+        CK.std_pair_mass(zs, wt, K, 1e-10, m, threads=2)
+
+
+def test_bad_shapes_fail_alike_with_threads():
+    zs, wt, K, m = _mixed_batch()
+    for n in (1, 2):
+        with pytest.raises(ValueError, match="expected zs"):
+            CK.std_pair_mass(zs, np.concatenate([wt, wt[:1]]), K, 1e-10, m, threads=n)
+        with pytest.raises(ValueError, match="expected zs"):
+            CK.std_pair_mass(zs, wt, K[:-1], 1e-10, m, threads=n)

@@ -175,13 +175,17 @@ def test_readme_layout_is_the_design_of_record():
 
 def test_compiled_modules_cimport_without_a_cycle():
     """The compiled kernels' .pyx/.pxd cimport one another only one way."""
-    pattern = re.compile(r"^(?:from\s+trajrisk\.(_ck3?\.\w+)\s+c?import|cimport\s+trajrisk\.(_ck3?\.\w+))", re.M)
+    absolute = re.compile(r"^(?:from\s+trajrisk\.(_ck3?\.\w+)\s+c?import|cimport\s+trajrisk\.(_ck3?\.\w+))", re.M)
+    relative = re.compile(r"^from\s+\.(\w+)\s+c?import", re.M)  # a module of the same package
     graph: dict[str, set[str]] = {}
     for path in sorted([*SRC.rglob("*.pyx"), *SRC.rglob("*.pxd")]):
         name = ".".join(path.relative_to(SRC).with_suffix("").parts)
-        deps = {a or b for a, b in pattern.findall(path.read_text())}
+        text = path.read_text()
+        package = name.rsplit(".", 1)[0]
+        deps = {a or b for a, b in absolute.findall(text)} | {f"{package}.{m}" for m in relative.findall(text)}
         graph.setdefault(name, set()).update(deps - {name})
     assert "_ck._pair2d" in graph and graph["_ck._pair2d"], "the pair driver cimports its methods"
+    assert "_ck3._special" in graph["_ck3._plackett3"], "relative cimports are seen"
     state: dict[str, int] = {}
 
     def visit(n, stack):

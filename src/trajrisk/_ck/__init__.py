@@ -15,17 +15,22 @@ from __future__ import annotations
 
 import os
 import threading
+import warnings
 
 import numpy as np
 
 from ._pair2d import _batch
+from ._work2d import check_pairs
 
 __all__ = ["std_pair_mass", "plackett_pair_mass", "mehler_pair_mass", "kernel_threads"]
 
-#: Fewest pairs per thread: below, a batch runs in the calling thread (a
-#: thread's start and join, 0.1 to 0.2 ms, against 10 to 40 us per pair of
-#: consecutive steps, the pairs of the smallest batches).
-MIN_PAIRS_PER_THREAD = 32
+#: Work per thread, in strongly correlated pairs (|K|_F > STRONG_K: Plackett's
+#: identity, 10 to 300 us each; a weaker, Mehler pair counts as 1/20 of one):
+#: below twice this, a batch runs in the calling thread. A second thread costs
+#: about 0.3 ms (start, join, the parts' copies): on the paper-like plan's
+#: 278 pairs (48 strong, 0.6 ms in one thread) it would take 0.86 ms.
+WORK_PER_THREAD = 40
+STRONG_K = 0.75  # r1 = |K| / sqrt(1 + |K|^2) = 0.6, where the kernel turns to Plackett
 MAX_THREADS = 16
 
 
@@ -33,16 +38,17 @@ def kernel_threads() -> int:
     """Threads a batch of pairs may use: ``OMP_NUM_THREADS`` when set (the
     convention of compiled numerical libraries; Dask's workers set it to 1,
     so a sweep on a cluster does not oversubscribe its cores), else the CPUs
-    this process may run on, at most MAX_THREADS."""
+    this process may run on, at most MAX_THREADS. A value that is not a
+    positive integer is ignored with a warning (as OpenMP runtimes do)."""
     env = os.environ.get("OMP_NUM_THREADS", "").strip()
     if env:
         try:
             n = int(env.split(",")[0])
         except ValueError:
-            raise ValueError(f"OMP_NUM_THREADS: expected a positive integer, got {env!r}") from None
-        if n < 1:
-            raise ValueError(f"OMP_NUM_THREADS: expected a positive integer, got {env!r}")
-        return min(n, MAX_THREADS)
+            n = 0
+        if n >= 1:
+            return min(n, MAX_THREADS)
+        warnings.warn(f"OMP_NUM_THREADS: expected a positive integer, got {env!r}; ignored", RuntimeWarning, stacklevel=2)
     try:
         n = len(os.sched_getaffinity(0))
     except AttributeError:  # (not on every platform)
@@ -57,14 +63,15 @@ def _threaded(method, zs, wt, K, tol, marginals, threads=None, **kw):
     (on the consecutive pairs of the demo with its noise tripled or
     sextupled, the two halves' costs within 25% of each other). Every value
     is computed as in one thread: the result does not depend on n."""
+    # the shapes checked once, here, so that a bad input fails alike with any n
+    zs, wt, K, tol, marginals = check_pairs(zs, wt, K, tol, marginals)
     N = len(zs)
-    n = kernel_threads() if threads is None else max(1, int(threads))
-    n = min(n, N // MIN_PAIRS_PER_THREAD)
+    strong = int(np.count_nonzero(np.einsum("nij,nij->n", K, K) > STRONG_K**2))
+    n = int(strong + (N - strong) / 20) // WORK_PER_THREAD
+    if n >= 2:
+        n = min(n, kernel_threads() if threads is None else max(1, int(threads)))
     if n <= 1:
         return _batch(method, zs, wt, K, tol, marginals, **kw)
-    zs, wt, K = np.asarray(zs), np.asarray(wt), np.asarray(K)
-    tol = np.broadcast_to(np.asarray(tol, dtype=float), (N,))
-    marginals = [np.broadcast_to(np.asarray(m, dtype=float), (N,)) for m in marginals]
     parts = [np.arange(j, N, n) for j in range(n)]
     out: list = [None] * n
 
@@ -119,8 +126,8 @@ def std_pair_mass(zs, wt, K, tol, marginals, screen=True, threads=None):
         Try the two bounds first (default).
     threads : int, optional
         Threads to share the pairs among (default :func:`kernel_threads`;
-        at most one per MIN_PAIRS_PER_THREAD pairs). The values do not
-        depend on it.
+        at most one per WORK_PER_THREAD strongly correlated pairs). The
+        values do not depend on it.
 
     Returns
     -------

@@ -44,7 +44,6 @@ cdef double TWO_PI = 6.283185307179586
 cdef double INV_SQRT2 = 0.7071067811865476
 cdef double INV_SQRT_TWO_PI = 0.3989422804014327
 
-DEF NMAX = 64                 # largest order the buffers hold
 cdef double MEHLER_FRAC = 0.5  # share of tol for truncation and rounding
 cdef double MEHLER_R1 = 0.6    # largest r1 for which mehler_need answers (Plackett is cheaper beyond)
 

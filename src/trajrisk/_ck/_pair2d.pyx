@@ -14,7 +14,7 @@ tests/oracles/plackett_numpy.py (|value - truth| <= err):
 :mod:`trajrisk._ck`; the C-level ones are declared in ``_pair2d.pxd``.
 """
 
-from trajrisk._ck._mehler2d cimport mehler_need, mehler_pair
+from trajrisk._ck._mehler2d cimport NMAX, mehler_need, mehler_pair
 from trajrisk._ck._plackett2d cimport plackett_pair
 from trajrisk._ck._screen2d cimport halfplane_bvn, product_bound
 from trajrisk._ck._work2d cimport PairWork, work_free, work_init
@@ -80,7 +80,7 @@ cdef int pair_mass_screened(const double* zs, int VA, const double* wt, int VB, 
 
 
 # ------------------------------------------------------------ Python level
-def _batch(int method, zs, wt, K, tol, marginals, int nmax=64):
+def _batch(int method, zs, wt, K, tol, marginals, int nmax=NMAX):
     """Loop over the N pairs: method 0 = pair_mass_2d, 1 = plackett_pair,
     2 = mehler_pair (nmax orders), 3 = pair_mass_screened. Returns (val,
     err, flag) arrays."""

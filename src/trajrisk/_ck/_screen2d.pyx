@@ -43,14 +43,22 @@ cdef void _best_halfplane(const double* P, int V, double* n1, double* n2, double
     {x : n.x <= d} (n the unit outward normal) contains P and has the
     smallest offset d; d padded by 8 ulps of the largest coordinate for its
     rounding, 1e308 when no edge has positive length."""
-    cdef int i
-    cdef double m1, m2, c, vmax = 0.0
+    cdef int i, j
+    cdef double ex, ey, L, c, vmax = 0.0
     d[0] = 1e308
     n1[0] = n2[0] = 0.0
     for i in range(V):
+        j = i + 1 if i + 1 < V else 0
         vmax = fmax2(vmax, fmax2(fabs(P[2 * i]), fabs(P[2 * i + 1])))
-        if _unit_edge(P, V, i, &m1, &m2, &c) and c < d[0]:
-            d[0], n1[0], n2[0] = c, m1, m2
+        ex = P[2 * j] - P[2 * i]
+        ey = P[2 * j + 1] - P[2 * i + 1]
+        L = hypot(ex, ey)
+        if not L > 0.0:
+            continue
+        # (the offset with one division, as the screening has always rounded it)
+        c = (ey * P[2 * i] - ex * P[2 * i + 1]) / L
+        if c < d[0]:
+            d[0], n1[0], n2[0] = c, ey / L, -ex / L
     d[0] += 8.0 * EPS * (vmax + 1.0)
 
 
