@@ -27,49 +27,49 @@ cdef void work_free(PairWork* w) noexcept nogil:
     work_init(w)
 
 
-cdef int grow_edges(PairWork* w, int n) noexcept nogil:
-    cdef double* p
-    if n > w.cap_edges:
-        p = <double*> realloc(w.edges, n * sizeof(double))
-        if p == NULL:
+cdef int _grow(void** buf, int have, int n, size_t size) noexcept nogil:
+    """buf[0] reallocated to n elements of ``size`` bytes if it holds fewer
+    (``have``); -1 when out of memory (buf[0] then unchanged and valid)."""
+    cdef void* q
+    if n > have:
+        q = realloc(buf[0], n * size)
+        if q == NULL:
             return -1
-        w.edges, w.cap_edges = p, n
+        buf[0] = q
+    return 0
+
+
+cdef int grow_edges(PairWork* w, int n) noexcept nogil:
+    if _grow(<void**> &w.edges, w.cap_edges, n, sizeof(double)):
+        return -1
+    w.cap_edges = n if n > w.cap_edges else w.cap_edges
     return 0
 
 
 cdef int grow_idx(PairWork* w, int n) noexcept nogil:
-    cdef int* q
-    if n > w.cap_idx:
-        q = <int*> realloc(w.idx, n * sizeof(int))
-        if q == NULL:
-            return -1
-        w.idx, w.cap_idx = q, n
+    if _grow(<void**> &w.idx, w.cap_idx, n, sizeof(int)):
+        return -1
+    w.cap_idx = n if n > w.cap_idx else w.cap_idx
     return 0
 
 
 cdef int grow_iv(PairWork* w, int n) noexcept nogil:
-    cdef Interval* p
-    cdef Interval* q
+    # the two interval arrays (this level's and the next's) share one capacity,
+    # at least doubled so that the levels' growth costs few reallocations
     if n > w.cap_iv:
         n = n if n > 2 * w.cap_iv else 2 * w.cap_iv
-        p = <Interval*> realloc(w.iv, n * sizeof(Interval))
-        if p == NULL:
+        if _grow(<void**> &w.iv, w.cap_iv, n, sizeof(Interval)):
             return -1
-        w.iv = p
-        q = <Interval*> realloc(w.iv_next, n * sizeof(Interval))
-        if q == NULL:
+        if _grow(<void**> &w.iv_next, w.cap_iv, n, sizeof(Interval)):
             return -1
-        w.iv_next, w.cap_iv = q, n
+        w.cap_iv = n
     return 0
 
 
 cdef int grow_mom(PairWork* w, int n) noexcept nogil:
-    cdef double* p
-    if n > w.cap_mom:
-        p = <double*> realloc(w.mom, n * sizeof(double))
-        if p == NULL:
-            return -1
-        w.mom, w.cap_mom = p, n
+    if _grow(<void**> &w.mom, w.cap_mom, n, sizeof(double)):
+        return -1
+    w.cap_mom = n if n > w.cap_mom else w.cap_mom
     return 0
 
 
