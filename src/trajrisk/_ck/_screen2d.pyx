@@ -21,28 +21,34 @@ cdef double EPS = DBL_EPSILON
 cdef double TWO_PI = 6.283185307179586
 cdef double INV_SQRT2 = 0.7071067811865476
 
-cdef double HP_BVN_ERR = 2e-16  # bvn_upper's absolute error (about 1e-16, tests/test_ck_bvn2d.py)
+cdef double HP_BVN_ERR = 2e-15  # bvn_upper's absolute error (tests/test_ck_bvn2d.py asserts < 1e-15)
 cdef double HP_RHO = 0.999  # beyond, the check is not tried (the correlation's rounding would matter)
 
 
 cdef inline bint _unit_edge(const double* P, int V, int i, double* m1, double* m2, double* off) noexcept nogil:
-    """Edge i of a ccw polygon P (V, 2): unit outward normal m and offset
-    off = m.v_i (P in {m.x <= off}); False for an edge of zero length."""
-    cdef int j = i + 1 if i + 1 < V else 0
+    """Edge i of a ccw polygon P (V, 2): unit outward normal m and the offset
+    off = max over the vertices v of m.v, so that P lies in {m.x <= off}
+    even where rounding has made the polygon slightly non-convex; False for
+    an edge of zero length."""
+    cdef int j = i + 1 if i + 1 < V else 0, v
     cdef double ex = P[2 * j] - P[2 * i], ey = P[2 * j + 1] - P[2 * i + 1]
     cdef double L = hypot(ex, ey)
     if not L > 0.0:
         return False
     m1[0], m2[0] = ey / L, -ex / L
     off[0] = m1[0] * P[2 * i] + m2[0] * P[2 * i + 1]
+    for v in range(V):
+        off[0] = fmax2(off[0], m1[0] * P[2 * v] + m2[0] * P[2 * v + 1])
     return True
 
 
 cdef void _best_halfplane(const double* P, int V, double* n1, double* n2, double* d) noexcept nogil:
     """The edge line of a ccw convex polygon P (V, 2) whose half-plane
     {x : n.x <= d} (n the unit outward normal) contains P and has the
-    smallest offset d; d padded by 8 ulps of the largest coordinate for its
-    rounding, 1e308 when no edge has positive length."""
+    smallest offset d, d = max over the vertices of n.v (containment even
+    where rounding has made P slightly non-convex), padded by 8 ulps of the
+    largest coordinate for the rounding of the products and of |n|; 1e308
+    when no edge has positive length."""
     cdef int i, j
     cdef double ex, ey, L, c, vmax = 0.0
     d[0] = 1e308
@@ -55,11 +61,13 @@ cdef void _best_halfplane(const double* P, int V, double* n1, double* n2, double
         L = hypot(ex, ey)
         if not L > 0.0:
             continue
-        # (the offset with one division, as the screening has always rounded it)
-        c = (ey * P[2 * i] - ex * P[2 * i + 1]) / L
+        c = (ey * P[2 * i] - ex * P[2 * i + 1]) / L  # (the edge's own offset chooses the line)
         if c < d[0]:
             d[0], n1[0], n2[0] = c, ey / L, -ex / L
-    d[0] += 8.0 * EPS * (vmax + 1.0)
+    if d[0] < 1e300:
+        for i in range(V):
+            d[0] = fmax2(d[0], n1[0] * P[2 * i] + n2[0] * P[2 * i + 1])
+        d[0] += 8.0 * EPS * (vmax + 1.0)
 
 
 cdef double halfplane_bvn(const double* zs, int VA, const double* wt, int VB, const double* K,
@@ -94,9 +102,11 @@ cdef inline double _phi_upper(double x) noexcept nogil:
     return 0.5 * erfc(-x * INV_SQRT2) * (1.0 + 16.0 * EPS)
 
 
-cdef inline double _min_dot(double w1, double w2, const double* Q, int V, double* size) noexcept nogil:
+cdef inline double _min_dot(double w1, double w2, double a1, double a2, const double* Q, int V,
+                            double* size) noexcept nogil:
     """min over the vertices v of Q (V, 2) of w.v, and in size the largest
-    |w1 v1| + |w2 v2| (the scale of its rounding)."""
+    a1 |v1| + a2 |v2|, a the sums of the magnitudes of the terms that made w
+    (the scale of the rounding of w and of w.v together)."""
     cdef int v
     cdef double d, pr = 1e308
     size[0] = 0.0
@@ -104,7 +114,7 @@ cdef inline double _min_dot(double w1, double w2, const double* Q, int V, double
         d = w1 * Q[2 * v] + w2 * Q[2 * v + 1]
         if d < pr:
             pr = d
-        size[0] = fmax2(size[0], fabs(w1 * Q[2 * v]) + fabs(w2 * Q[2 * v + 1]))
+        size[0] = fmax2(size[0], a1 * fabs(Q[2 * v]) + a2 * fabs(Q[2 * v + 1]))
     return pr
 
 
@@ -132,7 +142,7 @@ cdef double product_bound(const double* zs, int VA, const double* wt, int VB, co
             continue
         w1 = K[0] * m1 + K[2] * m2
         w2 = K[1] * m1 + K[3] * m2
-        pr = _min_dot(w1, w2, zs, VA, &x)
+        pr = _min_dot(w1, w2, fabs(K[0] * m1) + fabs(K[2] * m2), fabs(K[1] * m1) + fabs(K[3] * m2), zs, VA, &x)
         arg = e - pr + 64.0 * EPS * (fabs(e) + x + 1.0)
         if arg < best:
             best = arg
@@ -142,7 +152,7 @@ cdef double product_bound(const double* zs, int VA, const double* wt, int VB, co
     s12 = K[0] * K[2] + K[1] * K[3]
     s22 = 1.0 + K[2] * K[2] + K[3] * K[3]
     det = s11 * s22 - s12 * s12
-    kap = s11 * s22 / det  # the 2x2 inverses lose about log2(kap) bits
+    kap = s11 * s22 / det  # the 2x2 inverses lose about log2(kap) bits (of the worse of the two)
     i11, i12, i22 = s22 / det, -s12 / det, s11 / det
     g00 = K[0] * i11 + K[2] * i12  # G = K^T S^-1: G[r][c] = sum_k K[k][r] Si[k][c]
     g01 = K[0] * i12 + K[2] * i22
@@ -152,6 +162,7 @@ cdef double product_bound(const double* zs, int VA, const double* wt, int VB, co
     c01 = K[0] * K[1] + K[2] * K[3]
     c11 = 1.0 + K[1] * K[1] + K[3] * K[3]
     det = c00 * c11 - c01 * c01
+    kap = fmax2(kap, c00 * c11 / det)  # I + K^T K may be far worse conditioned than I + K K^T
     c00, c01, c11 = c11 / det, -c01 / det, c00 / det
     best = 1e308
     for i in range(VA):
@@ -160,7 +171,7 @@ cdef double product_bound(const double* zs, int VA, const double* wt, int VB, co
         w1 = g00 * m1 + g10 * m2  # G^T n
         w2 = g01 * m1 + g11 * m2
         sd = sqrt(c00 * m1 * m1 + 2.0 * c01 * m1 * m2 + c11 * m2 * m2)
-        pr = _min_dot(w1, w2, wt, VB, &x)
+        pr = _min_dot(w1, w2, fabs(g00 * m1) + fabs(g10 * m2), fabs(g01 * m1) + fabs(g11 * m2), wt, VB, &x)
         # G, C and s carry a relative rounding of some ulps times kap per entry
         arg = (e - pr + 64.0 * EPS * kap * (fabs(e) + x + 1.0)) / sd
         arg += 64.0 * EPS * kap * fabs(arg)
