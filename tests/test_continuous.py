@@ -39,7 +39,7 @@ def test_expected_crossing_against_quadrature():
 def test_wedge_series_at_a_straight_angle_is_the_half_plane_formula(r, rho, th, ph):
     th, ph = th % np.pi, ph % np.pi
     v, ok = wedge_avoidance(np.array([r]), np.array([th]), np.array([rho]), np.array([ph]), np.array([np.pi]))
-    if r * rho * (1 - np.cos(th - ph)) < 8:  # the exponential factor small: the series is always usable
+    if r * rho * (1 - np.cos(th - ph)) < 6:  # the exponential factor small: the series is always usable
         assert ok[0]
     if ok[0]:  # else its rounding bound exceeds ROUNDING and it is not used
         assert 1 - v[0] == pytest.approx(np.exp(-2 * r * np.sin(th) * rho * np.sin(ph)), abs=1e-8)

@@ -196,7 +196,11 @@ def _nearest_vertex(a, b, V):
 
 
 #: the largest rounding bound with which a wedge avoidance value is used
+#: (and the pad every used value gets in :func:`touch_bounds`)
 ROUNDING = 1e-9
+#: relative error of scipy.special.ive allowed per term, in ulps (against
+#: mpmath, up to 565 were seen at z = 16 and orders to 40)
+IVE_ULPS = 2048.0
 
 
 def wedge_avoidance(r, theta, rho, phi, alpha):
@@ -207,8 +211,10 @@ def wedge_avoidance(r, theta, rho, phi, alpha):
     exponential factor exceeds e^22, or where the sum's rounding could
     exceed ROUNDING: the terms are of the size of ive(nu, z) while their sum
     is e^-E times the value, so the rounding bound is
-    (4 pi / alpha) e^E (log2(nterms) + 8) eps sum |terms| (at E = 21.6 and
-    z = 16 it is 1e-6, and the value was 1e-5 off).
+    (4 pi / alpha) e^E eps sum_n ive(nu_n, z) (IVE_ULPS + nu_n (theta + phi)
+    + log2(nterms) + 8): ive's own error, the sines' arguments nu theta
+    rounded, and the pairwise sum (at E = 21.6 and z = 16 the value was
+    1e-5 off). Where ``ok``, the value is within ROUNDING.
     """
     z = r * rho
     E = z * (1.0 - np.cos(theta - phi))
@@ -222,12 +228,13 @@ def wedge_avoidance(r, theta, rho, phi, alpha):
             continue
         nterms = int(np.ceil((zhi + 12.0 * np.sqrt(zhi) + 25.0) * np.max(alpha[sel]) / np.pi))
         nu = np.arange(1, nterms + 1) * np.pi / alpha[sel, None]
-        terms = ive(nu, z[sel, None]) * np.sin(nu * theta[sel, None]) * np.sin(nu * phi[sel, None])
+        iv = ive(nu, z[sel, None])
+        terms = iv * np.sin(nu * theta[sel, None]) * np.sin(nu * phi[sel, None])
         scale = (4 * np.pi / alpha[sel]) * np.exp(E[sel])
         v = scale * terms.sum(axis=-1)
         val[sel] = np.clip(v, 1e-300, 1.0)  # (1e-300 marks done)
-        # (numpy sums pairwise: log2(nterms) roundings deep, and each term a few ulps)
-        ok[sel] &= scale * (np.log2(nterms) + 8) * np.finfo(float).eps * np.abs(terms).sum(axis=-1) <= ROUNDING
+        ulps = IVE_ULPS + nu * (theta[sel, None] + phi[sel, None]) + np.log2(nterms) + 8
+        ok[sel] &= scale * np.finfo(float).eps * (iv * ulps).sum(axis=-1) * (1 + 1e-6) <= ROUNDING
     return np.where(ok, np.where(val <= 1e-300, 0.0, val), 0.0), ok
 
 
@@ -314,6 +321,7 @@ def _polygon_bounds(a, b, fa, fb, V, n, h, start, width, back, gap):
             adj[np.arange(todo.size), v] = True
             adj[np.arange(todo.size), (v - 1) % nv] = True
             other = np.where(adj, 0.0, leave[todo]).sum(axis=1)
-            low[todo] = np.where(ok, np.maximum(low[todo], qc - other), low[todo])
-            upper[todo] = np.where(ok, np.minimum(upper[todo], qc), upper[todo])
+            # (each used value is within ROUNDING of the series' sum)
+            low[todo] = np.where(ok, np.maximum(low[todo], qc - other - ROUNDING), low[todo])
+            upper[todo] = np.where(ok, np.minimum(upper[todo], qc + ROUNDING), upper[todo])
     return low, upper
