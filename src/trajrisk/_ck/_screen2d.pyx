@@ -216,23 +216,9 @@ def halfplane_bounds(zs, wt, K):
 
 def product_bounds(zs, wt, K, ps_hi, pt_hi):
     """:c:func:`product_bound` for each of N pairs: zs (N, VA, 2), wt
-    (N, VB, 2), K (N, 2, 2), upper bounds of the two masses (N,); an array (N,)."""
-    import numpy as np
-
-    zs, wt, K, _, (a, b) = check_pairs(zs, wt, K, 0.0, (ps_hi, pt_hi))
-    cdef Py_ssize_t N = zs.shape[0], n
-    cdef int VA = zs.shape[1], VB = wt.shape[1]
-    cdef const double[:, :, ::1] Z = zs
-    cdef const double[:, :, ::1] Wt = wt
-    cdef const double[:, :, ::1] KK = K
-    cdef const double[::1] A = a
-    cdef const double[::1] Bb = b
-    out = np.empty(N)
-    cdef double[::1] O = out
-    with nogil:
-        for n in range(N):
-            O[n] = product_bound(&Z[n, 0, 0], VA, &Wt[n, 0, 0], VB, &KK[n, 0, 0], A[n], Bb[n])
-    return out
+    (N, VB, 2), K (N, 2, 2), upper bounds of the two masses (N,); an array
+    (N,). (:func:`pair_bounds` with an infinite share: never the bivariate one.)"""
+    return pair_bounds(zs, wt, K, ps_hi, pt_hi, float("inf"))
 
 
 def pair_bounds(zs, wt, K, ps_hi, pt_hi, share):
