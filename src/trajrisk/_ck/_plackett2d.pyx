@@ -241,6 +241,14 @@ cdef void _interval_rule(const double* Er, double lo, double hi, double target, 
     floor_out[0] = floor + 16.0 * EPS * sgw
 
 
+cdef inline bint _done(const Interval* iv) noexcept nogil:
+    """An interval is done when its estimate meets its target, or when only
+    its floor misses it, or when what is left above the floor is no larger
+    than the floor itself (a tol below what doubles deliver): refining could
+    not lower either much."""
+    return iv.est <= iv.target or iv.est <= fmax2(iv.floor + 0.5 * iv.target, 2.0 * iv.floor)
+
+
 cdef int plackett_pair(const double* zs, int VA, const double* wt, int VB, const double* K, double tol,
                        double ps, double pse, double pt, double pte, PairWork* w,
                        double* val, double* err) noexcept nogil:
@@ -370,12 +378,10 @@ cdef int plackett_pair(const double* zs, int VA, const double* wt, int VB, const
                 val[0] += cur[i].vK
                 spent += cur[i].est
             break
-        # an interval is also done when only its floor misses the target, or when
-        # what is left above the floor is no larger than the floor itself (a tol
-        # below what doubles deliver): refining could not lower either much
+        # else the intervals that are done (_done) are accepted one by one
         nN = 0
         for i in range(nI):
-            if cur[i].est <= cur[i].target or cur[i].est <= fmax2(cur[i].floor + 0.5 * cur[i].target, 2.0 * cur[i].floor):
+            if _done(&cur[i]):
                 val[0] += cur[i].vK
                 spent += cur[i].est
             else:
@@ -388,7 +394,7 @@ cdef int plackett_pair(const double* zs, int VA, const double* wt, int VB, const
         nxt = w.iv_next
         nN = 0
         for i in range(nI):
-            if cur[i].est <= cur[i].target or cur[i].est <= fmax2(cur[i].floor + 0.5 * cur[i].target, 2.0 * cur[i].floor):
+            if _done(&cur[i]):
                 continue
             nxt[nN] = cur[i]
             if cur[i].stage == 0:
