@@ -53,3 +53,44 @@ def test_polygon_masses_to_an_accuracy(accuracy):
     assert np.all(e <= 1e-14 + 7 * accuracy)
     full, _ = G2.std_polygon_masses(W)
     assert np.any(p != full)  # something was bounded
+
+
+def test_threaded_polygon_masses_are_the_same(monkeypatch):
+    # shared among threads from 2 x POLYGONS_PER_THREAD polygons on, with the
+    # same values; per-polygon accuracies follow their rows; a failure in a
+    # worker thread is raised in the caller; too few stay in the calling thread
+    import threading
+
+    from trajrisk import _ck as CK
+
+    rng = np.random.default_rng(5)
+    W = np.stack([rand_poly(rng, rng.normal(0, 3, 2), rng.uniform(0.1, 3)) for _ in range(3 * CK.POLYGONS_PER_THREAD)])
+    acc = 10.0 ** rng.uniform(-14, -3, len(W))
+    one = G2.std_polygon_masses(W, acc)
+    calls = []
+    inner = CK._polygon_masses
+
+    def counted(w, a):
+        calls.append(threading.get_ident())
+        return inner(w, a)
+
+    monkeypatch.setattr(CK, "_polygon_masses", counted)
+    for n in (1, 2, 3):
+        calls.clear()
+        got = CK.std_polygon_masses(W, acc, threads=n)
+        assert len(calls) == n and len(set(calls)) == n
+        assert all(np.array_equal(a, b) for a, b in zip(one, got))
+    calls.clear()
+    CK.std_polygon_masses(W[: CK.POLYGONS_PER_THREAD], acc[: CK.POLYGONS_PER_THREAD], threads=4)
+    assert calls == [threading.get_ident()]
+
+    def failing(w, a):
+        if threading.current_thread() is not threading.main_thread():
+            raise RuntimeError("worker failed")
+        return inner(w, a)
+
+    monkeypatch.setattr(CK, "_polygon_masses", failing)
+    with pytest.raises(RuntimeError, match="worker failed"):
+        CK.std_polygon_masses(W, acc, threads=2)
+    with pytest.raises(ValueError, match="w: expected shape"):
+        CK.std_polygon_masses(W[:, :, :1])

@@ -72,3 +72,25 @@ def test_cli_bounds_all_json(tmp_path, capsys):
     d = json.loads(capsys.readouterr().out)
     assert set(d["bounds"]) == {"window2", "hunter_chain"}
     assert d["best_upper"]["bound"] == "window2" and d["best_lower"] is None
+
+
+@pytest.mark.slow
+def test_entry_bounds_on_the_demo_with_its_noise_tripled():
+    """Risk about 0.41: the entry bounds, whose P(F_s F_t) read the triples
+    (s-1, s, t) beside (s, t-1, t), stay below Monte Carlo and within 10% of
+    it (with (s, t-1, t) alone they were 17% below); the cherry tree within
+    10% above."""
+    import yaml
+
+    from trajrisk.scenario import bundled_path, parse_scenario
+
+    data = yaml.safe_load(bundled_path("demo").read_text())
+    s = parse_scenario(dict(data, noise={"Z": 3.0e-3, "V": 3.0e-3}))
+    rep = trajrisk.evaluate(s, bounds=list(BOUNDS), samples=100_000, rng=5)
+    mc = rep.estimates["monte_carlo"]
+    lo, hi = mc.ci95
+    low, low_name = rep.best_lower
+    up, _ = rep.best_upper
+    assert low_name in ("kat_entries", "window_lower1")
+    assert low <= hi and low >= 0.9 * mc.value
+    assert up >= lo and up <= 1.1 * mc.value

@@ -114,3 +114,76 @@ def test_window2_is_exact_for_events_of_runs(n, data):
     b = compute_bounds(with_triples(make_events(p, P), B, w), ["window2", "window_lower1", "kat_entries"])
     for name in b:  # one entry per atom: the entry events are disjoint
         assert abs(b[name] - union) <= 1e-12, name
+
+
+@st.composite
+def run_spaces(draw):
+    """Atoms that are paths: each in collision over one to three runs of
+    consecutive steps (re-entries make the triples matter)."""
+    n = draw(st.integers(4, 12))
+    m = draw(st.integers(2, 30))
+    w = draw(arrays(np.float64, m, elements=st.floats(0.01, 1.0)))
+    w = w / w.sum() * draw(st.sampled_from([0.9, 0.5, 1e-3]))
+    B = np.zeros((n, m), dtype=bool)
+    for j in range(m):
+        for _ in range(draw(st.integers(1, 3))):
+            a = draw(st.integers(0, n - 1))
+            B[a : min(n, a + draw(st.integers(1, 4))), j] = True
+    return B, w
+
+
+def _entry_pairs_exact(B, w):
+    """Exact P(F_s F_t) (n, n) of the entry events F_t = E_t and not E_{t-1}."""
+    F = B.copy()
+    F[1:] &= ~B[:-1]
+    return (F * w) @ F.T.astype(float)
+
+
+@SETTINGS
+@given(st.one_of(spaces(), run_spaces()), st.data())
+def test_entry_pair_upper_holds_and_refines_the_single_drop(space, data):
+    """The upper ends of P(F_s F_t) from pairs and triples hold with the exact
+    triples, with a random subset of them and with every value anywhere in
+    its error bound; with the exact ones they are never above the
+    single-drop bound P(E_s F_t) = p_st - p_{s,t-1,t} that they refine."""
+    from trajrisk.bounds.entries import entry_pair_upper
+
+    B, w = space
+    p, P, _ = exact(B, w)
+    n = p.size
+    s, t = np.triu_indices(n, 2)
+    truth = _entry_pairs_exact(B, w)[s, t]
+    tol = 1e-12 * p.sum() + 1e-300
+    ev = with_triples(make_events(p, P), B, w)
+    q = entry_pair_upper(ev, s, t)
+    assert np.all(q >= truth - tol)
+    Fb = B.copy()
+    Fb[1:] &= ~B[:-1]
+    single = (B * w) @ Fb.T.astype(float)  # P(E_s F_t)
+    assert np.all(q <= single[s, t] + tol)
+    rng = np.random.default_rng(data.draw(st.integers(0, 2**32 - 1)))
+    frac = data.draw(st.sampled_from([0.0, 0.5]))
+    ev = with_triples(make_events(p, P), B, w, keep=lambda k: rng.uniform(size=k) < frac, err=1e-1, rng=rng)
+    assert np.all(entry_pair_upper(ev, s, t) >= truth - tol)
+
+
+@SETTINGS
+@given(st.one_of(spaces(), run_spaces()))
+def test_entry_screening_costs_at_most_its_share(space):
+    """Pairs whose pair-only cap is negligible get no triples: the entry
+    bounds with the screened triples are within ENTRY_SCREEN x S1 of the
+    bounds with the triples of every pair."""
+    import dataclasses
+
+    from trajrisk.bounds import entries
+
+    B, w = space
+    p, P, _ = exact(B, w)
+    ev = make_events(p, P)
+    everyone = entries._entry_pair_triples(*np.triu_indices(p.size, 2))
+    full = dataclasses.replace(ev, triples=TripleProbabilities(everyone, exact_triples(B, w, everyone), np.zeros(len(everyone))))
+    names = ["window_lower1", "kat_entries"]
+    b_full = compute_bounds(full, names)
+    b = compute_bounds(with_triples(ev, B, w), names)
+    for name in names:
+        assert b[name] >= b_full[name] - entries.ENTRY_SCREEN * p.sum() - 1e-12 * p.sum(), name

@@ -20,9 +20,10 @@ import warnings
 import numpy as np
 
 from ._pair2d import _batch
+from ._polygon2d import std_polygon_masses as _polygon_masses
 from ._work2d import check_pairs
 
-__all__ = ["std_pair_mass", "plackett_pair_mass", "mehler_pair_mass", "kernel_threads"]
+__all__ = ["std_pair_mass", "std_polygon_masses", "plackett_pair_mass", "mehler_pair_mass", "kernel_threads"]
 
 #: Work per thread, in strongly correlated pairs (|K|_F > STRONG_K: Plackett's
 #: identity, 10 to 300 us each; a weaker, Mehler pair counts as 1/20 of one):
@@ -72,13 +73,21 @@ def _threaded(method, zs, wt, K, tol, marginals, threads=None, **kw):
         n = min(n, kernel_threads() if threads is None else max(1, int(threads)))
     if n <= 1:
         return _batch(method, zs, wt, K, tol, marginals, **kw)
+    return _in_parts(n, N, lambda p: _batch(method, zs[p], wt[p], K[p], tol[p], [m[p] for m in marginals], **kw),
+                     (np.float64, np.float64, np.int8))
+
+
+def _in_parts(n, N, call, dtypes):
+    """``call(rows)`` on n threads, rows i = j mod n on thread j (the calling
+    thread is thread 0), each returning arrays of the ``dtypes``, of one
+    value per row; put back together in row order. A failure in any thread
+    is raised here."""
     parts = [np.arange(j, N, n) for j in range(n)]
     out: list = [None] * n
 
     def run(j):
         try:
-            p = parts[j]
-            out[j] = _batch(method, zs[p], wt[p], K[p], tol[p], [m[p] for m in marginals], **kw)
+            out[j] = call(parts[j])
         except BaseException as exc:  # re-raised in the calling thread
             out[j] = exc
 
@@ -91,10 +100,47 @@ def _threaded(method, zs, wt, K, tol, marginals, threads=None, **kw):
     for r in out:
         if isinstance(r, BaseException):
             raise r
-    val, err, flag = np.empty(N), np.empty(N), np.empty(N, dtype=np.int8)
-    for p, (v, e, f) in zip(parts, out):
-        val[p], err[p], flag[p] = v, e, f
-    return val, err, flag
+    res = tuple(np.empty(N, dtype=d) for d in dtypes)
+    for p, r in zip(parts, out):
+        for a, v in zip(res, r):
+            a[p] = v
+    return res
+
+
+#: Polygons per thread of :func:`std_polygon_masses` (about 0.7 us each: a
+#: thread pays from about 1,000 on).
+POLYGONS_PER_THREAD = 1000
+
+
+def std_polygon_masses(w, accuracy=0.0, threads=None):
+    """The standard normal masses of N polygons to absolute accuracy
+    (``_polygon2d.std_polygon_masses``), shared among threads where there are
+    at least 2 x POLYGONS_PER_THREAD of them (the values do not depend on it).
+
+    Parameters
+    ----------
+    w : ndarray, shape (N, V, 2)
+        Whitened ccw convex polygons (padded by repeating a vertex).
+    accuracy : float or ndarray, shape (N,)
+        Edges whose bound 2 Q(h) is at most this are bounded, not integrated.
+    threads : int, optional
+        Default :func:`kernel_threads`.
+
+    Returns
+    -------
+    p, err : ndarray, shape (N,)
+    """
+    w = np.ascontiguousarray(w, dtype=np.float64)
+    if w.ndim != 3 or w.shape[2] != 2:
+        raise ValueError(f"w: expected shape (N, V, 2), got {w.shape}")
+    N = w.shape[0]
+    acc = np.broadcast_to(np.asarray(accuracy, dtype=np.float64), (N,))
+    n = N // POLYGONS_PER_THREAD
+    if n >= 2:
+        n = min(n, kernel_threads() if threads is None else max(1, int(threads)))
+    if n <= 1:
+        return _polygon_masses(w, acc)
+    return _in_parts(n, N, lambda p: _polygon_masses(w[p], acc[p]), (np.float64, np.float64))
 
 
 def std_pair_mass(zs, wt, K, tol, marginals, screen=True, threads=None):

@@ -24,8 +24,8 @@ exponential-size linear program (Boole's problem, Prekopa 1988).
 from ._registry import BOUNDS, Bound, available_bounds, compute_bounds, default_bounds, is_certified, pairs_needed, register
 from .upper import boole, hunter, hunter_chain, kounias, kwerel  # noqa: I001  (registration order: upper first)
 from .lower import bonferroni, dawson_sankoff, de_caen, frechet, kuai_alajaji_takahara
-from .third_order import cherry, window2, window_lower1
-from .entries import kat_entries
+from .third_order import cherry, window2
+from .entries import kat_entries, window_lower1
 
 __all__ = [
     "Bound",

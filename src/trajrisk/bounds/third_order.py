@@ -4,7 +4,8 @@ All rest on one identity: for any order of the events,
 P(union) = sum_v P(E_v and no earlier event). Dropping all but one or two
 earlier events from each term gives upper bounds (Hunter's with one,
 the cherry-tree and window bounds with two); Bonferroni over the earlier
-events gives lower bounds.
+entries gives the lower bound L_1 (:mod:`trajrisk.bounds.entries`, with the
+entry events' bounds).
 
 Every bound reads its triples through :func:`triple_upper` and
 :func:`triple_lower`: a triple that was not computed (screened out, or no
@@ -21,17 +22,16 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy.sparse import csr_matrix
-from scipy.sparse.csgraph import breadth_first_order, minimum_spanning_tree
+from scipy.sparse.csgraph import breadth_first_order, connected_components, minimum_spanning_tree
 
 from ._registry import register
-from .lower import bonferroni
-from .safe import clip01, consecutive_lower, consecutive_upper, p_lower, p_upper, pair_lower, pair_upper
+from .safe import clip01, consecutive_lower, p_upper, pair_lower, pair_upper
 from .upper import hunter, hunter_chain
 
 if TYPE_CHECKING:
     from trajrisk.events import EventProbabilities
 
-__all__ = ["cherry", "window2", "window_lower1", "triple_upper", "triple_lower"]
+__all__ = ["cherry", "window2", "triple_upper", "triple_lower"]
 
 
 def _held(ev, r, s, t):
@@ -113,20 +113,20 @@ def _cherry_plan(ev: "EventProbabilities"):
     s, t = np.nonzero(W > 0)
     parent = np.full(n, -1)
     order = []
+    labels = np.arange(n)
     if s.size:
         # maximum spanning tree: minimum on (max + 1 - w) > 0 over the positive edges
         G = csr_matrix((W[s, t].max() * 2.0 + 1.0 - W[s, t], (s, t)), shape=(n, n))
         Tr = minimum_spanning_tree(G)
-        Tr = Tr + Tr.T
-    seen = np.zeros(n, dtype=bool)
-    for root in range(n):  # one breadth-first search per component
-        if seen[root]:
+        Tr = (Tr + Tr.T).tocsr()
+        _, labels = connected_components(Tr, directed=False)
+    # one breadth-first search per component, from its smallest step, in that order
+    _, roots, size = np.unique(labels, return_index=True, return_counts=True)
+    for root, k in sorted(zip(roots.tolist(), size.tolist())):
+        if k == 1:
+            order.append(root)
             continue
-        if s.size:
-            o, pred = breadth_first_order(Tr, root, directed=False, return_predecessors=True)
-        else:
-            o, pred = np.array([root]), np.full(n, -9999)
-        seen[o] = True
+        o, pred = breadth_first_order(Tr, root, directed=False, return_predecessors=True)
         order.extend(o.tolist())
         parent[o[1:]] = pred[o[1:]]
     order = np.asarray(order)
@@ -198,55 +198,3 @@ def cherry(events: "EventProbabilities") -> float:
         np.maximum.at(gain, who, np.maximum(g, 0.0))
     value = clip01(np.maximum(ph - tree - gain, 0.0).sum())
     return min(value, hunter(events))
-
-
-# ------------------------------------------------------------ window lower L_1
-def _window_lower1_triples(ev: "EventProbabilities") -> np.ndarray:
-    """The triples (s, t-1, t), s < t-1, of the steps t whose term can be
-    positive: with every triple at its upper end (the smallest pair) the
-    term of a step t is an upper bound of its value with any triples, and
-    where that is 0 no triple of t can move the bound."""
-    if not _dense(ev):
-        return np.zeros((0, 3), dtype=int)
-    n = ev.steps
-    s, t = np.triu_indices(n, 2)
-    PL, PU = pair_lower(ev), pair_upper(ev)
-    hi = np.minimum(np.minimum(PU[s, t], PU[s, t - 1]), PU[t - 1, t])
-    best = p_upper(ev).copy()
-    best[1:] -= consecutive_lower(ev, "window_lower1")
-    best -= np.bincount(t, weights=np.maximum(PL[s, t] - hi, 0.0), minlength=n)
-    keep = best[t] > 0
-    return np.stack([s[keep], t[keep] - 1, t[keep]], axis=1)
-
-
-@register("window_lower1", "lower", "all", "the window lower bound L_1 (Bonferroni over the earlier events "
-          "of each term of P(union) = sum_t P(E_t, no earlier E), with a window of one)", triples=_window_lower1_triples,
-          default=False)
-def window_lower1(events: "EventProbabilities") -> float:
-    """``L_1 = sum_t max(0, P(E_t, not E_{t-1}) - sum_{s < t-1} P(E_s, E_t, not E_{t-1}))``.
-
-    P(union) = sum_t P(E_t, no earlier E) and, for each t, by Bonferroni
-    over the earlier events, P(E_t, not E_{t-1}, no E_s for s < t-1) >=
-    P(E_t, not E_{t-1}) - sum_{s < t-1} P(E_s, E_t, not E_{t-1}); each term
-    is also at least 0. P(E_s, E_t, not E_{t-1}) = p_st - p_{s,t-1,t}, so
-    the bound reads the pairs and the triples (s, t-1, t); a triple not
-    computed is taken at its lower end (the pairs' Bonferroni bound, or 0).
-    Unclipped and without triples the sum is Bonferroni's S1 - S2, so
-    ``window_lower1 >= bonferroni``.
-
-    Parameters
-    ----------
-    events : EventProbabilities
-        Uses ``p``, ``p_pair``, ``triples`` (s, t-1, t), and errors.
-    """
-    if not _dense(events):
-        return bonferroni(events)
-    n = events.steps
-    terms = p_lower(events).copy()
-    terms[1:] -= consecutive_upper(events, "window_lower1")
-    if n > 2:
-        s, t = np.triu_indices(n, 2)
-        PL, PU = pair_lower(events), pair_upper(events)
-        loss = PU[s, t] - triple_lower(events, s, t - 1, t, PL)
-        terms -= np.bincount(t, weights=np.maximum(loss, 0.0), minlength=n)
-    return clip01(np.maximum(terms, 0.0).sum())

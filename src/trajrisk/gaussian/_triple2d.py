@@ -32,8 +32,7 @@ import numpy as np
 
 from scipy.special import ndtr
 
-from .._ck import std_pair_mass
-from .._ck._polygon2d import std_polygon_masses
+from .._ck import std_pair_mass, std_polygon_masses
 from ._frames import cov_rank2, inside_closed, unit_halfplanes
 from ._pair2d import _polygon_pair_mass
 
