@@ -116,8 +116,8 @@ ENTRY_SCREEN = 1e-4
 
 def _material_pairs(ev: "EventProbabilities"):
     """The pairs (s, t), s < t - 1, whose triples can matter (ENTRY_SCREEN):
-    s, t, and the lower ends of their P(F_s F_t) with every triple at its
-    most favourable end."""
+    s, t, and lower ends of the values :func:`entry_pair_upper` can take
+    whatever the triples (each at its most favourable end)."""
     s, t = np.triu_indices(ev.steps, 2)
     PL, PU = pair_lower(ev), pair_upper(ev)
     cap = _pair_caps(ev, s, t, PL, PU, _entry_singles(ev)[1])
@@ -129,7 +129,7 @@ def _material_pairs(ev: "EventProbabilities"):
     k = s >= 1
     sk, tk = s[k], t[k]
     lo[k] = np.maximum(PL[sk, tk] - np.minimum(PU[sk - 1, sk], PU[sk - 1, tk]) - np.minimum(PU[tk - 1, tk], PU[sk, tk - 1]), 0.0)
-    return s[keep], t[keep], lo[keep]
+    return s[keep], t[keep], np.minimum(lo, cap)[keep]  # (the caps enter the value too)
 
 
 def _entry_pair_triples(s, t) -> np.ndarray:

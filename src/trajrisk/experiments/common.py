@@ -29,6 +29,7 @@ LABELS = {
     "cherry": "Cherry tree (Bukszar-Prekopa)",
     "window2": "Window U_2",
     "window_lower1": "Window lower L_1",
+    "kat_entries": "Kuai-Alajaji-Takahara on the entries",
     "best_upper": "Best upper",
     "best_lower": "Best lower",
 }
