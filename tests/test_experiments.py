@@ -186,3 +186,13 @@ def test_random_environments_progress_with_two_arguments():
     seen = []
     R.run(replace(R.Config.quick(), environments=1), progress=lambda done, total: seen.append((done, total)))
     assert seen[-1] == (1, 1)
+
+
+def test_checkpoints_are_keyed_by_configuration_and_version(tmp_path, monkeypatch):
+    import trajrisk
+
+    a = CheckpointStore(tmp_path, "random-environments", {"seed": 0}).path
+    assert CheckpointStore(tmp_path, "random-environments", {"seed": 0}).path == a
+    assert CheckpointStore(tmp_path, "random-environments", {"seed": 1}).path != a
+    monkeypatch.setattr(trajrisk, "__version__", "99.0")  # another release: no resuming from this one's records
+    assert CheckpointStore(tmp_path, "random-environments", {"seed": 0}).path != a

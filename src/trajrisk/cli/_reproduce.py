@@ -12,13 +12,17 @@ from ._common import Progress, _open_executor
 class CheckpointStore:
     """Results of finished work units, one JSON object per line, appended and
     flushed to disk as each finishes, so that a killed run loses at most the
-    unit in progress. The file name carries a hash of the configuration: a
-    different configuration never resumes from another's results."""
+    unit in progress. The file name carries a hash of the configuration and
+    of the package's version: a different configuration, or another release,
+    never resumes from another's results."""
 
     def __init__(self, directory: Path, name: str, config: dict):
         import hashlib
 
-        key = hashlib.sha256(json.dumps(config, sort_keys=True, default=str).encode()).hexdigest()[:12]
+        from .. import __version__
+
+        keyed = {"config": config, "trajrisk": __version__}
+        key = hashlib.sha256(json.dumps(keyed, sort_keys=True, default=str).encode()).hexdigest()[:12]
         self.path = Path(directory) / f".{name}-{key}.checkpoint.jsonl"
 
     def load(self) -> dict:
@@ -64,8 +68,8 @@ def _cmd_reproduce(args) -> int:
                 store = CheckpointStore(out, args.name, dict(config.__dict__))
                 done = store.load()
                 if done:
-                    print(f"resuming: {len(done)} of {config.environments} environments already done ({store.path})",
-                          file=sys.stderr)
+                    print(f"resuming: {len(done)} of {config.environments} environments already done ({store.path}; "
+                          "delete it to compute them again)", file=sys.stderr)
                 data = mod.run(config, progress=progress, done=done, on_result=store.append, executor=ex)
             else:
                 data = mod.run(config, progress=progress, executor=ex)
