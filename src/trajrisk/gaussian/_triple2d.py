@@ -22,8 +22,9 @@ others are bisected along their worse direction.
 Error bound: the tail (proven), the inner pair masses' error bounds
 integrated with the rule's weights, the bounds of nodes skipped because the
 conditional mass of A or C is provably negligible (proven), and
-|K7 x K7 - G3 x K7| + |K7 x K7 - K7 x G3| per cell (an a-posteriori estimate, so the result is
-*estimated*, never certified).
+|K7 x K7 - G3 x K7| + |K7 x K7 - K7 x G3| per cell, each widened by what the
+inner errors can move it (sum |w_K - w_G| jac ge over the nodes): an
+a-posteriori estimate, so the result is *estimated*, never certified.
 """
 
 from __future__ import annotations
@@ -50,6 +51,8 @@ NQ = NODES.size
 _WK2 = np.outer(WK, WK).ravel()
 _WGK = np.outer(WG, WK).ravel()
 _WKG = np.outer(WK, WG).ravel()
+_DWGK = np.abs(_WK2 - _WGK)
+_DWKG = np.abs(_WK2 - _WKG)
 
 #: bisection rounds of the adaptive outer quadrature
 MAX_ROUNDS = 16
@@ -147,8 +150,11 @@ def _cell_integrals(cells, law, tol_node):
     g = g.reshape(n, NQ * NQ)
     ge = ge.reshape(n, NQ * NQ)
     K = np.sum(jac * _WK2 * g, axis=1)
-    e_th = np.abs(K - np.sum(jac * _WGK * g, axis=1))  # Gauss in theta, Kronrod in v
-    e_v = np.abs(K - np.sum(jac * _WKG * g, axis=1))
+    # the differences of the rules are taken at the computed g: with g off by
+    # up to ge per node, each may be off by sum |w_K - w_G| jac ge, added
+    jge = jac * ge
+    e_th = np.abs(K - np.sum(jac * _WGK * g, axis=1)) + np.sum(_DWGK * jge, axis=1)  # Gauss in theta, Kronrod in v
+    e_v = np.abs(K - np.sum(jac * _WKG * g, axis=1)) + np.sum(_DWKG * jge, axis=1)
     inner = np.sum(w * ge, axis=1)
     return K, e_th, e_v, inner
 
