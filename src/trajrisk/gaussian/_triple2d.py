@@ -173,7 +173,8 @@ def _inner(law, item, z, tol):
         nrm, off, D = law["n_" + key][item], law["b_" + key][item], law["E_" + key][item]
         d = np.einsum("nij,nj->ni", D, z)
         h = np.max(off - np.einsum("nvk,nk->nv", nrm, d), axis=1)
-        ub = np.minimum(ub, np.where(h > 0, ndtr(-h), 1.0))
+        # padded for the rounding of h and ndtr (relative 1e-12 covers |h| < 40 at a few ulps)
+        ub = np.minimum(ub, np.where(h > 0, ndtr(-h) * (1.0 + 1e-12), 1.0))
     ub = np.where(law["generic"][item], ub, 1.0)
     far = (ub <= law["floor"][item]) | (ub <= 2.0 * tol)
     g = 0.5 * np.where(far, ub, 0.0)
