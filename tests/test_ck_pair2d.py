@@ -215,7 +215,7 @@ def _counting_batch(monkeypatch, fail_in_workers=False):
     inner = CK._batch
 
     def batch(*a, **kw):
-        calls.append(threading.get_ident())
+        calls.append(threading.current_thread())  # (idents are reused; thread objects are not)
         if fail_in_workers and threading.current_thread() is not threading.main_thread():
             raise RuntimeError("worker failed")
         return inner(*a, **kw)
@@ -242,7 +242,7 @@ def test_small_batches_stay_in_the_calling_thread(monkeypatch):
     zs, wt, K, m = _mixed_batch(20)  # 60 pairs: fewer than two threads' worth
     calls = _counting_batch(monkeypatch)
     CK.std_pair_mass(zs, wt, K, 1e-10, m, threads=4)
-    assert calls == [threading.get_ident()]
+    assert calls == [threading.current_thread()]
 
 
 def test_kernel_threads_follow_omp_num_threads(monkeypatch):

@@ -71,7 +71,7 @@ def test_threaded_polygon_masses_are_the_same(monkeypatch):
     inner = CK._polygon_masses
 
     def counted(w, a):
-        calls.append(threading.get_ident())
+        calls.append(threading.current_thread())  # (idents are reused; thread objects are not)
         return inner(w, a)
 
     monkeypatch.setattr(CK, "_polygon_masses", counted)
@@ -82,7 +82,7 @@ def test_threaded_polygon_masses_are_the_same(monkeypatch):
         assert all(np.array_equal(a, b) for a, b in zip(one, got))
     calls.clear()
     CK.std_polygon_masses(W[: CK.POLYGONS_PER_THREAD], acc[: CK.POLYGONS_PER_THREAD], threads=4)
-    assert calls == [threading.get_ident()]
+    assert calls == [threading.current_thread()]
 
     def failing(w, a):
         if threading.current_thread() is not threading.main_thread():

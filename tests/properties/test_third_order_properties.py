@@ -170,9 +170,10 @@ def test_entry_pair_upper_holds_and_refines_the_single_drop(space, data):
 @SETTINGS
 @given(st.one_of(spaces(), run_spaces()))
 def test_entry_screening_costs_at_most_its_share(space):
-    """Pairs whose pair-only cap is negligible get no triples: the entry
-    bounds with the screened triples are within ENTRY_SCREEN x S1 of the
-    bounds with the triples of every pair."""
+    """Pairs whose pair-only cap is negligible get no triples, and
+    window_lower1 none for the steps whose term cannot be positive: each
+    entry bound with only the triples it asks for is within ENTRY_SCREEN x
+    S1 of its value with the triples of every pair."""
     import dataclasses
 
     from trajrisk.bounds import entries
@@ -180,10 +181,12 @@ def test_entry_screening_costs_at_most_its_share(space):
     B, w = space
     p, P, _ = exact(B, w)
     ev = make_events(p, P)
-    everyone = entries._entry_pair_triples(*np.triu_indices(p.size, 2))
-    full = dataclasses.replace(ev, triples=TripleProbabilities(everyone, exact_triples(B, w, everyone), np.zeros(len(everyone))))
-    names = ["window_lower1", "kat_entries"]
-    b_full = compute_bounds(full, names)
-    b = compute_bounds(with_triples(ev, B, w), names)
-    for name in names:
-        assert b[name] >= b_full[name] - entries.ENTRY_SCREEN * p.sum() - 1e-12 * p.sum(), name
+
+    def exact_for(idx):
+        return dataclasses.replace(ev, triples=TripleProbabilities(idx, exact_triples(B, w, idx), np.zeros(len(idx))))
+
+    full = exact_for(entries._entry_pair_triples(*np.triu_indices(p.size, 2)))
+    for name in ("window_lower1", "kat_entries"):
+        own = exact_for(unique_triples(BOUNDS[name].triples(ev)))
+        b_full, b = compute_bounds(full, [name])[name], compute_bounds(own, [name])[name]
+        assert b >= b_full - entries.ENTRY_SCREEN * p.sum() - 1e-12 * p.sum(), name

@@ -101,8 +101,8 @@ def _in_parts(n, N, call, dtypes):
         if isinstance(r, BaseException):
             raise r
     res = tuple(np.empty(N, dtype=d) for d in dtypes)
-    for p, r in zip(parts, out):
-        for a, v in zip(res, r):
+    for p, r in zip(parts, out, strict=True):
+        for a, v in zip(res, r, strict=True):
             a[p] = v
     return res
 

@@ -16,7 +16,8 @@ probabilities come from the pairs and the triples:
   and the four-fold term is at most each of its triples, so
   P(F_s F_t) <= p_st - p_{s-1,s,t} - p_{s,t-1,t} + min(p_{s-1,s,t-1}, p_{s-1,t-1,t}).
   Dropping either complement gives p_st - p_{s,t-1,t} and p_st - p_{s-1,s,t};
-  the smallest of the three (and of P(F_s), P(F_t)) is used.
+  the smallest of the three is used, and of the caps from the pairs alone:
+  p_st, P(F_s), P(F_t), p_s - p_{s,t-1} and p_t - p_{s-1,t}.
 
 The triples are of two families: (r, u-1, u) (a step and a consecutive
 pair after it) and (r, r+1, u) (a consecutive pair and a step after it).
@@ -173,9 +174,9 @@ def window_lower1(events: "EventProbabilities") -> float:
     the earlier entries (F_{t-1} and F_t are disjoint), each term is at
     least P(F_t) - sum_{s < t-1} P(F_s F_t), and at least 0. The P(F_s F_t)
     are taken at the upper ends of :func:`entry_pair_upper` (pairs and the
-    triples of the two families). Without triples each is at most p_st, and
-    the unclipped sum is Bonferroni's S1 - S2, so ``window_lower1 >=
-    bonferroni``.
+    triples of the two families). Without triples each is at most p_st, so
+    the unclipped sum is at least Bonferroni's S1 - S2, and
+    ``window_lower1 >= bonferroni``.
 
     Parameters
     ----------
