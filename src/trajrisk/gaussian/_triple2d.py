@@ -167,12 +167,13 @@ def _inner(law, item, z, tol):
     to the compiled pair kernel on polygons whitened once per item and
     translated per node (items whose conditional laws are singular go to
     the pair driver, which handles every degenerate case)."""
-    # the separating edge bound of each conditional marginal (polygon_mass_bound)
+    # the separating edge bound of each conditional marginal (polygon_mass_bound):
+    # the whitened polygon translated by -E z has the offsets off - n.(E z)
     ub = np.ones(item.size)
+    shift = {}
     for key in ("r", "t"):
-        nrm, off, D = law["n_" + key][item], law["b_" + key][item], law["E_" + key][item]
-        d = np.einsum("nij,nj->ni", D, z)
-        h = np.max(off - np.einsum("nvk,nk->nv", nrm, d), axis=1)
+        d = shift[key] = np.einsum("nij,nj->ni", law["E_" + key][item], z)
+        h = np.max(law["b_" + key][item] - np.einsum("nvk,nk->nv", law["n_" + key][item], d), axis=1)
         # padded for the rounding of h and ndtr (relative 1e-12 covers |h| < 40 at a few ulps)
         ub = np.minimum(ub, np.where(h > 0, ndtr(-h) * (1.0 + 1e-12), 1.0))
     ub = np.where(law["generic"][item], ub, 1.0)
@@ -182,9 +183,9 @@ def _inner(law, item, z, tol):
     live = np.flatnonzero(~far & law["generic"][item])
     if live.size:
         k, zl = item[live], z[live]
-        zs = law["zs0"][k] - np.einsum("nij,nj->ni", law["E_r"][k], zl)[:, None, :]
+        zs = law["zs0"][k] - shift["r"][live][:, None, :]
         wt = law["wt0"][k] - np.einsum("nij,nj->ni", law["E_c"][k], zl)[:, None, :]
-        ct = law["ct0"][k] - np.einsum("nij,nj->ni", law["E_t"][k], zl)[:, None, :]
+        ct = law["ct0"][k] - shift["t"][live][:, None, :]
         # the conditional masses to a thousandth of the node's tolerance (each
         # skipped edge within it over the polygon's edges: they enter the
         # pair mass's error as p_c e_a + p_a e_c)
