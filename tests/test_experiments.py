@@ -4,6 +4,7 @@ the CLI, the others from the session's plans)."""
 import csv
 import json
 
+import numpy as np
 import pytest
 
 from trajrisk.cli import CheckpointStore, main
@@ -196,3 +197,34 @@ def test_checkpoints_are_keyed_by_configuration_and_version(tmp_path, monkeypatc
     assert CheckpointStore(tmp_path, "random-environments", {"seed": 1}).path != a
     monkeypatch.setattr(trajrisk, "__version__", "99.0")  # another release: no resuming from this one's records
     assert CheckpointStore(tmp_path, "random-environments", {"seed": 0}).path != a
+
+
+def test_checkpoints_are_keyed_by_the_source(tmp_path, monkeypatch):
+    """Changed code within one release does not resume from the old code's records."""
+    from trajrisk.cli import _reproduce
+
+    pkg = tmp_path / "pkg"
+    (pkg / "sub").mkdir(parents=True)
+    (pkg / "a.py").write_text("x = 1\n")
+    (pkg / "sub" / "k.pyx").write_text("cdef int y = 2\n")
+    d0 = _reproduce.source_digest(pkg)
+    assert _reproduce.source_digest(pkg) == d0
+    (pkg / "sub" / "k.pyx").write_text("cdef int y = 3\n")
+    d1 = _reproduce.source_digest(pkg)
+    (pkg / "notes.txt").write_text("not source")
+    assert d1 != d0 and _reproduce.source_digest(pkg) == d1
+    a = CheckpointStore(tmp_path, "risk-bounded", {"seed": 0}).path
+    monkeypatch.setattr(_reproduce, "source_digest", lambda root=None: "edited")
+    assert CheckpointStore(tmp_path, "risk-bounded", {"seed": 0}).path != a
+
+
+def test_plan_one_is_the_plan_that_run_one_evaluates():
+    from dataclasses import replace
+
+    from trajrisk.experiments import random_environments as R
+
+    cfg = replace(R.Config.quick(), environments=1, bounds=("boole",), samples=200)
+    env, res, seed = R.plan_one(cfg, 1)
+    rec = R.run_one(cfg, 1)
+    assert rec["env_seed"] == seed and rec["steps"] == res.distribution.T and rec["obstacles"] == len(env.obstacles)
+    assert np.array_equal(R.plan_one(cfg, 1)[1].distribution.mean, res.distribution.mean)  # seeded: the same plan

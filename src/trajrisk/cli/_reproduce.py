@@ -9,19 +9,35 @@ from pathlib import Path
 from ._common import Progress, _open_executor
 
 
+def source_digest(root: Path | None = None) -> str:
+    """A hash of the package's source (every ``.py`` and ``.pyx`` file under
+    ``root``, default the installed package, by relative path and content):
+    a checkout whose code changed gets another digest, though ``__version__``
+    stays the same within a release."""
+    import hashlib
+
+    root = Path(__file__).resolve().parent.parent if root is None else Path(root)
+    h = hashlib.sha256()
+    for f in sorted(p for ext in ("*.py", "*.pyx") for p in root.rglob(ext)):
+        h.update(f.relative_to(root).as_posix().encode() + b"\0")
+        h.update(f.read_bytes() + b"\0")
+    return h.hexdigest()[:16]
+
+
 class CheckpointStore:
     """Results of finished work units, one JSON object per line, appended and
     flushed to disk as each finishes, so that a killed run loses at most the
-    unit in progress. The file name carries a hash of the configuration and
-    of the package's version: a different configuration, or another release,
-    never resumes from another's results."""
+    unit in progress. The file name carries a hash of the configuration, of
+    the package's version and of its source (:func:`source_digest`): a
+    different configuration, another release or changed code never resumes
+    from another's results."""
 
     def __init__(self, directory: Path, name: str, config: dict):
         import hashlib
 
         from .. import __version__
 
-        keyed = {"config": config, "trajrisk": __version__}
+        keyed = {"config": config, "trajrisk": __version__, "source": source_digest()}
         key = hashlib.sha256(json.dumps(keyed, sort_keys=True, default=str).encode()).hexdigest()[:12]
         self.path = Path(directory) / f".{name}-{key}.checkpoint.jsonl"
 

@@ -100,18 +100,38 @@ def _env_seed(config: Config, i: int) -> int:
     return config.seed * 100_003 + i
 
 
+def plan_one(config: Config, i: int):
+    """Environment ``i`` and its plan, as the experiment makes them.
+
+    Returns
+    -------
+    environment : Environment
+    result : PlanResult
+        ``result.distribution`` is the closed-loop distribution of the table.
+    env_seed : int
+        The seed of the environment, its planner and its Monte Carlo.
+
+    Raises
+    ------
+    PlanningError
+        Where no plan is found.
+    """
+    env_seed = _env_seed(config, i)
+    env, start, goal = random_environment(env_seed)
+    res = plan_nominal(env, start, goal, step=config.step, seed=env_seed, iterations=config.iterations,
+                       time_limit=PLANNER_TIME_LIMIT, fresh_process=True, execution=_execution(config))
+    return env, res, env_seed
+
+
 def run_one(config: Config, i: int) -> dict:
     """Environment ``i``: plan, bounds, Monte Carlo. Plain data (JSON-able).
 
     An environment where no plan is found gives a record with ``"error"``.
     """
-    env_seed = _env_seed(config, i)
-    env, start, goal = random_environment(env_seed)
     try:
-        res = plan_nominal(env, start, goal, step=config.step, seed=env_seed, iterations=config.iterations,
-                           time_limit=PLANNER_TIME_LIMIT, fresh_process=True, execution=_execution(config))
+        env, res, env_seed = plan_one(config, i)
     except PlanningError as e:
-        return {"index": i, "env_seed": env_seed, "error": str(e)}
+        return {"index": i, "env_seed": _env_seed(config, i), "error": str(e)}
     rows = evaluate_rows(res.distribution, env, bounds=list(config.bounds), samples=config.samples, seed=env_seed,
                          tol=config.tol)
     return {
