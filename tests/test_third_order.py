@@ -9,7 +9,7 @@ import trajrisk
 from trajrisk.bounds import BOUNDS, compute_bounds, default_bounds
 from trajrisk.events import event_probabilities
 
-THIRD = ["cherry", "window2", "window_lower1"]
+THIRD = ["cherry", "tree4", "window2", "window_lower1"]
 
 
 @pytest.fixture(scope="module")
@@ -30,6 +30,7 @@ def test_demo_bracket_and_orderings(demo_report):
     mc = demo_report.estimates["monte_carlo"]
     lo, hi = mc.ci95
     assert v["cherry"] <= v["hunter"] + 1e-15
+    assert v["tree4"] <= v["cherry"] + 1e-15
     assert v["window2"] <= v["hunter_chain"] + 1e-15
     assert v["window_lower1"] >= v["bonferroni"] - 1e-15
     for n in THIRD:
@@ -60,7 +61,7 @@ def test_without_triples_the_bounds_fall_back_to_their_parents():
     s = trajrisk.load_scenario("demo")
     ev = event_probabilities(s.distribution(), s.environment, pairs="all")
     b = compute_bounds(ev)
-    assert b["window2"] <= b["hunter_chain"] and b["cherry"] <= b["hunter"]
+    assert b["window2"] <= b["hunter_chain"] and b["cherry"] <= b["hunter"] and b["tree4"] <= b["cherry"]
     assert b["window_lower1"] >= b["bonferroni"]
     assert 0 <= b["window_lower1"] <= b["cherry"]
 

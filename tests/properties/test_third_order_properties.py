@@ -35,9 +35,25 @@ def with_triples(ev, B, w, keep=None, err=None, rng=None):
     return dataclasses.replace(ev, triples=TripleProbabilities(idx, val, e))
 
 
+def perturbed_events(p, P, scale, rng):
+    """Events whose p_t and p_st lie anywhere within errors of relative size ``scale`` of the exact ones."""
+    n = p.size
+    S1 = p.sum()
+    p_err = scale * (p + 1e-3 * S1) * rng.uniform(0, 1, n)
+    P_err = np.triu(scale * (P + 1e-3 * S1) * rng.uniform(0, 1, (n, n)), 1)
+    P_err = P_err + P_err.T
+    np.fill_diagonal(P_err, p_err)
+    rp = np.clip(p + p_err * rng.uniform(-1, 1, n), 0, 1)
+    D = np.triu(rng.uniform(-1, 1, (n, n)), 1)
+    rP = np.clip(P + P_err * (D + D.T), 0, 1)
+    np.fill_diagonal(rP, rp)
+    return make_events(rp, rP, p_err, P_err)
+
+
 def check_third_order(b, S1):
     tol = 1e-12 * S1 + 1e-300
     assert b["cherry"] <= b["hunter"] + tol
+    assert b["tree4"] <= b["cherry"] + tol
     assert b["window2"] <= b["hunter_chain"] + tol
     assert b["window_lower1"] >= b["bonferroni"] - tol
 
@@ -59,22 +75,12 @@ def test_third_order_bounds_hold_with_some_triples_and_perturbed_inputs(space, d
     value anywhere within its error bound: still valid for the true union."""
     B, w = space
     p, P, union = exact(B, w)
-    n = p.size
     S1 = p.sum()
     scale = data.draw(st.sampled_from([1e-1, 1e-3, 0.0]))
-    seed = data.draw(st.integers(0, 2**32 - 1))
-    rng = np.random.default_rng(seed)
-    p_err = scale * (p + 1e-3 * S1) * rng.uniform(0, 1, n)
-    P_err = np.triu(scale * (P + 1e-3 * S1) * rng.uniform(0, 1, (n, n)), 1)
-    P_err = P_err + P_err.T
-    np.fill_diagonal(P_err, p_err)
-    rp = np.clip(p + p_err * rng.uniform(-1, 1, n), 0, 1)
-    D = np.triu(rng.uniform(-1, 1, (n, n)), 1)
-    rP = np.clip(P + P_err * (D + D.T), 0, 1)
-    np.fill_diagonal(rP, rp)
+    rng = np.random.default_rng(data.draw(st.integers(0, 2**32 - 1)))
     frac = data.draw(st.sampled_from([0.0, 0.5, 1.0]))
-    ev = make_events(rp, rP, p_err, P_err)
-    ev = with_triples(ev, B, w, keep=lambda k: rng.uniform(size=k) < frac, err=scale, rng=rng)
+    ev = with_triples(perturbed_events(p, P, scale, rng), B, w, keep=lambda k: rng.uniform(size=k) < frac, err=scale,
+                      rng=rng)
     b = compute_bounds(ev)
     check_valid(b, union, S1)
     check_third_order(b, S1)
@@ -190,3 +196,53 @@ def test_entry_screening_costs_at_most_its_share(space):
         own = exact_for(unique_triples(BOUNDS[name].triples(ev)))
         b_full, b = compute_bounds(full, [name])[name], compute_bounds(own, [name])[name]
         assert b >= b_full - entries.ENTRY_SCREEN * p.sum() - 1e-12 * p.sum(), name
+
+
+@SETTINGS
+@given(st.one_of(spaces(), run_spaces()), st.data())
+def test_tree4_terms_hold_one_by_one(space, data):
+    """Each term of the four-event tree bound is an upper end of P(E_v, no
+    event earlier in its order), whose sum is the union: with the exact
+    triples, with a random subset of them and with every value anywhere in
+    its error bound, pairs and triples (a sharper check than the sum's)."""
+    from trajrisk.bounds.third_order import _tree4_terms
+
+    B, w = space
+    p, P, _ = exact(B, w)
+    tol = 1e-12 * p.sum() + 1e-300
+
+    def first_hits(pos):
+        earlier = pos[None, :] < pos[:, None]  # [v, u]: u before v
+        clear = ~(earlier[:, :, None] & B[None, :, :]).any(axis=1)  # (n, m): no earlier event
+        return ((B & clear) * w).sum(axis=1)
+
+    term, pos = _tree4_terms(with_triples(make_events(p, P), B, w))
+    assert np.all(term >= first_hits(pos) - tol)
+    rng = np.random.default_rng(data.draw(st.integers(0, 2**32 - 1)))
+    frac = data.draw(st.sampled_from([0.0, 0.5, 1.0]))
+    ev = with_triples(perturbed_events(p, P, 1e-1, rng), B, w, keep=lambda k: rng.uniform(size=k) < frac, err=1e-1,
+                      rng=rng)
+    term, pos = _tree4_terms(ev)
+    assert np.all(term >= first_hits(pos) - tol)
+
+
+@SETTINGS
+@given(st.one_of(spaces(), run_spaces()))
+def test_tree4_screening_costs_at_most_its_share(space):
+    """With only the triples it asks for, tree4 is within TREE4_SCREEN x S1
+    of its value with the triples of every candidate."""
+    import dataclasses
+
+    from trajrisk.bounds import third_order
+
+    B, w = space
+    p, P, _ = exact(B, w)
+    ev = make_events(p, P)
+
+    def exact_for(idx):
+        idx = unique_triples(idx)
+        return dataclasses.replace(ev, triples=TripleProbabilities(idx, exact_triples(B, w, idx), np.zeros(len(idx))))
+
+    full = compute_bounds(exact_for(third_order._tree4_triples(ev, screen=0.0)), ["tree4"])["tree4"]
+    own = compute_bounds(exact_for(BOUNDS["tree4"].triples(ev)), ["tree4"])["tree4"]
+    assert full - 1e-12 * p.sum() <= own <= full + third_order.TREE4_SCREEN * p.sum() + 1e-12 * p.sum()

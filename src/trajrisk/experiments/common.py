@@ -27,6 +27,7 @@ LABELS = {
     "de_caen": "de Caen",
     "kuai_alajaji_takahara": "Kuai-Alajaji-Takahara",
     "cherry": "Cherry tree (Bukszar-Prekopa)",
+    "tree4": "Four-event tree (triples)",
     "window2": "Window U_2",
     "window_lower1": "Window lower L_1",
     "kat_entries": "Kuai-Alajaji-Takahara on the entries",

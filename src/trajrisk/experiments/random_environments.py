@@ -32,9 +32,10 @@ from .common import PAPER_BOUNDS, PLANNER_TIME_LIMIT, evaluate_rows, label
 
 #: The bounds of the table: the paper's, two more second-order lower bounds,
 #: and the third-order ones (which read triple probabilities).
-TABLE_BOUNDS = (*PAPER_BOUNDS, "de_caen", "kuai_alajaji_takahara", "cherry", "window2", "window_lower1", "kat_entries")
+TABLE_BOUNDS = (*PAPER_BOUNDS, "de_caen", "kuai_alajaji_takahara", "cherry", "tree4", "window2", "window_lower1",
+                "kat_entries")
 
-__all__ = ["Config", "configure", "run", "run_one", "summarize", "render"]
+__all__ = ["Config", "configure", "run", "run_one", "plan_one", "summarize", "render"]
 
 
 @dataclass(frozen=True)
