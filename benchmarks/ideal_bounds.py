@@ -36,10 +36,10 @@ a few earlier events (``cherry`` keeps two):
   the best earlier choice).
 
 Cases: the demo, the demo with its noise tripled and the four safety-level
-plans at 206 steps (issue's bracket targets: 3% above and 5% below, 10%
-each for the tripled demo), then the random-environments experiment at 10
-times the default noise (its target: the best upper bound's mean absolute
-error at most half of Hunter's), whose committed records
+plans at 206 steps (against the bracket targets of
+benchmarks/third_order_brackets.py: 3% above and 5% below, 10% each for
+the tripled demo), then the random-environments experiment at 10 times the
+default noise (against half of Hunter's mean absolute error), whose committed records
 (``docs/random-environments-noise10-records.csv``) give Hunter's and the
 best upper bound's errors. ``--quick``: the two demo cases only.
 """
@@ -48,23 +48,18 @@ from __future__ import annotations
 
 import argparse
 import csv
-import json
 import time
 from collections import defaultdict
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
-import yaml
-from scipy.sparse import csr_matrix
-from scipy.sparse.csgraph import breadth_first_order, connected_components, minimum_spanning_tree
 
+from third_order_brackets import cases  # the same cases (run from benchmarks/)
 from trajrisk.bounds import BOUNDS
-from trajrisk.bounds.third_order import TREE4_PARTNERS
+from trajrisk.bounds.third_order import TREE4_PARTNERS, _tree_plan
+from trajrisk.events import EventProbabilities
 from trajrisk.experiments import random_environments as rand_env
-from trajrisk.experiments.common import paper_environment
-from trajrisk.experiments.discretization import Config, refined_distribution
-from trajrisk.scenario import bundled_path, parse_scenario
 
 DOCS = Path(__file__).resolve().parent.parent / "docs"
 WINDOWS = (1, 2, 3, 4, 6, 8, 12)
@@ -104,27 +99,14 @@ def path_sums(hit: np.ndarray, windows=WINDOWS) -> dict:
 
 
 def _hunter_order(P2: np.ndarray):
-    """Parent (-1 at a root) and breadth-first position of each step on the
-    maximum spanning tree of the pair probabilities P2 (as ``cherry``)."""
+    """Parent (-1 at a root) and breadth-first position of each step on
+    Hunter's tree of the exact pair probabilities P2, as ``cherry`` and
+    ``tree4`` order them."""
     n = P2.shape[0]
-    W = np.triu(P2, 1)
-    s, t = np.nonzero(W > 0)
-    parent, order = np.full(n, -1), []
-    labels = np.arange(n)
-    if s.size:
-        G = csr_matrix((W[s, t].max() * 2.0 + 1.0 - W[s, t], (s, t)), shape=(n, n))
-        Tr = minimum_spanning_tree(G)
-        Tr = (Tr + Tr.T).tocsr()
-        _, labels = connected_components(Tr, directed=False)
-    for root in sorted(np.unique(labels, return_index=True)[1]):
-        if np.count_nonzero(labels == labels[root]) == 1:
-            order.append(root)
-            continue
-        o, pred = breadth_first_order(Tr, root, directed=False, return_predecessors=True)
-        order.extend(o.tolist())
-        parent[o[1:]] = pred[o[1:]]
-    pos = np.empty(n, dtype=int)
-    pos[np.asarray(order)] = np.arange(n)
+    i = np.arange(n - 1)
+    ev = EventProbabilities(p=np.diag(P2).copy(), p_err=np.zeros(n), p_consecutive=P2[i, i + 1],
+                            p_consecutive_err=np.zeros(n - 1), p_pair=P2, p_pair_err=np.zeros((n, n)))
+    _, parent, _, _, pos = _tree_plan(ev, 0)
     return parent, pos
 
 
@@ -196,20 +178,6 @@ def exact_bounds(distribution, environment, n: int, rng, trees: bool = True) -> 
     if trees:
         res.update(tree_bounds(np.concatenate(hits)))
     return res
-
-
-def cases(quick: bool):
-    demo = yaml.safe_load(bundled_path("demo").read_text())
-    for name, scale, target in (("demo", 1.0, (3.0, 5.0)), ("demo, noise x3", 3.0, (10.0, 10.0))):
-        sc = parse_scenario(dict(demo, noise={"Z": scale * 1e-3, "V": scale * 1e-3}))
-        yield name, sc.execution.distribution(sc.plan), sc.environment, target
-    if quick:
-        return
-    env, _, _ = paper_environment()
-    step = Config.full().plans.step
-    for level in json.loads((DOCS / "discretization.json").read_text())["levels"]:
-        dist = refined_distribution(np.asarray(level["waypoints"]), 206, step)
-        yield f"206 steps, alpha {level['alpha']}", dist, env, (3.0, 5.0)
 
 
 def smallest_window(res: dict, kind: str, target: float):

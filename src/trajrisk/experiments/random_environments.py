@@ -16,10 +16,10 @@ seed alone, so a resumed run gives the same values as an uninterrupted one.
 from __future__ import annotations
 
 import inspect
-
 from dataclasses import dataclass
 from functools import partial
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -29,6 +29,10 @@ from ..models import MODELS, ModelSpec
 from ..parallel import SerialExecutor
 from ..planning import PlanningError, plan_nominal, random_environment
 from .common import PAPER_BOUNDS, PLANNER_TIME_LIMIT, evaluate_rows, label
+
+if TYPE_CHECKING:
+    from ..geometry import Environment
+    from ..planning import PlanResult
 
 #: The bounds of the table: the paper's, two more second-order lower bounds,
 #: and the third-order ones (which read triple probabilities).
@@ -101,7 +105,7 @@ def _env_seed(config: Config, i: int) -> int:
     return config.seed * 100_003 + i
 
 
-def plan_one(config: Config, i: int):
+def plan_one(config: Config, i: int) -> tuple["Environment", "PlanResult", int]:
     """Environment ``i`` and its plan, as the experiment makes them.
 
     Returns
