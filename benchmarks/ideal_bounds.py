@@ -110,7 +110,7 @@ def _hunter_order(P2: np.ndarray):
     return parent, pos
 
 
-def tree_bounds(hit: np.ndarray) -> dict:
+def tree_bounds(hit: np.ndarray, partners: int = TREE4_PARTNERS) -> dict:
     """The exact-input tree-type upper bounds C3, C4t and C4 (module docstring) of the paths ``hit`` (n, T+1)."""
     n, T1 = hit.shape
     X = hit.astype(np.float64)
@@ -137,7 +137,7 @@ def tree_bounds(hit: np.ndarray) -> dict:
         rest = np.delete(E, j)
         out["C4"] += min(T3[j], (keep[:, None] & ~hit[:, rest]).mean(axis=0).min()) if rest.size else T3[j]
         # triples only: b, c among the grandparent and the heaviest partners (as tree4)
-        cand = set(E[np.argsort(-P2[v, E], kind="stable")][:TREE4_PARTNERS].tolist())
+        cand = set(E[np.argsort(-P2[v, E], kind="stable")][:partners].tolist())
         if parent[a] >= 0 and parent[a] in set(E.tolist()):
             cand.add(int(parent[a]))
         C = np.array(sorted(cand))
@@ -159,9 +159,9 @@ def tree_bounds(hit: np.ndarray) -> dict:
     return out
 
 
-def exact_bounds(distribution, environment, n: int, rng, trees: bool = True) -> dict:
+def exact_bounds(distribution, environment, n: int, rng, partners: int = TREE4_PARTNERS) -> dict:
     """Mean of each path sum, and the standard error of the union's and of
-    each gap; with ``trees``, the tree-type bounds too."""
+    each gap, and the tree-type bounds (C4t with ``partners`` heaviest partners)."""
     acc = defaultdict(list)
     hits = []
     for hit in indicators(distribution, environment, n, rng):
@@ -175,8 +175,7 @@ def exact_bounds(distribution, environment, n: int, rng, trees: bool = True) -> 
         if key != "union":
             res[key] = v.mean()
             res[key + "_se"] = (v - u).std(ddof=1) / np.sqrt(u.size)
-    if trees:
-        res.update(tree_bounds(np.concatenate(hits)))
+    res.update(tree_bounds(np.concatenate(hits), partners))
     return res
 
 
@@ -189,13 +188,13 @@ def smallest_window(res: dict, kind: str, target: float):
     return None
 
 
-def print_cases(samples: int, quick: bool) -> None:
+def print_cases(samples: int, quick: bool, partners: int) -> None:
     print(f"Window bounds with exact inputs ({samples:.0e} paths each): gap to the Monte Carlo of the same paths, percent")
     print(f"{'case':26s} {'P(union)':>17s}  " + "  ".join(f"U_{k:<5d}" for k in WINDOWS) + "  | "
           + "  ".join(f"L_{k:<5d}" for k in WINDOWS) + "  | tree-type")
     for name, dist, env, (up, down) in cases(quick):
         t0 = time.perf_counter()
-        r = exact_bounds(dist, env, samples, rng=0)
+        r = exact_bounds(dist, env, samples, rng=0, partners=partners)
         gaps = lambda kind: "  ".join(f"{100 * (r[f'{kind}{k}'] / r['truth'] - 1):+6.1f}" for k in WINDOWS)  # noqa: E731
         trees = "  ".join(f"{key} {100 * (r[key] / r['truth'] - 1):+.1f}" for key in TREES)
         print(f"{name:26s} {r['truth']:.4f} +- {r['se']:.4f}  {gaps('U')}  | {gaps('L')}  | {trees}")
@@ -206,14 +205,14 @@ def print_cases(samples: int, quick: bool) -> None:
 
 
 def _environment(args):
-    i, samples = args
+    i, samples, partners = args
     config = rand_env.Config.full(noise_scale=10.0)
     env, res, env_seed = rand_env.plan_one(config, i)
-    r = exact_bounds(res.distribution, env, samples, rng=env_seed)
+    r = exact_bounds(res.distribution, env, samples, rng=env_seed, partners=partners)
     return i, r
 
 
-def print_environments(n_env: int, samples: int, jobs: int) -> None:
+def print_environments(n_env: int, samples: int, jobs: int, partners: int) -> None:
     records = defaultdict(dict)
     with open(DOCS / "random-environments-noise10-records.csv") as f:
         for row in csv.DictReader(f):
@@ -223,7 +222,7 @@ def print_environments(n_env: int, samples: int, jobs: int) -> None:
           f"the committed table's bounds from docs/random-environments-noise10-records.csv)")
     t0 = time.perf_counter()
     with ProcessPoolExecutor(jobs) as ex:
-        results = dict(ex.map(_environment, [(i, samples) for i in range(n_env)]))
+        results = dict(ex.map(_environment, [(i, samples, partners) for i in range(n_env)]))
     idx = sorted(results)
     mc = np.array([records[i]["monte_carlo"] for i in idx])
     truth = np.array([results[i]["truth"] for i in idx])
@@ -248,14 +247,16 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true", help="the demo and the tripled demo only")
     ap.add_argument("--environments", type=int, default=100, help="random environments at 10x noise (default 100; 0: none)")
     ap.add_argument("--jobs", type=int, default=2, help="processes for the environments (default 2)")
+    ap.add_argument("--partners", type=int, default=TREE4_PARTNERS,
+                    help=f"C4t's heaviest partners per step (default tree4's, {TREE4_PARTNERS})")
     args = ap.parse_args(argv)
     if args.samples < 2:
         ap.error("--samples: must be at least 2")
-    if args.environments < 0 or args.jobs < 1:
-        ap.error("--environments must be >= 0 and --jobs >= 1")
-    print_cases(args.samples, args.quick)
+    if args.environments < 0 or args.jobs < 1 or args.partners < 0:
+        ap.error("--environments and --partners must be >= 0, --jobs >= 1")
+    print_cases(args.samples, args.quick, args.partners)
     if not args.quick and args.environments:
-        print_environments(args.environments, args.samples, args.jobs)
+        print_environments(args.environments, args.samples, args.jobs, args.partners)
     return 0
 
 

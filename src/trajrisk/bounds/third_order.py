@@ -217,8 +217,8 @@ def cherry(events: "EventProbabilities") -> float:
 # ------------------------------------------------------ four-event tree bound
 #: Partners tried per step by ``tree4``, beside the grandparent: the heaviest
 #: earlier ones. With exact triples, on the random environments at 10x noise
-#: (mean absolute error, points; benchmarks/ideal_bounds.py), 1, 2, 3 and 5
-#: partners give 6.20, 5.86, 5.65 and 5.46; 3 costs twice the triples of 2
+#: (mean absolute error, points; benchmarks/ideal_bounds.py --partners N), 1,
+#: 2, 3 and 5 partners give 6.20, 5.86, 5.65 and 5.46; 3 costs twice the triples of 2
 #: (0.04 s more on the demo, where both gain the same).
 TREE4_PARTNERS = 2
 
