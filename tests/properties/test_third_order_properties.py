@@ -151,8 +151,11 @@ def test_entry_pair_upper_holds_and_refines_the_single_drop(space, data):
     """The upper ends of P(F_s F_t) from pairs and triples hold with the exact
     triples, with a random subset of them and with every value anywhere in
     its error bound; with the exact ones they are never above the
-    single-drop bound P(E_s F_t) = p_st - p_{s,t-1,t} that they refine."""
-    from trajrisk.bounds.entries import entry_pair_upper
+    single-drop bound P(E_s F_t) = p_st - p_{s,t-1,t} that they refine,
+    where its triple is held (the pairs screened out by ENTRY_SCREEN ask
+    for none: there they exceed it by at most that share of S1 in all)."""
+    from trajrisk.bounds.entries import ENTRY_SCREEN, entry_pair_upper
+    from trajrisk.triples import _keys
 
     B, w = space
     p, P, _ = exact(B, w)
@@ -166,7 +169,10 @@ def test_entry_pair_upper_holds_and_refines_the_single_drop(space, data):
     Fb = B.copy()
     Fb[1:] &= ~B[:-1]
     single = (B * w) @ Fb.T.astype(float)  # P(E_s F_t)
-    assert np.all(q <= single[s, t] + tol)
+    idx = ev.triples.index
+    held = np.isin(_keys(s, t - 1, t, n), _keys(idx[:, 0], idx[:, 1], idx[:, 2], n))
+    assert np.all(q[held] <= single[s, t][held] + tol)
+    assert np.sum(np.maximum(q - single[s, t], 0.0)[~held]) <= ENTRY_SCREEN * p.sum() + tol
     rng = np.random.default_rng(data.draw(st.integers(0, 2**32 - 1)))
     frac = data.draw(st.sampled_from([0.0, 0.5]))
     ev = with_triples(make_events(p, P), B, w, keep=lambda k: rng.uniform(size=k) < frac, err=1e-1, rng=rng)
