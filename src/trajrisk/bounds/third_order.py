@@ -234,11 +234,6 @@ def _tree4_plan(ev: "EventProbabilities"):
     return PL, parent, cand, pos
 
 
-def _ordered_slots(m: int):
-    i, j = np.nonzero(~np.eye(m, dtype=bool))
-    return i, j
-
-
 #: Share of S1 that ``tree4`` may lose by asking for no triples at the steps
 #: where its terms can gain least over Hunter's.
 TREE4_SCREEN = 1e-4
@@ -249,8 +244,8 @@ def _tree4_triples(ev: "EventProbabilities", screen: float | None = None) -> np.
     candidate pair of each step v, except at the steps where they cannot
     matter: v's term gains at most P(E_v, not E_a, E_b or E_c) over Hunter's
     p_v - p_va, which is at most p_v - p_va and at most the sum over its
-    candidates x of P(E_v, E_x, not E_a) <= p_vx - B(v, a, x), B the
-    Bonferroni bound of the triple from its pairs; the steps of smallest cap
+    candidates x of P(E_v, E_x, not E_a) <= p_vx - p_vax (at its lower end,
+    :func:`triple_lower`: from the pairs where it is not held); the steps of smallest cap
     adding up to ``screen`` (default TREE4_SCREEN) x S1 ask for none (so the
     bound moves by at most that)."""
     if not _dense(ev):
@@ -263,9 +258,8 @@ def _tree4_triples(ev: "EventProbabilities", screen: float | None = None) -> np.
     a = np.maximum(parent, 0)[:, None]
     ok = cand >= 0
     x = np.maximum(cand, 0)
-    bon = np.maximum.reduce([np.zeros(x.shape), PL[v, a] + PL[v, x] - ph[v], PL[v, a] + PL[a, x] - ph[a],
-                             PL[v, x] + PL[a, x] - ph[x]])
-    cap = np.where(ok, np.maximum(PU[v, x] - bon, 0.0), 0.0).sum(axis=1)
+    vax_lo, _ = _triple_ends(ev, np.broadcast_to(v, x.shape), np.broadcast_to(a, x.shape), x, PL, PU)
+    cap = np.where(ok, np.maximum(PU[v, x] - vax_lo, 0.0), 0.0).sum(axis=1)
     cap = np.minimum(cap, np.maximum(ph - PL[v[:, 0], a[:, 0]], 0.0))
     screen = TREE4_SCREEN if screen is None else screen
     keep = ~greedy_skip(cap[None, :], screen * float(ph.sum()))[0] & ok.any(axis=1)
@@ -341,7 +335,7 @@ def _tree4_terms(events: "EventProbabilities"):
     t3 = term[:, None] - PL[V, c0] + ab_hi  # P(E_v, not E_a, not E_b) from above, per candidate b
     best = np.min(np.where(ok, t3, np.inf), axis=1, initial=np.inf)
     if m >= 2:
-        i, j = _ordered_slots(m)
+        i, j = np.nonzero(~np.eye(m, dtype=bool))  # the ordered pairs of slots
         b, c = c0[:, i], c0[:, j]
         both = ok[:, i] & ok[:, j]
         Vb, Ab = np.broadcast_to(V, b.shape), np.broadcast_to(A, b.shape)
