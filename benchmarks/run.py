@@ -24,6 +24,10 @@ Workloads (the plan resampled to 1000 steps as well, except in 3D):
 * ``hard``: the demo with its noise tripled (Z = V = 3e-3; risk about 0.47);
 * ``hard x4``, ``hard x6``: the demo with 4 and 6 times its noise, against
   the targets of ``hard`` (at the plan's own 64 steps only);
+* ``hard coupled``: the ``hard`` noise with correlated axes
+  (Z = 3e-3 [[1, 0.6], [0.6, 1]], V = 3e-3 [[1, -0.3], [-0.3, 0.5]]), so that
+  no step's covariance is diagonal (the pair kernel's general frames, not its
+  diagonal fast path), against the targets of ``hard``;
 * ``cluttered``: a random environment with 12 polygons and a plan at the 50%
   instantaneous safety level (``benchmarks/data/cluttered.yaml``);
 * ``aerial``: a drone between two boxes (the bundled ``aerial`` scenario, 45 steps).
@@ -103,6 +107,9 @@ def workloads():
     for k in (4, 6):
         data = dict(demo_data, noise={"Z": k * 1e-3, "V": k * 1e-3}, name=f"hard x{k}")
         out.append(Workload(f"hard x{k}", parse_scenario(data), data["plan"]["waypoints"], fine=False))
+    coupled = dict(demo_data, noise={"Z": [[3e-3, 1.8e-3], [1.8e-3, 3e-3]], "V": [[3e-3, -0.9e-3], [-0.9e-3, 1.5e-3]]},
+                   name="hard coupled")
+    out.append(Workload("hard coupled", parse_scenario(coupled), coupled["plan"]["waypoints"], fine=False))
     for name, path in (("cluttered", HERE / "data" / "cluttered.yaml"), ("aerial", bundled_path("aerial"))):
         sc = load_scenario(path)
         out.append(Workload(name, sc, sc.data["plan"]["waypoints"]))
@@ -116,6 +123,7 @@ TARGETS = {
     "hard": {"all": 0.05, "ratio": {"hunter": 20, "hunter_chain": 3}, "fine": {1000: (1.0, None)}},
     "hard x4": {"all": 0.05, "ratio": {"hunter": 20, "hunter_chain": 3}},
     "hard x6": {"all": 0.05, "ratio": {"hunter": 20, "hunter_chain": 3}},
+    "hard coupled": {"all": 0.05, "ratio": {"hunter": 20, "hunter_chain": 3}},
     "cluttered": {"all": 0.05, "ratio": {"hunter": 20, "hunter_chain": 3}, "fine": {1000: (1.0, None)}},
     "aerial": {"all": 0.3, "alone": {"hunter_chain": 0.05, "boole": 0.02}},
 }

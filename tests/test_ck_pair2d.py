@@ -182,7 +182,7 @@ def test_whitening_is_the_numpy_one():
     l, m = rng.integers(0, 5, n), rng.integers(0, 5, n)
     # cross-covariances of a joint law: the conditional covariance is PD, or singular where t = s
     cross = 0.6 * np.einsum("nij,njk->nik", np.linalg.cholesky(cov[s] + 1e-300 * np.eye(2)), np.swapaxes(np.linalg.cholesky(cov[t] + 1e-300 * np.eye(2)), 1, 2))
-    zs, wt, K, ok = whiten_pairs(mean, cov, verts, s, t, l, m, cross, RANK_TOL)
+    zs, wt, K, ok, C, polys = whiten_pairs(mean, cov, verts, s, t, l, m, cross, RANK_TOL)
     assert ok.any() and not ok.all()
     g = np.flatnonzero(ok)
     l11, l21, l22 = _chol2(cov[s[g]])
@@ -197,6 +197,16 @@ def test_whitening_is_the_numpy_one():
     assert np.allclose(wt[g], _whiten2(verts[m[g]], mean[t[g]], c11, c21, c22), rtol=1e-13, atol=1e-13)
     k1 = B[:, 0, :] / c11[:, None]
     assert np.allclose(K[g], np.stack([k1, (B[:, 1, :] - c21[:, None] * k1) / c22[:, None]], axis=1), rtol=1e-13, atol=1e-13)
+    # the steps' own frames: polys[s L + l] is zs, C = L_s^-1 S_st L_t^-T
+    L = len(verts)
+    assert np.array_equal(polys[s[g] * L + l[g]], zs[g])
+    t11, t21, t22 = _chol2(cov[t[g]])
+    assert np.allclose(polys[t[g] * L + m[g]], _whiten2(verts[m[g]], mean[t[g]], t11, t21, t22), rtol=1e-13, atol=1e-13)
+    Ls = np.linalg.cholesky(cov[s[g]])
+    Lt = np.linalg.cholesky(cov[t[g]])
+    Cref = np.linalg.solve(Ls, cross[g]) @ np.swapaxes(np.linalg.inv(Lt), 1, 2)
+    assert np.allclose(C[g], Cref, rtol=1e-10, atol=1e-12)
+    assert not C[~ok].any()
     assert np.all(_eig2_values(cov[s[~ok]])[0] <= RANK_TOL * np.maximum(_eig2_values(cov[s[~ok]])[1], 0) + 1e-300)
 
 

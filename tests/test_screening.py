@@ -40,7 +40,7 @@ def _bounds(env, ll, mm, ms, mt, Ss, St, C):
     n = ms.shape[0]
     verts = env.padded_vertices
     mean, cov = np.concatenate([ms, mt]), np.concatenate([Ss, St])
-    zs, wt, K, generic = whiten_pairs(mean, cov, verts, np.arange(n), n + np.arange(n), ll, mm, C, RANK_TOL)
+    zs, wt, K, generic, _, _ = whiten_pairs(mean, cov, verts, np.arange(n), n + np.arange(n), ll, mm, C, RANK_TOL)
     assert generic.all()
     ps, es = polygon_mass(ms, Ss, verts[ll])
     pt, et = polygon_mass(mt, St, verts[mm])

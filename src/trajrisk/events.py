@@ -15,7 +15,7 @@ from typing import Callable, Literal
 
 import numpy as np
 
-from ._ck import std_pair_mass
+from ._ck import moment_tables, std_pair_mass
 from ._ck._events2d import whiten_pairs
 from ._linalg import RANK_TOL
 from ._validate import as_array
@@ -449,7 +449,8 @@ def _pair_values(mean, cov, cross_of, environment, pl, el, p, p_err, s_idx, t_id
         # whitened in one compiled pass (one factor per step, one whitened
         # polygon per step and obstacle), then the compiled kernel in chunks;
         # the others by the driver, which handles every degenerate case
-        zs, wt, K, generic = whiten_pairs(mean, cov, verts, s, t, ll, mm, cross, RANK_TOL)
+        zs, wt, K, generic, C, polys = whiten_pairs(mean, cov, verts, s, t, ll, mm, cross, RANK_TOL)
+        nobs = verts.shape[0]
         # obstacle pairs that a rigorous bound puts within their share of tol
         # (disjoint obstacles at consecutive steps): their bound, no kernel
         sep = _bounded(zs, wt, K, generic, marg, s, t, ll, mm, pair, npairs, tol)
@@ -458,16 +459,21 @@ def _pair_values(mean, cov, cross_of, environment, pl, el, p, p_err, s_idx, t_id
             keep = np.ones(pair.size, dtype=bool)
             keep[sep[0]] = False
             pair, ll, mm, s, t, cross = pair[keep], ll[keep], mm[keep], s[keep], t[keep], cross[keep]
-            zs, wt, K, generic = zs[keep], wt[keep], K[keep], generic[keep]
+            zs, wt, K, generic, C = zs[keep], wt[keep], K[keep], generic[keep], C[keep]
             marg = tuple(x[keep] for x in marg)
             v, e, c = v[keep], e[keep], c[keep]
             # what is left of tol, over the obstacle pairs left to the kernels
             ktol = kernel_tolerances(tol, err, pair)
         g = np.flatnonzero(generic)
+        # one table of Hermite moments per step and obstacle, shared by the
+        # weakly correlated pairs of every chunk (std_pair_mass's frames)
+        ia, ib = s * nobs + ll, t * nobs + mm
+        tables = moment_tables(polys, K[g], ktol[g], tuple(x[g] for x in marg), ia[g], ib[g])
         chunks = range(0, g.size, _PAIR_CHUNK)
         for i, a in enumerate(chunks):
             k = g[a : a + _PAIR_CHUNK]
-            v[k], e[k], c[k] = std_pair_mass(zs[k], wt[k], K[k], ktol[k], tuple(x[k] for x in marg))
+            frames = (tables, ia[k], ib[k], C[k])
+            v[k], e[k], c[k] = std_pair_mass(zs[k], wt[k], K[k], ktol[k], tuple(x[k] for x in marg), frames=frames)
             if progress is not None and len(chunks) > 1:
                 progress(i + 1, len(chunks))
         k = np.flatnonzero(~generic)

@@ -3,7 +3,8 @@
 :func:`std_pair_mass` -- the 2D pair mass P(z in A, K z + u in B) on
 whitened polygons (the kernel behind :func:`trajrisk.gaussian.polygon_pair_mass`):
 Mehler's series with a proven error bound for weakly correlated pairs
-(``_mehler2d.pyx``), Plackett's identity with the bivariate normal CDF of
+(``_mehler2d.pyx``; on moment tables shared among the pairs,
+``_kibble2d.pyx``), Plackett's identity with the bivariate normal CDF of
 ``_bvn2d.pyx`` for the others (``_plackett2d.pyx``), after the rigorous
 bounds of ``_screen2d.pyx``; ``_pair2d.pyx`` chooses per pair, ``_work2d.pyx``
 holds the scratch memory. ``_polygon2d.pyx`` is the polygon mass to absolute
@@ -19,11 +20,12 @@ import warnings
 
 import numpy as np
 
-from ._pair2d import _batch
+from ._kibble2d import fill_tables, table_layout
+from ._pair2d import _batch, _batch_tables, table_orders
 from ._polygon2d import std_polygon_masses as _polygon_masses
 from ._work2d import check_pairs
 
-__all__ = ["std_pair_mass", "std_polygon_masses", "plackett_pair_mass", "mehler_pair_mass", "kernel_threads"]
+__all__ = ["std_pair_mass", "moment_tables", "std_polygon_masses", "plackett_pair_mass", "mehler_pair_mass", "kernel_threads"]
 
 #: Work per thread, in strongly correlated pairs (|K|_F > STRONG_K: Plackett's
 #: identity, 10 to 300 us each; a weaker, Mehler pair counts as 1/20 of one):
@@ -67,14 +69,23 @@ def _threaded(method, zs, wt, K, tol, marginals, threads=None, **kw):
     # the shapes checked once, here, so that a bad input fails alike with any n
     zs, wt, K, tol, marginals = check_pairs(zs, wt, K, tol, marginals)
     N = len(zs)
-    strong = int(np.count_nonzero(np.einsum("nij,nij->n", K, K) > STRONG_K**2))
-    n = int(strong + (N - strong) / 20) // WORK_PER_THREAD
-    if n >= 2:
-        n = min(n, kernel_threads() if threads is None else max(1, int(threads)))
+    n = _pair_threads(K, threads)
     if n <= 1:
         return _batch(method, zs, wt, K, tol, marginals, **kw)
     return _in_parts(n, N, lambda p: _batch(method, zs[p], wt[p], K[p], tol[p], [m[p] for m in marginals], **kw),
                      (np.float64, np.float64, np.int8))
+
+
+def _pair_threads(K, threads):
+    """Threads for a batch of pairs with matrices K (N, 2, 2): one per
+    WORK_PER_THREAD strongly correlated pairs (a weaker one counts 1/20),
+    at most ``threads`` (default :func:`kernel_threads`)."""
+    N = len(K)
+    strong = int(np.count_nonzero(np.einsum("nij,nij->n", K, K) > STRONG_K**2))
+    n = int(strong + (N - strong) / 20) // WORK_PER_THREAD
+    if n >= 2:
+        n = min(n, kernel_threads() if threads is None else max(1, int(threads)))
+    return n
 
 
 def _in_parts(n, N, call, dtypes):
@@ -106,6 +117,9 @@ def _in_parts(n, N, call, dtypes):
             a[p] = v
     return res
 
+
+#: Seconds of table work per thread of :func:`moment_tables` (a thread costs about 0.3 ms).
+TABLE_WORK_PER_THREAD = 1e-3
 
 #: Polygons per thread of :func:`std_polygon_masses` (about 0.7 us each: a
 #: thread pays from about 1,000 on).
@@ -143,7 +157,7 @@ def std_polygon_masses(w, accuracy=0.0, threads=None):
     return _in_parts(n, N, lambda p: _polygon_masses(w[p], acc[p]), (np.float64, np.float64))
 
 
-def std_pair_mass(zs, wt, K, tol, marginals, screen=True, threads=None):
+def std_pair_mass(zs, wt, K, tol, marginals, screen=True, threads=None, frames=None):
     """P(z in zs, K z + u in wt) for z, u ~ N(0, I_2) independent.
 
     Per pair Mehler's series where the largest canonical correlation
@@ -174,6 +188,14 @@ def std_pair_mass(zs, wt, K, tol, marginals, screen=True, threads=None):
         Threads to share the pairs among (default :func:`kernel_threads`;
         at most one per WORK_PER_THREAD strongly correlated pairs). The
         values do not depend on it.
+    frames : tuple (tables, ia, ib, C), optional
+        Moment tables of the polygons in their steps' own whitened frames
+        (:func:`moment_tables`), pair n's two at ia[n], ib[n], and C (N, 2, 2)
+        the cross-covariance of those frames (``_events2d.whiten_pairs``):
+        then the weakly correlated pairs (up to 62 orders a priori,
+        r1 <= 0.72) take Mehler's series on the tables, shared among a
+        polygon's pairs (``_kibble2d.pyx``), at a fraction of the cost, with
+        the same proven error semantics. Needs ``screen``.
 
     Returns
     -------
@@ -183,8 +205,53 @@ def std_pair_mass(zs, wt, K, tol, marginals, screen=True, threads=None):
         rigorous parts plus a Gauss-Kronrod estimate.
     certified : ndarray of bool, shape (N,)
     """
-    val, err, flag = _threaded(3 if screen else 0, zs, wt, K, tol, marginals, threads)
+    if frames is not None and screen:
+        val, err, flag = _with_tables(zs, wt, K, tol, marginals, frames, threads)
+    else:
+        val, err, flag = _threaded(3 if screen else 0, zs, wt, K, tol, marginals, threads)
     return val, err, flag.astype(bool)
+
+
+def moment_tables(polys, K, tol, marginals, ia, ib):
+    """The Hermite moment tables that the pairs (polygons ia[n], ib[n] of
+    polys (NT, V, 2), matrices K (N, 2, 2), tolerances and marginals as in
+    :func:`std_pair_mass`) ask for on the shared-table series: one per
+    polygon, to the largest order its pairs may need. Returns the
+    ``tables`` of :func:`std_pair_mass`'s ``frames``."""
+    orders = table_orders(K, tol, marginals, ia, ib, len(polys))
+    off, size = table_layout(orders)
+    buf = np.empty(max(size, 1))
+    # a table of order N costs about 2e-8 N^2 s (5 edges): threads from
+    # TABLE_WORK_PER_THREAD seconds of it on, the orders dealt out from the
+    # largest down so that the parts cost alike
+    live = np.flatnonzero(orders > 0)
+    live = live[np.argsort(-orders[live], kind="stable")]
+    n = min(kernel_threads(), int(2e-8 * float(np.sum(orders[live].astype(float) ** 2)) / TABLE_WORK_PER_THREAD))
+    if n <= 1:
+        fill_tables(polys, orders, off, buf, live)
+    else:
+        def part(p):
+            fill_tables(polys, orders, off, buf, live[p])
+            return (np.zeros(p.size, dtype=np.int8),)
+
+        _in_parts(n, live.size, part, (np.int8,))
+    return buf, off
+
+
+def _with_tables(zs, wt, K, tol, marginals, frames, threads):
+    """:func:`std_pair_mass` on shared moment tables, the pairs shared
+    among threads as in :func:`_threaded`."""
+    zs, wt, K, tol, marginals = check_pairs(zs, wt, K, tol, marginals)
+    (buf, off), ia, ib, C = frames
+    ia = np.asarray(ia, dtype=np.intp)
+    ib = np.asarray(ib, dtype=np.intp)
+    C = np.ascontiguousarray(C, dtype=np.float64)
+    N = len(zs)
+    n = _pair_threads(K, threads)
+    if n <= 1:
+        return _batch_tables(zs, wt, K, tol, marginals, buf, off, ia, ib, C)
+    return _in_parts(n, N, lambda p: _batch_tables(zs[p], wt[p], K[p], tol[p], [m[p] for m in marginals], buf, off,
+                                                   ia[p], ib[p], C[p]), (np.float64, np.float64, np.int8))
 
 
 def plackett_pair_mass(zs, wt, K, tol, marginals):

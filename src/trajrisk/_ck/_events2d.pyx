@@ -151,6 +151,12 @@ def whiten_pairs(mean, cov, verts, s, t, l, m, cross, double rank_tol):
     ok : ndarray of bool, shape (n,)
         Generic pairs; the others (singular covariances, or inputs the
         numpy path rejects) are left to it, and their rows here are zero.
+    C : ndarray, shape (n, 2, 2)
+        E[z_s z_t^T] = L_s^-1 S_st L_t^-T, the cross-covariance of the two
+        steps' own whitened frames z = L^-1 (x - m) (zero where not generic).
+    polys : ndarray, shape ((T+1) L, V, 2)
+        The polygons in those frames, step j and obstacle o at j L + o
+        (zs[k] is polys[s[k] L + l[k]]; zero at singular steps).
     """
     M_ = np.ascontiguousarray(mean, dtype=np.float64)
     C_ = np.ascontiguousarray(cov, dtype=np.float64)
@@ -170,6 +176,7 @@ def whiten_pairs(mean, cov, verts, s, t, l, m, cross, double rank_tol):
     zs = np.zeros((n, V, 2))
     wt = np.zeros((n, V, 2))
     K = np.zeros((n, 2, 2))
+    Cf = np.zeros((n, 2, 2))
     ok = np.zeros(n, dtype=bool)
     # per step: nonsingular, Cholesky factor, largest eigenvalue; per step and
     # obstacle: the whitened polygon (zs of every pair is one of these)
@@ -180,8 +187,9 @@ def whiten_pairs(mean, cov, verts, s, t, l, m, cross, double rank_tol):
     cdef double[:, :, ::1] Z = zs
     cdef double[:, :, ::1] W = wt
     cdef double[:, :, ::1] KK = K
+    cdef double[:, :, ::1] CF = Cf
     cdef unsigned char[::1] OK = ok.view(np.uint8)
-    cdef double l11, l21, l22, b00, b01, b10, b11, c00, c01, c11, lo, hi, scale, m11, m21, m22, d0, d1, z1
+    cdef double l11, l21, l22, t11, t21, t22, b00, b01, b10, b11, c00, c01, c11, lo, hi, scale, m11, m21, m22, d0, d1, z1
     cdef const double* St
     with nogil:
         for j in range(T1):
@@ -232,5 +240,11 @@ def whiten_pairs(mean, cov, verts, s, t, l, m, cross, double rank_tol):
             KK[k, 0, 1] = b01 / m11
             KK[k, 1, 0] = (b10 - m21 * KK[k, 0, 0]) / m22
             KK[k, 1, 1] = (b11 - m21 * KK[k, 0, 1]) / m22
+            # C^T = L_t^-1 B (B[i][j] = bij), stored as C
+            t11, t21, t22 = ST[T[k], 1], ST[T[k], 2], ST[T[k], 3]
+            CF[k, 0, 0] = b00 / t11
+            CF[k, 1, 0] = b01 / t11
+            CF[k, 0, 1] = (b10 - t21 * CF[k, 0, 0]) / t22
+            CF[k, 1, 1] = (b11 - t21 * CF[k, 1, 0]) / t22
             OK[k] = 1
-    return zs, wt, K, ok
+    return zs, wt, K, ok, Cf, ztab.reshape(T1 * L, V, 2)

@@ -55,33 +55,7 @@ for _k in range(NMAX + 2):
     ISQ[_k] = 1.0 / SQ[_k] if _k else 0.0
 
 
-cdef struct Poly:
-    int V, ne, hdeg, S
-    double vmax    # largest |vertex coordinate| in the moment frame
-    double sE00    # sum over the edges of int_e phi_2 ds = En(0, 0)
-    double* vx
-    double* vy
-    double* ph     # phi_2 at the vertices
-    double* eph    # its relative error bound
-    double* hx     # He_k(vx) / sqrt(k!), (V, S)
-    double* ehx
-    double* hy
-    double* ehy
-    double* nu1    # per edge of positive length: outward normal, tangent, offset, first vertex
-    double* nu2
-    double* ta1
-    double* ta2
-    double* hh
-    double* iv0
-    double* E      # En(a, c) of the last three degrees d: slot d % 3, (ne, S), index c
-    double* eE
-    double* H      # Hn(a, c) of the current degree n, index c
-    double* eH
-    double* Bv     # phi_2 He_a He_c / sqrt(a! c!) at the vertices, a + c = d - 1: (V, S), index c
-    double* eBv
-
-
-cdef inline int _poly_size(int V, int nmax) noexcept nogil:
+cdef int _poly_size(int V, int nmax) noexcept nogil:
     return 11 * V + 12 * V * (nmax + 1) + 2 * (nmax + 1)
 
 

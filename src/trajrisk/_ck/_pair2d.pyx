@@ -14,6 +14,9 @@ tests/oracles/plackett_numpy.py (|value - truth| <= err):
 :mod:`trajrisk._ck`; the C-level ones are declared in ``_pair2d.pxd``.
 """
 
+from libc.stdlib cimport free, malloc
+
+from trajrisk._ck._kibble2d cimport kibble_need, kibble_pair
 from trajrisk._ck._mehler2d cimport NMAX, mehler_need, mehler_pair
 from trajrisk._ck._plackett2d cimport plackett_pair
 from trajrisk._ck._screen2d cimport halfplane_bvn, product_bound
@@ -23,6 +26,13 @@ from trajrisk._ck._work2d import check_pairs
 
 cdef int MEHLER_N = 24  # the largest order Mehler may need (a priori): about where Plackett gets cheaper
 cdef int HP_FROM = 6    # Mehler pairs asking for fewer orders cost less than the screens
+# the series on shared tables (_kibble2d): up to KIBBLE_N orders a priori and
+# r1 <= KIBBLE_R1 (cheaper than Plackett's identity there, in general frames
+# too; beyond, most pairs would need more orders than NMAX); the screens from
+# KIBBLE_HP orders on
+cdef int KIBBLE_N = 62
+cdef double KIBBLE_R1 = 0.72
+cdef int KIBBLE_HP = 12
 
 
 cdef int pair_mass_2d(const double* zs, int VA, const double* wt, int VB, const double* K, double tol,
@@ -47,6 +57,25 @@ cdef int pair_mass_2d(const double* zs, int VA, const double* wt, int VB, const 
     return plackett_pair(zs, VA, wt, VB, K, tol, ps, pse, pt, pte, w, val, err)
 
 
+cdef inline int _screens(const double* zs, int VA, const double* wt, int VB, const double* K, double tol,
+                         double ps, double pse, double pt, double pte, double* val, double* err) noexcept nogil:
+    """The two screens of :c:func:`pair_mass_screened`: 1 (val, err set)
+    where one answers, else 0."""
+    cdef double b, berr = 0.0
+    # the cheap bound first, then the bivariate one
+    b = product_bound(zs, VA, wt, VB, K, ps + pse, pt + pte)
+    if b <= 2.0 * tol:
+        val[0] = 0.5 * b  # P in [0, b]
+        err[0] = 0.5 * b
+        return 1
+    b = halfplane_bvn(zs, VA, wt, VB, K, &berr)
+    if b >= 0.0 and 0.5 * b + berr <= tol:
+        val[0] = 0.5 * b  # P in [0, b + berr]
+        err[0] = 0.5 * b + berr
+        return 1
+    return 0
+
+
 cdef int pair_mass_screened(const double* zs, int VA, const double* wt, int VB, const double* K, double tol,
                             double ps, double pse, double pt, double pte, PairWork* w,
                             double* val, double* err) noexcept nogil:
@@ -63,20 +92,17 @@ cdef int pair_mass_screened(const double* zs, int VA, const double* wt, int VB, 
     tripled, about 1,000 of the 6,580 obstacle pairs that all pairs of
     steps leave to the kernel); not inside the triple probabilities'
     nodes, where they never succeed."""
-    cdef double b, berr = 0.0
-    if not mehler_need(K, tol, ps, pse, pt, pte) < HP_FROM:
-        # the cheap bound first, then the bivariate one
-        b = product_bound(zs, VA, wt, VB, K, ps + pse, pt + pte)
-        if b <= 2.0 * tol:
-            val[0] = 0.5 * b  # P in [0, b]
-            err[0] = 0.5 * b
-            return 1
-        b = halfplane_bvn(zs, VA, wt, VB, K, &berr)
-        if b >= 0.0 and 0.5 * b + berr <= tol:
-            val[0] = 0.5 * b  # P in [0, b + berr]
-            err[0] = 0.5 * b + berr
-            return 1
+    if not mehler_need(K, tol, ps, pse, pt, pte) < HP_FROM and _screens(zs, VA, wt, VB, K, tol, ps, pse, pt, pte,
+                                                                         val, err):
+        return 1
     return pair_mass_2d(zs, VA, wt, VB, K, tol, ps, pse, pt, pte, w, val, err)
+
+
+cdef inline int _order(double need) noexcept nogil:
+    """The orders a pair asks its tables for on the shared-table series:
+    its a-priori order plus 2 (room for the rounding), at most NMAX."""
+    cdef int o = <int> need + 2
+    return o if o < NMAX else NMAX
 
 
 # ------------------------------------------------------------ Python level
@@ -125,6 +151,130 @@ def _batch(int method, zs, wt, K, tol, marginals, int nmax=NMAX):
                 break
             ff[n] = r
     work_free(&w)
+    if r < 0:
+        raise MemoryError("pair kernel: out of memory")
+    return val, err, flag
+
+
+def _check_index(A, B, N, NT):
+    """ia, ib (N,) indices of tables 0..NT-1 (the compiled loops trust them)."""
+    if A.shape != (N,) or B.shape != (N,):
+        raise ValueError(f"expected ia, ib of shape ({N},); got {A.shape}, {B.shape}")
+    if N and (min(A.min(), B.min()) < 0 or max(A.max(), B.max()) >= NT):
+        raise ValueError(f"ia, ib: table indices must be in [0, {NT})")
+
+
+def table_orders(K, tol, marginals, ia, ib, Py_ssize_t NT):
+    """The orders of the moment tables NT that the pairs (tables ia[n],
+    ib[n]) ask for: per table the largest a-priori order of its pairs on
+    the shared-table series, plus 2 (0 where none; see :func:`_batch_tables`)."""
+    import numpy as np
+
+    K = np.ascontiguousarray(K, dtype=np.float64)
+    if K.ndim != 3 or K.shape[1:] != (2, 2):
+        raise ValueError(f"expected K (N, 2, 2); got {K.shape}")
+    cdef Py_ssize_t N = K.shape[0], n
+    tol, ps, pse, pt, pte = (np.ascontiguousarray(np.broadcast_to(np.asarray(x, dtype=np.float64), (N,)))
+                             for x in (tol, *marginals))
+    A = np.ascontiguousarray(ia, dtype=np.intp)
+    B = np.ascontiguousarray(ib, dtype=np.intp)
+    _check_index(A, B, N, NT)
+    orders = np.zeros(NT, dtype=np.intc)
+    cdef const double[:, :, ::1] KK = K
+    cdef const double[::1] T = tol
+    cdef const double[::1] PS = ps
+    cdef const double[::1] PSE = pse
+    cdef const double[::1] PT = pt
+    cdef const double[::1] PTE = pte
+    cdef const Py_ssize_t[::1] IA = A
+    cdef const Py_ssize_t[::1] IB = B
+    cdef int[::1] O = orders
+    cdef double need
+    cdef int o
+    with nogil:
+        for n in range(N):
+            need = kibble_need(&KK[n, 0, 0], T[n], PS[n], PSE[n], PT[n], PTE[n], KIBBLE_R1)
+            if 1.0 <= need <= KIBBLE_N:
+                o = _order(need)
+                if o > O[IA[n]]:
+                    O[IA[n]] = o
+                if o > O[IB[n]]:
+                    O[IB[n]] = o
+    return orders
+
+
+def _batch_tables(zs, wt, K, tol, marginals, tables, off, ia, ib, C):
+    """:c:func:`pair_mass_screened` over the N pairs, the pairs that the
+    shared-table series takes (KIBBLE_N, KIBBLE_R1) by :c:func:`kibble_pair`
+    on the tables (``trajrisk._ck.moment_tables``: buf, off; ia, ib the
+    pairs' tables, C (N, 2, 2) their cross-covariances), after the screens
+    from KIBBLE_HP orders on. Returns (val, err, flag) arrays."""
+    import numpy as np
+
+    zs, wt, K, tol, (ps, pse, pt, pte) = check_pairs(zs, wt, K, tol, marginals)
+    C = np.ascontiguousarray(C, dtype=np.float64)
+    A = np.ascontiguousarray(ia, dtype=np.intp)
+    B = np.ascontiguousarray(ib, dtype=np.intp)
+    cdef Py_ssize_t N = zs.shape[0], n
+    if C.shape != (N, 2, 2):
+        raise ValueError(f"expected C (N, 2, 2) for N = {N}; got {C.shape}")
+    offs = np.ascontiguousarray(off, dtype=np.intp)
+    buf = np.ascontiguousarray(tables, dtype=np.float64)
+    _check_index(A, B, N, offs.shape[0])
+    if offs.size and offs.max() >= buf.shape[0]:
+        raise ValueError("tables: an offset beyond the buffer")
+    cdef int VA = zs.shape[1], VB = wt.shape[1], r = 0
+    cdef const double[:, :, ::1] Z = zs
+    cdef const double[:, :, ::1] Wt = wt
+    cdef const double[:, :, ::1] KK = K
+    cdef const double[:, :, ::1] CC = C
+    cdef const double[::1] T = tol
+    cdef const double[::1] PS = ps
+    cdef const double[::1] PSE = pse
+    cdef const double[::1] PT = pt
+    cdef const double[::1] PTE = pte
+    cdef const double[::1] TB = buf
+    cdef const Py_ssize_t[::1] OF = offs
+    cdef const Py_ssize_t[::1] IA = A
+    cdef const Py_ssize_t[::1] IB = B
+    val = np.zeros(N)
+    err = np.zeros(N)
+    flag = np.zeros(N, dtype=np.int8)
+    cdef double[::1] vv = val
+    cdef double[::1] ee = err
+    cdef signed char[::1] ff = flag
+    cdef PairWork w
+    cdef double need
+    cdef double* M0
+    cdef double* M1
+    if N == 0:
+        return val, err, flag
+    M0 = <double*> malloc(2 * (NMAX + 1) * (NMAX + 1) * sizeof(double))
+    if M0 == NULL:
+        raise MemoryError("pair kernel: out of memory")
+    M1 = M0 + (NMAX + 1) * (NMAX + 1)
+    work_init(&w)
+    with nogil:
+        for n in range(N):
+            need = kibble_need(&KK[n, 0, 0], T[n], PS[n], PSE[n], PT[n], PTE[n], KIBBLE_R1)
+            if 1.0 <= need <= KIBBLE_N and OF[IA[n]] >= 0 and OF[IB[n]] >= 0:
+                if need >= KIBBLE_HP and _screens(&Z[n, 0, 0], VA, &Wt[n, 0, 0], VB, &KK[n, 0, 0], T[n], PS[n], PSE[n],
+                                                  PT[n], PTE[n], &vv[n], &ee[n]):
+                    ff[n] = 1
+                    continue
+                # at most the orders the pair asked its tables for, so that its
+                # value does not depend on what the batch's other pairs asked
+                if kibble_pair(&TB[OF[IA[n]]], &TB[OF[IB[n]]], &CC[n, 0, 0], &KK[n, 0, 0], _order(need), T[n], PS[n],
+                               PSE[n], PT[n], PTE[n], M0, M1, &vv[n], &ee[n]):
+                    ff[n] = 1
+                    continue
+            r = pair_mass_screened(&Z[n, 0, 0], VA, &Wt[n, 0, 0], VB, &KK[n, 0, 0], T[n], PS[n], PSE[n], PT[n],
+                                   PTE[n], &w, &vv[n], &ee[n])
+            if r < 0:
+                break
+            ff[n] = r
+    work_free(&w)
+    free(M0)
     if r < 0:
         raise MemoryError("pair kernel: out of memory")
     return val, err, flag
