@@ -16,7 +16,7 @@ from hypothesis import strategies as st
 from trajrisk import _ck as CK
 from trajrisk._ck import _kibble2d as K2
 from trajrisk._ck import _mehler2d as M2
-from trajrisk._ck._pair2d import _batch_tables, table_orders
+from trajrisk._ck._pair2d import _batch, table_orders
 
 from oracles.cell_pairs import std_pair_mass_cells
 from test_ck_pair2d import marginals, rand_poly, random_pairs
@@ -68,7 +68,8 @@ def test_tables_are_the_scaled_moments():
     assert np.all(np.diff(slk) >= 0)
 
 
-@pytest.mark.parametrize("kmag, aniso, seed", [(0.2, True, 1), (0.5, True, 2), (0.7, True, 3), (0.9, False, 4), (0.95, True, 5)])
+@pytest.mark.parametrize("kmag, aniso, seed",
+                         [(0.2, True, 1), (0.5, True, 2), (0.7, True, 3), (0.9, False, 4), (0.95, True, 5)])
 def test_series_against_the_cell_oracle(kmag, aniso, seed):
     # random polygons and cross-covariances (r1 = kmag / sqrt(1 + kmag^2)
     # from 0.2 to 0.69), each in a random frame of its own: the values
@@ -160,7 +161,9 @@ def test_bad_frames_are_refused():
     polys, ia, ib, C = own_frames(zs, wt, K, np.zeros(4))
     tables = CK.moment_tables(polys, K, 1e-10, m, ia, ib)
     with pytest.raises(ValueError, match="C"):
-        _batch_tables(zs, wt, K, np.full(4, 1e-10), m, tables[0], tables[1], ia, ib, C[:3])
+        _batch(3, zs, wt, K, np.full(4, 1e-10), m, frames=(tables[0], tables[1], ia, ib, C[:3]))
+    with pytest.raises(ValueError, match="method 3"):
+        _batch(0, zs, wt, K, np.full(4, 1e-10), m, frames=(tables[0], tables[1], ia, ib, C))
     with pytest.raises(ValueError, match="ia, ib"):
         CK.std_pair_mass(zs, wt, K, 1e-10, m, frames=(tables, ia + len(polys), ib, C))
     with pytest.raises(ValueError, match="ia, ib"):

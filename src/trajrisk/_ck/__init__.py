@@ -21,11 +21,12 @@ import warnings
 import numpy as np
 
 from ._kibble2d import fill_tables, table_layout
-from ._pair2d import _batch, _batch_tables, table_orders
+from ._pair2d import _batch, table_orders
 from ._polygon2d import std_polygon_masses as _polygon_masses
 from ._work2d import check_pairs
 
-__all__ = ["std_pair_mass", "moment_tables", "std_polygon_masses", "plackett_pair_mass", "mehler_pair_mass", "kernel_threads"]
+__all__ = ["std_pair_mass", "moment_tables", "std_polygon_masses", "plackett_pair_mass", "mehler_pair_mass",
+           "kernel_threads"]
 
 #: Work per thread, in strongly correlated pairs (|K|_F > STRONG_K: Plackett's
 #: identity, 10 to 300 us each; a weaker, Mehler pair counts as 1/20 of one):
@@ -249,9 +250,9 @@ def _with_tables(zs, wt, K, tol, marginals, frames, threads):
     N = len(zs)
     n = _pair_threads(K, threads)
     if n <= 1:
-        return _batch_tables(zs, wt, K, tol, marginals, buf, off, ia, ib, C)
-    return _in_parts(n, N, lambda p: _batch_tables(zs[p], wt[p], K[p], tol[p], [m[p] for m in marginals], buf, off,
-                                                   ia[p], ib[p], C[p]), (np.float64, np.float64, np.int8))
+        return _batch(3, zs, wt, K, tol, marginals, frames=(buf, off, ia, ib, C))
+    return _in_parts(n, N, lambda p: _batch(3, zs[p], wt[p], K[p], tol[p], [m[p] for m in marginals],
+                                            frames=(buf, off, ia[p], ib[p], C[p])), (np.float64, np.float64, np.int8))
 
 
 def plackett_pair_mass(zs, wt, K, tol, marginals):

@@ -41,7 +41,7 @@ the sum is doubled for the neglected second-order terms, as in
 correlations) is taken over unchanged.
 """
 
-from libc.math cimport ceil, fabs, log2, sqrt
+from libc.math cimport fabs, sqrt
 from libc.stdlib cimport free, malloc
 
 from trajrisk._ck._inline2d cimport DBL_EPSILON, pq_upper, spectral_norm
@@ -122,20 +122,6 @@ cdef inline double abs_norm(const double* C) noexcept nogil:
     A[2] = fabs(C[2])
     A[3] = fabs(C[3])
     return spectral_norm(A)
-
-
-cdef double kibble_need(const double* K, double tol, double ps, double pse, double pt, double pte,
-                        double r1_max) noexcept nogil:
-    """The order the a-priori truncation bound r1^(N+1) sqrt(pu_A pu_B)
-    asks for (as _mehler2d.mehler_need, with the largest r1 given)."""
-    cdef double kn = spectral_norm(K)
-    cdef double r1 = kn / sqrt(1.0 + kn * kn), pu, budget = MEHLER_FRAC * tol
-    if not r1 <= r1_max:
-        return 1.0 / EPS
-    pu = sqrt(pq_upper(ps, pse) * pq_upper(pt, pte))
-    if r1 * pu > budget:
-        return ceil(log2(budget / pu) / log2(r1))
-    return 0.0
 
 
 cdef int kibble_pair(const double* TA, const double* TB, const double* C, const double* K, int nmax, double tol,

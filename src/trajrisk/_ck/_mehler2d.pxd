@@ -39,6 +39,8 @@ cdef void _poly_setup(Poly* P, double* buf, const double* verts, int V, double m
 cdef void _poly_degree(Poly* P, int d) noexcept nogil
 cdef void _poly_moments(Poly* P, int n) noexcept nogil
 
+cdef double series_need(const double* K, double tol, double ps, double pse, double pt, double pte,
+                        double r1_max) noexcept nogil
 cdef double mehler_need(const double* K, double tol, double ps, double pse, double pt, double pte) noexcept nogil
 cdef int mehler_pair(const double* zs, int VA, const double* wt, int VB, const double* K, double tol,
                      double ps, double pse, double pt, double pte, int nmax, PairWork* w,

@@ -422,18 +422,24 @@ cdef int mehler_pair(const double* zs, int VA, const double* wt, int VB, const d
     return 0
 
 
-cdef double mehler_need(const double* K, double tol, double ps, double pse, double pt, double pte) noexcept nogil:
+cdef double series_need(const double* K, double tol, double ps, double pse, double pt, double pte,
+                        double r1_max) noexcept nogil:
     """The order Mehler's a-priori truncation bound r1^(N+1) sqrt(pu_A pu_B)
     asks for (0 when order 0 meets MEHLER_FRAC tol); +inf where r1 exceeds
-    MEHLER_R1 (Plackett's identity is cheaper there)."""
+    r1_max (also the bound of the series on shared tables, ``_kibble2d``)."""
     cdef double kn = spectral_norm(K)
     cdef double r1 = kn / sqrt(1.0 + kn * kn), pu, budget = MEHLER_FRAC * tol
-    if not r1 <= MEHLER_R1:
+    if not r1 <= r1_max:
         return 1.0 / EPS
     pu = sqrt(pq_upper(ps, pse) * pq_upper(pt, pte))
     if r1 * pu > budget:
         return ceil(log2(budget / pu) / log2(r1))
     return 0.0
+
+
+cdef double mehler_need(const double* K, double tol, double ps, double pse, double pt, double pte) noexcept nogil:
+    """:c:func:`series_need` up to MEHLER_R1 (Plackett's identity is cheaper beyond)."""
+    return series_need(K, tol, ps, pse, pt, pte, MEHLER_R1)
 
 
 def polygon_moments(P, int nmax):

@@ -16,8 +16,8 @@ tests/oracles/plackett_numpy.py (|value - truth| <= err):
 
 from libc.stdlib cimport free, malloc
 
-from trajrisk._ck._kibble2d cimport kibble_need, kibble_pair
-from trajrisk._ck._mehler2d cimport NMAX, mehler_need, mehler_pair
+from trajrisk._ck._kibble2d cimport kibble_pair
+from trajrisk._ck._mehler2d cimport NMAX, mehler_need, mehler_pair, series_need
 from trajrisk._ck._plackett2d cimport plackett_pair
 from trajrisk._ck._screen2d cimport halfplane_bvn, product_bound
 from trajrisk._ck._work2d cimport PairWork, work_free, work_init
@@ -106,14 +106,37 @@ cdef inline int _order(double need) noexcept nogil:
 
 
 # ------------------------------------------------------------ Python level
-def _batch(int method, zs, wt, K, tol, marginals, int nmax=NMAX):
+def _batch(int method, zs, wt, K, tol, marginals, int nmax=NMAX, frames=None):
     """Loop over the N pairs: method 0 = pair_mass_2d, 1 = plackett_pair,
-    2 = mehler_pair (nmax orders), 3 = pair_mass_screened. Returns (val,
-    err, flag) arrays."""
+    2 = mehler_pair (nmax orders), 3 = pair_mass_screened, the last with
+    ``frames`` = (buf, off, ia, ib, C) after the series on shared tables
+    where it takes the pair (KIBBLE_N, KIBBLE_R1; :c:func:`kibble_pair` on
+    the tables of ``trajrisk._ck.moment_tables``, buf and off, ia, ib the
+    pairs' tables, C (N, 2, 2) their frames' cross-covariances, the screens
+    first from KIBBLE_HP orders on). Returns (val, err, flag) arrays."""
     import numpy as np
 
     zs, wt, K, tol, (ps, pse, pt, pte) = check_pairs(zs, wt, K, tol, marginals)
     cdef Py_ssize_t N = zs.shape[0], n
+    cdef bint tab = frames is not None
+    if tab:
+        if method != 3:
+            raise ValueError("frames: only with the screened kernel (method 3)")
+        buf, offs, A, B, C = frames
+        buf = np.ascontiguousarray(buf, dtype=np.float64)
+        offs = np.ascontiguousarray(offs, dtype=np.intp)
+        A = np.ascontiguousarray(A, dtype=np.intp)
+        B = np.ascontiguousarray(B, dtype=np.intp)
+        C = np.ascontiguousarray(C, dtype=np.float64)
+        if C.shape != (N, 2, 2):
+            raise ValueError(f"expected C (N, 2, 2) for N = {N}; got {C.shape}")
+        _check_index(A, B, N, offs.shape[0])
+        if offs.size and offs.max() >= buf.shape[0]:
+            raise ValueError("tables: an offset beyond the buffer")
+    else:
+        # (unread)
+        buf, offs, C = np.zeros(1), np.zeros(1, dtype=np.intp), np.zeros((N, 2, 2))
+        A = B = np.zeros(N, dtype=np.intp)
     cdef int VA = zs.shape[1], VB = wt.shape[1], r = 0
     cdef const double[:, :, ::1] Z = zs
     cdef const double[:, :, ::1] Wt = wt
@@ -123,6 +146,11 @@ def _batch(int method, zs, wt, K, tol, marginals, int nmax=NMAX):
     cdef const double[::1] PSE = pse
     cdef const double[::1] PT = pt
     cdef const double[::1] PTE = pte
+    cdef const double[:, :, ::1] CC = C
+    cdef const double[::1] TB = buf
+    cdef const Py_ssize_t[::1] OF = offs
+    cdef const Py_ssize_t[::1] IA = A
+    cdef const Py_ssize_t[::1] IB = B
     val = np.zeros(N)
     err = np.zeros(N)
     flag = np.zeros(N, dtype=np.int8)
@@ -130,8 +158,14 @@ def _batch(int method, zs, wt, K, tol, marginals, int nmax=NMAX):
     cdef double[::1] ee = err
     cdef signed char[::1] ff = flag
     cdef PairWork w
+    cdef double need
+    cdef double* M0 = NULL
     if N == 0:
         return val, err, flag
+    if tab:
+        M0 = <double*> malloc(2 * (NMAX + 1) * (NMAX + 1) * sizeof(double))
+        if M0 == NULL:
+            raise MemoryError("pair kernel: out of memory")
     work_init(&w)
     with nogil:
         for n in range(N):
@@ -145,12 +179,26 @@ def _batch(int method, zs, wt, K, tol, marginals, int nmax=NMAX):
                 r = mehler_pair(&Z[n, 0, 0], VA, &Wt[n, 0, 0], VB, &KK[n, 0, 0], T[n], PS[n], PSE[n], PT[n], PTE[n],
                                 nmax, &w, &vv[n], &ee[n])
             else:
+                if tab:
+                    need = series_need(&KK[n, 0, 0], T[n], PS[n], PSE[n], PT[n], PTE[n], KIBBLE_R1)
+                    if 1.0 <= need <= KIBBLE_N and OF[IA[n]] >= 0 and OF[IB[n]] >= 0:
+                        if need >= KIBBLE_HP and _screens(&Z[n, 0, 0], VA, &Wt[n, 0, 0], VB, &KK[n, 0, 0], T[n], PS[n],
+                                                          PSE[n], PT[n], PTE[n], &vv[n], &ee[n]):
+                            ff[n] = 1
+                            continue
+                        # at most the orders the pair asked its tables for, so that its
+                        # value does not depend on what the batch's other pairs asked
+                        if kibble_pair(&TB[OF[IA[n]]], &TB[OF[IB[n]]], &CC[n, 0, 0], &KK[n, 0, 0], _order(need), T[n],
+                                       PS[n], PSE[n], PT[n], PTE[n], M0, M0 + (NMAX + 1) * (NMAX + 1), &vv[n], &ee[n]):
+                            ff[n] = 1
+                            continue
                 r = pair_mass_screened(&Z[n, 0, 0], VA, &Wt[n, 0, 0], VB, &KK[n, 0, 0], T[n], PS[n], PSE[n], PT[n],
                                        PTE[n], &w, &vv[n], &ee[n])
             if r < 0:
                 break
             ff[n] = r
     work_free(&w)
+    free(M0)
     if r < 0:
         raise MemoryError("pair kernel: out of memory")
     return val, err, flag
@@ -167,7 +215,7 @@ def _check_index(A, B, N, NT):
 def table_orders(K, tol, marginals, ia, ib, Py_ssize_t NT):
     """The orders of the moment tables NT that the pairs (tables ia[n],
     ib[n]) ask for: per table the largest a-priori order of its pairs on
-    the shared-table series, plus 2 (0 where none; see :func:`_batch_tables`)."""
+    the shared-table series, plus 2 (0 where none; see :func:`_batch`)."""
     import numpy as np
 
     K = np.ascontiguousarray(K, dtype=np.float64)
@@ -193,7 +241,7 @@ def table_orders(K, tol, marginals, ia, ib, Py_ssize_t NT):
     cdef int o
     with nogil:
         for n in range(N):
-            need = kibble_need(&KK[n, 0, 0], T[n], PS[n], PSE[n], PT[n], PTE[n], KIBBLE_R1)
+            need = series_need(&KK[n, 0, 0], T[n], PS[n], PSE[n], PT[n], PTE[n], KIBBLE_R1)
             if 1.0 <= need <= KIBBLE_N:
                 o = _order(need)
                 if o > O[IA[n]]:
@@ -201,80 +249,3 @@ def table_orders(K, tol, marginals, ia, ib, Py_ssize_t NT):
                 if o > O[IB[n]]:
                     O[IB[n]] = o
     return orders
-
-
-def _batch_tables(zs, wt, K, tol, marginals, tables, off, ia, ib, C):
-    """:c:func:`pair_mass_screened` over the N pairs, the pairs that the
-    shared-table series takes (KIBBLE_N, KIBBLE_R1) by :c:func:`kibble_pair`
-    on the tables (``trajrisk._ck.moment_tables``: buf, off; ia, ib the
-    pairs' tables, C (N, 2, 2) their cross-covariances), after the screens
-    from KIBBLE_HP orders on. Returns (val, err, flag) arrays."""
-    import numpy as np
-
-    zs, wt, K, tol, (ps, pse, pt, pte) = check_pairs(zs, wt, K, tol, marginals)
-    C = np.ascontiguousarray(C, dtype=np.float64)
-    A = np.ascontiguousarray(ia, dtype=np.intp)
-    B = np.ascontiguousarray(ib, dtype=np.intp)
-    cdef Py_ssize_t N = zs.shape[0], n
-    if C.shape != (N, 2, 2):
-        raise ValueError(f"expected C (N, 2, 2) for N = {N}; got {C.shape}")
-    offs = np.ascontiguousarray(off, dtype=np.intp)
-    buf = np.ascontiguousarray(tables, dtype=np.float64)
-    _check_index(A, B, N, offs.shape[0])
-    if offs.size and offs.max() >= buf.shape[0]:
-        raise ValueError("tables: an offset beyond the buffer")
-    cdef int VA = zs.shape[1], VB = wt.shape[1], r = 0
-    cdef const double[:, :, ::1] Z = zs
-    cdef const double[:, :, ::1] Wt = wt
-    cdef const double[:, :, ::1] KK = K
-    cdef const double[:, :, ::1] CC = C
-    cdef const double[::1] T = tol
-    cdef const double[::1] PS = ps
-    cdef const double[::1] PSE = pse
-    cdef const double[::1] PT = pt
-    cdef const double[::1] PTE = pte
-    cdef const double[::1] TB = buf
-    cdef const Py_ssize_t[::1] OF = offs
-    cdef const Py_ssize_t[::1] IA = A
-    cdef const Py_ssize_t[::1] IB = B
-    val = np.zeros(N)
-    err = np.zeros(N)
-    flag = np.zeros(N, dtype=np.int8)
-    cdef double[::1] vv = val
-    cdef double[::1] ee = err
-    cdef signed char[::1] ff = flag
-    cdef PairWork w
-    cdef double need
-    cdef double* M0
-    cdef double* M1
-    if N == 0:
-        return val, err, flag
-    M0 = <double*> malloc(2 * (NMAX + 1) * (NMAX + 1) * sizeof(double))
-    if M0 == NULL:
-        raise MemoryError("pair kernel: out of memory")
-    M1 = M0 + (NMAX + 1) * (NMAX + 1)
-    work_init(&w)
-    with nogil:
-        for n in range(N):
-            need = kibble_need(&KK[n, 0, 0], T[n], PS[n], PSE[n], PT[n], PTE[n], KIBBLE_R1)
-            if 1.0 <= need <= KIBBLE_N and OF[IA[n]] >= 0 and OF[IB[n]] >= 0:
-                if need >= KIBBLE_HP and _screens(&Z[n, 0, 0], VA, &Wt[n, 0, 0], VB, &KK[n, 0, 0], T[n], PS[n], PSE[n],
-                                                  PT[n], PTE[n], &vv[n], &ee[n]):
-                    ff[n] = 1
-                    continue
-                # at most the orders the pair asked its tables for, so that its
-                # value does not depend on what the batch's other pairs asked
-                if kibble_pair(&TB[OF[IA[n]]], &TB[OF[IB[n]]], &CC[n, 0, 0], &KK[n, 0, 0], _order(need), T[n], PS[n],
-                               PSE[n], PT[n], PTE[n], M0, M1, &vv[n], &ee[n]):
-                    ff[n] = 1
-                    continue
-            r = pair_mass_screened(&Z[n, 0, 0], VA, &Wt[n, 0, 0], VB, &KK[n, 0, 0], T[n], PS[n], PSE[n], PT[n],
-                                   PTE[n], &w, &vv[n], &ee[n])
-            if r < 0:
-                break
-            ff[n] = r
-    work_free(&w)
-    free(M0)
-    if r < 0:
-        raise MemoryError("pair kernel: out of memory")
-    return val, err, flag
