@@ -60,33 +60,34 @@ def kernel_threads() -> int:
     return max(1, min(n, MAX_THREADS))
 
 
-def _threaded(method, zs, wt, K, tol, marginals, threads=None, **kw):
+def _threaded(method, zs, wt, K, tol, marginals, threads=None, frames=None):
     """``_batch`` over the pairs, shared among threads (the compiled loop
     releases the GIL; each call has its own scratch memory). Pair i goes to
     thread i mod n, so that runs of costly neighbouring pairs are shared out
     (on the consecutive pairs of the demo with its noise tripled or
     sextupled, the two halves' costs within 25% of each other). Every value
-    is computed as in one thread: the result does not depend on n."""
+    is computed as in one thread: the result does not depend on n.
+    ``frames`` (:func:`std_pair_mass`'s) are split with the pairs, the
+    tables shared."""
     # the shapes checked once, here, so that a bad input fails alike with any n
     zs, wt, K, tol, marginals = check_pairs(zs, wt, K, tol, marginals)
     N = len(zs)
-    n = _pair_threads(K, threads)
-    if n <= 1:
-        return _batch(method, zs, wt, K, tol, marginals, **kw)
-    return _in_parts(n, N, lambda p: _batch(method, zs[p], wt[p], K[p], tol[p], [m[p] for m in marginals], **kw),
-                     (np.float64, np.float64, np.int8))
+    if frames is not None:
+        (buf, off), ia, ib, C = frames
+        ia, ib = np.asarray(ia, dtype=np.intp), np.asarray(ib, dtype=np.intp)
+        C = np.ascontiguousarray(C, dtype=np.float64)
 
+    def part(p):
+        f = None if frames is None else (buf, off, ia[p], ib[p], C[p])
+        return _batch(method, zs[p], wt[p], K[p], tol[p], [m[p] for m in marginals], frames=f)
 
-def _pair_threads(K, threads):
-    """Threads for a batch of pairs with matrices K (N, 2, 2): one per
-    WORK_PER_THREAD strongly correlated pairs (a weaker one counts 1/20),
-    at most ``threads`` (default :func:`kernel_threads`)."""
-    N = len(K)
     strong = int(np.count_nonzero(np.einsum("nij,nij->n", K, K) > STRONG_K**2))
     n = int(strong + (N - strong) / 20) // WORK_PER_THREAD
     if n >= 2:
         n = min(n, kernel_threads() if threads is None else max(1, int(threads)))
-    return n
+    if n <= 1:
+        return part(slice(None))
+    return _in_parts(n, N, part, (np.float64, np.float64, np.int8))
 
 
 def _in_parts(n, N, call, dtypes):
@@ -206,10 +207,8 @@ def std_pair_mass(zs, wt, K, tol, marginals, screen=True, threads=None, frames=N
         rigorous parts plus a Gauss-Kronrod estimate.
     certified : ndarray of bool, shape (N,)
     """
-    if frames is not None and screen:
-        val, err, flag = _with_tables(zs, wt, K, tol, marginals, frames, threads)
-    else:
-        val, err, flag = _threaded(3 if screen else 0, zs, wt, K, tol, marginals, threads)
+    val, err, flag = _threaded(3 if screen else 0, zs, wt, K, tol, marginals, threads,
+                               frames if screen else None)
     return val, err, flag.astype(bool)
 
 
@@ -237,22 +236,6 @@ def moment_tables(polys, K, tol, marginals, ia, ib):
 
         _in_parts(n, live.size, part, (np.int8,))
     return buf, off
-
-
-def _with_tables(zs, wt, K, tol, marginals, frames, threads):
-    """:func:`std_pair_mass` on shared moment tables, the pairs shared
-    among threads as in :func:`_threaded`."""
-    zs, wt, K, tol, marginals = check_pairs(zs, wt, K, tol, marginals)
-    (buf, off), ia, ib, C = frames
-    ia = np.asarray(ia, dtype=np.intp)
-    ib = np.asarray(ib, dtype=np.intp)
-    C = np.ascontiguousarray(C, dtype=np.float64)
-    N = len(zs)
-    n = _pair_threads(K, threads)
-    if n <= 1:
-        return _batch(3, zs, wt, K, tol, marginals, frames=(buf, off, ia, ib, C))
-    return _in_parts(n, N, lambda p: _batch(3, zs[p], wt[p], K[p], tol[p], [m[p] for m in marginals],
-                                            frames=(buf, off, ia[p], ib[p], C[p])), (np.float64, np.float64, np.int8))
 
 
 def plackett_pair_mass(zs, wt, K, tol, marginals):

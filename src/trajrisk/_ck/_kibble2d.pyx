@@ -33,9 +33,9 @@ Rounding: the tables carry ``_mehler2d``'s running error bounds (e per
 moment); a pair's degree-n term errs by at most
 r1^n (|e_A| |H_B| + (|H_A| + |e_A|) |e_B|) from them (Cauchy-Schwarz), and
 by at most (11 n + 14) ulps of rho^n |H_A| |H_B| from its own arithmetic
-(the scalings included), rho
-= | |C| |_2 the norm of C's entrywise absolute value (the recurrence run on
-|C| bounds every rounding of the one run on C, and |M_n(|C|)|_2 = rho^n);
+(the scalings included), rho = | |C| |_2 the norm of C's entrywise
+absolute value (the recurrence run on |C| bounds every rounding of the one
+run on C, and |M_n(|C|)|_2 = rho^n);
 the sum is doubled for the neglected second-order terms, as in
 ``_mehler2d``, whose bound for the rounding of the frames (vertices and
 correlations) is taken over unchanged.
@@ -49,7 +49,9 @@ from trajrisk._ck._mehler2d cimport NMAX, Poly, _poly_degree, _poly_moments, _po
 
 cdef double EPS = DBL_EPSILON
 cdef double TWO_PI = 6.283185307179586
-cdef double MEHLER_FRAC = 0.5  # share of tol for truncation and rounding (as _mehler2d)
+# share of tol for truncation and rounding: _mehler2d's, which its series_need
+# (the tables' orders) assumes; were they to differ, pairs would only fall back
+cdef double MEHLER_FRAC = 0.5
 
 # 1 / k, sqrt(k!) (each within 2 k ulps)
 cdef double INV[NMAX + 2]

@@ -134,9 +134,8 @@ def _batch(int method, zs, wt, K, tol, marginals, int nmax=NMAX, frames=None):
         if offs.size and offs.max() >= buf.shape[0]:
             raise ValueError("tables: an offset beyond the buffer")
     else:
-        # (unread)
-        buf, offs, C = np.zeros(1), np.zeros(1, dtype=np.intp), np.zeros((N, 2, 2))
-        A = B = np.zeros(N, dtype=np.intp)
+        buf, offs, A, C = np.zeros(1), np.zeros(1, dtype=np.intp), np.zeros(1, dtype=np.intp), np.zeros((1, 2, 2))
+        B = A  # (not read)
     cdef int VA = zs.shape[1], VB = wt.shape[1], r = 0
     cdef const double[:, :, ::1] Z = zs
     cdef const double[:, :, ::1] Wt = wt
