@@ -68,6 +68,32 @@ def median_time(fn, repeats: int, setup=None, min_seconds: float = 0.3) -> float
     return float(np.median(ts))
 
 
+def interleaved_medians(fns: dict, repeats: int, setup=None, min_seconds: float = 0.3) -> dict:
+    """:func:`median_time` of each of ``fns`` (name -> fn), the calls taken
+    in turns (one of each per round, the order of a round rotating) for at
+    least ``repeats`` rounds and as many more as fit in ``min_seconds`` per
+    function, so that a slow spell of this shared machine falls on every
+    function alike and a ratio between two of them does not depend on when
+    each was measured (a spell of a few seconds moved a 3x ratio to 4.4x
+    when they were timed one after the other)."""
+    names = list(fns)
+    for n in names:
+        fns[n]() if setup is None else fns[n](setup())
+    ts = {n: [] for n in names}
+    spent = 0.0
+    rounds = 0
+    while rounds < repeats or (spent < min_seconds * len(names) and rounds < 1000):
+        for n in names[rounds % len(names):] + names[: rounds % len(names)]:
+            arg = setup() if setup is not None else None
+            t = time.perf_counter()
+            fns[n]() if setup is None else fns[n](arg)
+            dt = time.perf_counter() - t
+            ts[n].append(dt)
+            spent += dt
+        rounds += 1
+    return {n: float(np.median(v)) for n, v in ts.items()}
+
+
 def naive(dist, env) -> tuple[np.ndarray, np.ndarray]:
     """The paper's method with scipy's mvn cdf (randomized QMC, default abseps 1e-5)."""
     T1 = dist.steps

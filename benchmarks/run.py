@@ -7,7 +7,10 @@ Prints one table: workload, median seconds over repeated runs, peak memory
 (numpy allocations, by tracemalloc), the baseline and its median, the ratio,
 and the target with "met" or "NOT MET". Every time is what the bounds cost
 from a freshly built closed-loop distribution (no cached covariance reused):
-the event probabilities the bounds need, then the bounds.
+the event probabilities the bounds need, then the bounds. A time and the
+Boole time it is divided by are measured in turns in the same rounds
+(``bench_events.interleaved_medians``), so that a slow spell of the machine
+does not fall on one of them only.
 
 Baselines: the project's own Boole bound (the first-order floor every bound
 pays), naive Monte Carlo of 1e5 samples (what the bounds are an alternative
@@ -58,6 +61,7 @@ from trajrisk.scenario import bundled_path, load_scenario, parse_scenario  # noq
 
 PAPER = ("boole", "kwerel", "kounias", "hunter", "hunter_chain", "frechet", "bonferroni", "dawson_sankoff")
 median = bench_events.median_time  # median(fn, repeat, setup=None): see there
+interleaved = bench_events.interleaved_medians  # the same for several functions, in turns
 
 
 def peak_mb(fn):
@@ -158,7 +162,9 @@ def bench_workload(tab, wl, rep, quick, n_mc):
     tg = TARGETS.get(wl.name, {})
     dist = wl.make()
     label = f"{wl.name} ({dist.T} steps, {len(wl.env.obstacles)} obstacles, {dist.dim}D)"
-    alone = {name: median(lambda d: bounds_from_distribution(d, wl.env, [name]), rep, wl.make) for name in PAPER}
+    # interleaved, so that the ratios to Boole's time compare like with like
+    alone = interleaved({name: (lambda d, name=name: bounds_from_distribution(d, wl.env, [name])) for name in PAPER},
+                        rep, wl.make)
     boole = max(alone["boole"], 1e-9)
     for name in PAPER:
         target, ok = "", None
@@ -186,9 +192,9 @@ def bench_workload(tab, wl, rep, quick, n_mc):
     for T in sizes:
         mk = lambda T=T: wl.make(T)  # noqa: E731
         r = max(1, rep // 3) if T >= 500 else max(1, rep // 2)
-        ta = median(lambda d: bounds_from_distribution(d, wl.env, PAPER), r, mk)
-        tc = median(lambda d: bounds_from_distribution(d, wl.env, ["hunter_chain"]), r, mk)
-        tb = median(lambda d: bounds_from_distribution(d, wl.env, ["boole"]), r, mk)
+        tt = interleaved({n: (lambda d, n=n: bounds_from_distribution(d, wl.env, PAPER if n == "all" else [n]))
+                          for n in ("all", "hunter_chain", "boole")}, r, mk)
+        ta, tc, tb = tt["all"], tt["hunter_chain"], tt["boole"]
         d_mem = mk()
         mem = peak_mb(lambda: bounds_from_distribution(d_mem, wl.env, PAPER))
         t_fine.append(ta)

@@ -31,6 +31,9 @@ def test_rules_are_the_numpy_kernels():
     for r, (x, wk, wg) in enumerate(P2._rules()):
         X, WK, WG = PK.RULES[r]
         assert np.array_equal(x, X) and np.array_equal(wk, WK) and np.array_equal(wg, WG)
+    # Patterson's extension of the (7, 15) rule (its exactness: tests/test_plackett.py)
+    x, w, w15 = P2._patterson()
+    assert np.array_equal(x, PK.PX) and np.array_equal(w, PK.PW) and np.array_equal(w15, PK.PW15)
 
 
 # ------------------------------------------------------------ random pairs

@@ -40,14 +40,40 @@ def test_kronrod_rules_exact(x, wk, wl, dk, dl):
     assert np.allclose(wl[wl > 0][np.argsort(x[wl > 0])], gw, atol=1e-15)
 
 
+def test_patterson_extension_nests_the_kronrod_rule_and_is_exact():
+    # Patterson's 31-point rule: the (7, 15) rule's 15 nodes (with the
+    # weights PW15) and 16 more, between and beyond them, exact to degree 47,
+    # and not to 48 (so not some other rule of that size), positive weights
+    x = np.concatenate([PK.X15, PK.PX])
+    w = np.concatenate([PK.PW15, PK.PW])
+    assert (w > 0).all() and np.all(np.abs(PK.PX) < 1)
+    xs = np.sort(x)
+    assert np.all(np.diff(xs) > 1e-3)
+    # interlacing: exactly one new node between consecutive old ones, and one beyond each end
+    assert np.array_equal(np.searchsorted(PK.X15, np.sort(PK.PX)), np.arange(16))
+    # in the Legendre basis (int P_d = 2 [d = 0]), where the monomials are too alike near 1
+    P = np.polynomial.legendre.legvander(x, 48)
+    assert np.allclose(w @ P[:, :48], np.r_[2.0, np.zeros(47)], rtol=0, atol=2e-15)
+    assert abs(w @ P[:, 48]) > 1e-4
+    # the reference's values were computed in high precision: the rule's 31
+    # weights are the interpolatory ones of its nodes to the last bits
+    V = np.polynomial.legendre.legvander(x, 30).T
+    mom = np.zeros(31)
+    mom[0] = 2.0
+    assert np.allclose(np.linalg.solve(V, mom), w, rtol=0, atol=1e-14)
+
+
 def test_padded_rule_tables_are_the_rules():
-    # the kernel evaluates every rule as 15 nodes, padded by zero weights
-    for r, (x, wk, wg) in enumerate(PK.RULES):
+    # the kernel evaluates every stage's rule as 16 nodes, padded by zero
+    # weights: the (3, 7) and (7, 15) rules, Patterson's nodes, the (7, 15) rule again
+    stages = ((*PK.RULES[0], 0 * PK.W7K), (*PK.RULES[1], PK.PW15), (PK.PX, PK.PW, 0 * PK.PW, 0 * PK.PW),
+              (*PK.RULES[1], 0 * PK.W15))
+    for r, (x, wk, wg, wp) in enumerate(stages):
         n = PK._RN[r]
         assert n == x.size
         assert np.array_equal(PK._RX[r, :n], x) and np.array_equal(PK._RWK[r, :n], wk)
-        assert np.array_equal(PK._RWG[r, :n], wg)
-        assert not PK._RWK[r, n:].any() and not PK._RWG[r, n:].any()
+        assert np.array_equal(PK._RWG[r, :n], wg) and np.array_equal(PK._RWP[r, :n], wp)
+        assert not PK._RWK[r, n:].any() and not PK._RWG[r, n:].any() and not PK._RWP[r, n:].any()
 
 
 def pair_kernel(zs, wt, K, tol):

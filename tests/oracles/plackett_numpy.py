@@ -33,9 +33,15 @@ theta, down to about 1 - rho(1)). Each interval first gets the (3, 7) rule
 (weak correlation) or the (7, 15) rule; where |K - G| exceeds the
 interval's share of the tolerance (and the estimates of the polygon pair
 do not fit its budget together), the (3, 7) interval gets the (7, 15) rule,
-a (7, 15) interval is halved. The reported error is that
-a-posteriori estimate (the error of the Gauss rule, far larger than that of
-the Kronrod value returned for an analytic g), plus the rigorous parts: edge
+a (7, 15) interval Patterson's (15, 31) extension of it (Patterson 1968: 16
+nodes more, the 15 values reused), and a (15, 31) interval is halved, its
+halves getting the (7, 15) rule and halved again where that fails. The
+reported error is that a-posteriori estimate |value of the interval's rule
+- value of the rule embedded in it| (the error of the embedded rule, far
+larger than that of the value returned for an analytic g; on the demo with
+its noise tripled, the (7, 15) value's true error was below the target on
+all but 1 of 570 intervals where |K - G| was above it on 123), plus the
+rigorous parts: edge
 pairs skipped by the a-priori bound, nodes whose contribution is provably
 negligible (bounded by the Frechet bounds of the rectangle probability
 from its two 1D marginals), and the rounding of the closed forms.
@@ -77,15 +83,38 @@ W7K = np.concatenate([_WK7[:-1], _WK7[::-1]])
 W3 = np.array([0.0, 5.0 / 9.0, 0.0, 8.0 / 9.0, 0.0, 5.0 / 9.0, 0.0])
 # (nodes, Kronrod weights, embedded Gauss weights): the first rule of an
 # interval is 0 (weak correlation) or 1; a failed rule-0 interval gets rule 1,
-# a failed rule-1 interval is halved
+# a failed rule-1 interval Patterson's extension (below), a failed one of
+# those is halved
 RULES = ((X7, W7K, W3), (X15, W15, W7))
-# the rules padded to 15 nodes by zero weights (padded nodes are never
-# evaluated: a zero weight makes them negligible), so that intervals of
-# either rule share one vectorized evaluation
-_RX = np.stack([np.pad(r[0], (0, 15 - r[0].size)) for r in RULES])
-_RWK = np.stack([np.pad(r[1], (0, 15 - r[0].size)) for r in RULES])
-_RWG = np.stack([np.pad(r[2], (0, 15 - r[0].size)) for r in RULES])
-_RN = np.array([r[0].size for r in RULES])
+# Patterson's extension of the (7, 15) rule (Patterson 1968, "The optimum
+# addition of points to quadrature formulae", Math. Comp. 22): the 16 nodes it
+# adds (the roots of the degree-16 polynomial orthogonal to x^k, k < 16, under
+# the weight prod_q (x - x_q) of the 15 nodes), their weights, and the weights
+# of the 15 nodes (in X15's order) in the 31-point rule, exact to degree 47
+# (mpmath at 60 digits; tests/test_ck_pair2d.py checks them)
+_XP = np.array([0.998687109678466729790660660569463, 0.975383588208893369675287074951628,
+                0.912204882783262878350584611171538, 0.807688939172437509088075575912030,
+                0.667348098104300175431382116612425, 0.498636786552832004293429260084633,
+                0.308579247910587778899587521987072, 0.104528273810780713400625068279575])
+_WP = np.array([0.00363493119504988385607392732347918, 0.0210394462587267956070926169341904,
+                0.0421935005845465944848499184710972, 0.0618219856454498564314590199459854,
+                0.0778753471152459964211795041250391, 0.0902618021465586023101213541560353,
+                0.0991968576674329124898489783893104, 0.104099955472697355014704207842270])
+_WP15 = np.array([0.0113194684446834351074843376775744, 0.0315777062170458572737697651657310,
+                  0.0523843708209826924724680377615850, 0.0703320464104006509350004236311265,
+                  0.0844987653012430211951219873545639, 0.0951780299318306801211150008666745,
+                  0.102214180005702743915914938969645, 0.104743213564805844727591962771386])
+PX = np.concatenate([-_XP, _XP[::-1]])
+PW = np.concatenate([_WP, _WP[::-1]])
+PW15 = np.concatenate([_WP15[:-1], _WP15[::-1]])
+# per stage (0: (3, 7), 1: (7, 15), 2: the 16 nodes Patterson's rule adds,
+# 3: (7, 15) on a half) nodes, weights, embedded weights and the weights of
+# the higher rule these nodes are part of, padded to 16 nodes by zero weights
+# (padded nodes are never evaluated: a zero weight makes them negligible), so
+# that intervals of every stage share one vectorized evaluation
+_STAGES = ((X7, W7K, W3, 0.0 * W7K), (X15, W15, W7, PW15), (PX, PW, 0.0 * PW, 0.0 * PW), (X15, W15, W7, 0.0 * W15))
+_RX, _RWK, _RWG, _RWP = (np.stack([np.pad(r[i], (0, 16 - r[0].size)) for r in _STAGES]) for i in range(4))
+_RN = np.array([r[0].size for r in _STAGES])
 _PAD_MAX = 400  # intervals up to which mixed rules share one padded evaluation
 
 _LEVELS = 12  # bisections of an interval at most
@@ -251,58 +280,79 @@ def std_pair_mass_plackett(zs, wt, K, tol, marginals):
     detK = K[:, 0, 0] * K[:, 1, 1] - K[:, 0, 1] * K[:, 1, 0]
     kn = np.sqrt(0.5 * (fro + np.sqrt(np.maximum(fro * fro - 4.0 * detK * detK, 0.0))))  # spectral norm
     stage = np.where(kn[pi[rows]] > _K15_FROM, 1, 0)
-    for level in range(_LEVELS + 2):
-        vK, est = _rules(E, rows, lo, hi, target, stage)
+    part = np.zeros((rows.size, 4))  # stage 2's inputs: (7, 15) value, and the 15 nodes' part
+    for level in range(_LEVELS + 3):  # stages 0 -> 1 -> 2, then at most _LEVELS bisections
+        vK, est, nxt_part = _rules(E, rows, lo, hi, target, stage, part)
         # accept an interval whose estimate meets its share of the budget, and
         # every interval of a polygon pair whose estimates all together fit
         # in what is left of its budget (global acceptance, as in QUADPACK's qag)
         owner = pi[rows]
         fits = spent + np.bincount(owner, weights=est, minlength=N) <= budget
-        acc = (est <= target) | fits[owner] | (level == _LEVELS + 1)
+        acc = (est <= target) | fits[owner] | (level == _LEVELS + 2)
         if acc.any():
             val += np.bincount(owner[acc], weights=vK[acc], minlength=N)
             spent += np.bincount(owner[acc], weights=est[acc], minlength=N)
         if acc.all():
             break
-        # failed intervals: the highest rule on the same interval first, then halves
-        up = ~acc & (stage == 0)
-        sp = ~acc & (stage == 1)
+        # failed intervals: the next rule on the same interval first, then halves
+        up = ~acc & (stage <= 1)
+        sp = ~acc & (stage >= 2)
         mid = 0.5 * (lo[sp] + hi[sp])
         lo = np.concatenate([lo[up], lo[sp], mid])
         hi = np.concatenate([hi[up], mid, hi[sp]])
         rows = np.concatenate([rows[up], np.tile(rows[sp], 2)])
         target = np.concatenate([target[up], np.tile(0.5 * target[sp], 2)])
-        stage = np.ones(rows.size, dtype=int)
+        part = np.concatenate([nxt_part[up], np.zeros((2 * np.count_nonzero(sp), 4))])
+        stage = np.concatenate([stage[up] + 1, np.full(2 * np.count_nonzero(sp), 3)])
     return val, err + spent, certified
 
 
-def _rules(E, rows, lo, hi, target, stage):
-    """:func:`_interval_rule` with each interval's rule (``stage``): one
-    evaluation with the rules padded to 15 nodes for small batches, where
-    the call overhead dominates; one per rule for large ones, where the
-    padded nodes' arithmetic would."""
-    split = rows.size > _PAD_MAX and 0 < np.count_nonzero(stage) < stage.size
-    if not split:
-        return _interval_rule(E, rows, lo, hi, target, _RX[stage], _RWK[stage], _RWG[stage], _RN[stage])
-    vK, est = np.empty(rows.size), np.empty(rows.size)
-    for r, (X, WK, WG) in enumerate(RULES):
-        i = np.flatnonzero(stage == r)
-        vK[i], est[i] = _interval_rule(E, rows[i], lo[i], hi[i], target[i], X[None, :], WK[None, :], WG[None, :], X.size)
-    return vK, est
+def _rules(E, rows, lo, hi, target, stage, part):
+    """Each interval's rule (``stage``), by :func:`_interval_rule`: its value,
+    error estimate and, after the (7, 15) rule, what Patterson's extension
+    would add to (its value, and the 15 nodes' part of the (15, 31) rule:
+    value, node errors, sum of |g| w), as rows of ``part`` (M, 4), which a
+    stage-2 interval takes. One evaluation with the rules padded to 16 nodes
+    for small batches, where the call overhead dominates; one per stage for
+    large ones, where the padded nodes' arithmetic would."""
+    skip = _SKIP_FRAC * target
+    # a stage-2 interval's nodes may take what the 15 nodes left of the skip budget
+    skip = np.where(stage == 2, skip - np.minimum(part[:, 2], skip), skip)
+    groups = [np.arange(rows.size)]
+    if rows.size > _PAD_MAX and np.unique(stage).size > 1:
+        groups = [np.flatnonzero(stage == r) for r in range(4)]
+    s = np.empty((rows.size, 7))
+    for i in groups:
+        st = stage[i]
+        s[i] = _interval_rule(E, rows[i], lo[i], hi[i], skip[i], _RX[st], _RWK[st], _RWG[st], _RWP[st], _RN[st])
+    v, vg, rerr, sgw = s[:, 0], s[:, 1], s[:, 2], s[:, 3]
+    p2 = stage == 2
+    vK = np.where(p2, part[:, 1] + v, v)
+    sg = np.where(p2, part[:, 3] + sgw, sgw)
+    est = np.where(p2, np.abs(vK - part[:, 0]) + part[:, 2], np.abs(v - vg)) + rerr + 16 * EPS * sg
+    nxt = np.column_stack([v, s[:, 4], s[:, 5], s[:, 6]])
+    return vK, est, nxt
 
 
-def _interval_rule(E, rows, lo, hi, target, X, WK, WG, n):
-    """Kronrod value and error estimate of int_lo^hi c f_y R dlam per interval.
+def _interval_rule(E, rows, lo, hi, budget, X, WK, WG, WP, n):
+    """One rule's sums of int_lo^hi c f_y R dlam per interval.
 
     E holds the edge-pair constants (one row each), rows the edge pair of
-    each interval; X, WK, WG (M, 15) the nodes on [-1, 1], Kronrod and Gauss
-    weights of each interval's rule (padded by zero weights), n (M,) its
-    number of nodes (or (1, n) and n: one rule for all).
+    each interval; X, WK, WG, WP (M, 16) the nodes on [-1, 1], the rule's
+    weights, the embedded rule's and those of the higher rule the nodes are
+    part of (padded by zero weights), n (M,) its number of nodes (or (1, n)
+    and n: one rule for all).
     Nodes whose contributions are provably pinned down (|c f_y| w times the
     width of the Frechet bounds max(0, P1 + P2 - 1) <= R <= min(P1, P2),
     P1 = P(w1 in I1), P2 = P(w2 in I2)) take the midpoint of those bounds,
     half their width as error, while these errors add up to at most
-    _SKIP_FRAC of the interval's target.
+    ``budget`` (M,).
+
+    Returns
+    -------
+    sums : ndarray, shape (M, 7)
+        The value, the embedded rule's value, the nodes' errors, sum |g| w,
+        and the first, third and fourth of these with the weights WP.
     """
     half = 0.5 * (hi - lo)
     th = (0.5 * (hi + lo))[:, None] + half[:, None] * X  # (M, 15), theta = asin(rho)
@@ -317,7 +367,7 @@ def _interval_rule(E, rows, lo, hi, target, X, WK, WG, n):
     g = np.sign(cE) * np.exp(-0.5 * Qf) / TWO_PI
     wk = half[:, None] * WK
     gw = np.abs(g) * wk
-    thr = (_SKIP_FRAC / n * target)[:, None]
+    thr = (budget / n)[:, None]
     R = np.zeros(lam.shape)
     Rerr = 0.5 * gw  # nodes skipped outright: R in [0, 1]
     cand = gw > thr
@@ -353,10 +403,10 @@ def _interval_rule(E, rows, lo, hi, target, X, WK, WG, n):
         Rb = Rhi - Rlo
         # greedy: per interval, skip the nodes of smallest |c f_y| w (Rhi - Rlo)
         # (taking R = the midpoint, error half that) while the errors so taken
-        # stay within _SKIP_FRAC of the target
+        # stay within the budget
         B = gw.copy()
         B[mi, qi] *= Rb
-        small = greedy_skip(0.5 * B, _SKIP_FRAC * target)[mi, qi]
+        small = greedy_skip(0.5 * B, budget)[mi, qi]
         R[mi[small], qi[small]] = 0.5 * (Rhi + Rlo)[small]
         Rerr[mi, qi] = np.where(small, 0.5 * B[mi, qi], 0.0)
         full = ~small
@@ -369,7 +419,8 @@ def _interval_rule(E, rows, lo, hi, target, X, WK, WG, n):
             Rerr[mi[f_], qi[f_]] = gw[mi[f_], qi[f_]] * Re
     R = np.where(cand, R, 0.5)
     gR = g * R
-    vK = np.sum(gR * wk, axis=1)
-    vG = np.sum(gR * (half[:, None] * WG), axis=1)
-    est = np.abs(vK - vG) + np.sum(Rerr, axis=1) + 16 * EPS * np.sum(gw, axis=1)
-    return vK, est
+    # a node's errors scale with its weight
+    f = np.divide(WP, WK, out=np.zeros(np.broadcast_shapes(WP.shape, WK.shape)), where=WK > 0)
+    return np.column_stack([np.sum(gR * wk, axis=1), np.sum(gR * (half[:, None] * WG), axis=1), np.sum(Rerr, axis=1),
+                            np.sum(gw, axis=1), np.sum(gR * wk * f, axis=1), np.sum(Rerr * f, axis=1),
+                            np.sum(gw * f, axis=1)])

@@ -6,12 +6,14 @@ rectangle probability, integrated from 0 to K.
 
 The algorithm of the numpy reference tests/oracles/plackett_numpy.py
 per polygon pair in C (same screening, graded mesh, (3, 7) / (7, 15)
-Gauss-Kronrod rules, global acceptance, Frechet node skipping), with the
+Gauss-Kronrod rules and Patterson's (15, 31) extension of the second,
+global acceptance, Frechet node skipping), with the
 rectangle probabilities of ``_bvn2d`` (Genz's Gauss-Legendre form for
 |rho| < 0.925, Owen's formula on Patefield and Tandy's T above; the tail
 masses of the four limits shared with the Frechet bounds; a limit beyond
 9 counts as infinite, within Q(9) = 1.1e-19 each, inside RECT_ERR). Its
-error is rigorous parts plus the a-posteriori |Kronrod - Gauss| estimate.
+error is rigorous parts plus the a-posteriori estimate |value of an
+interval's rule - value of the rule embedded in it|.
 """
 
 from libc.math cimport asin, ceil, cos, erfc, exp, fabs, hypot, log2, sin, sqrt
@@ -66,10 +68,46 @@ for _r, (_x, _wk, _wg) in enumerate(((_xk7, _wk7, _w3), (_xgk, _wgk, _wg7))):
         RWG[_r][_k] = _wg[_i]
 
 
+# Patterson's extension of the (7, 15) rule (Patterson 1968, "The optimum
+# addition of points to quadrature formulae", Math. Comp. 22): 16 nodes more,
+# the roots of the degree-16 polynomial orthogonal to x^k (k < 16) under the
+# weight prod_q (x - x_q) of the 15 nodes, and the interpolatory weights of
+# all 31 (positive; exact to degree 47), computed with mpmath at 60 digits;
+# tests/test_ck_pair2d.py checks the nesting, the exactness and that the
+# numpy reference holds the same. The (7, 15) rule's 15 values are reused:
+# a failed (7, 15) interval costs 16 evaluations more, not 30 for its halves.
+cdef double PX[16]    # the new nodes, ascending
+cdef double PW[16]    # their weights
+cdef double PW15[15]  # the weights of the 15 nodes of RX[1] (same order)
+_xp = (0.998687109678466729790660660569463, 0.975383588208893369675287074951628,
+       0.912204882783262878350584611171538, 0.807688939172437509088075575912030,
+       0.667348098104300175431382116612425, 0.498636786552832004293429260084633,
+       0.308579247910587778899587521987072, 0.104528273810780713400625068279575)
+_wp = (0.00363493119504988385607392732347918, 0.0210394462587267956070926169341904,
+       0.0421935005845465944848499184710972, 0.0618219856454498564314590199459854,
+       0.0778753471152459964211795041250391, 0.0902618021465586023101213541560353,
+       0.0991968576674329124898489783893104, 0.104099955472697355014704207842270)
+_wp15 = (0.0113194684446834351074843376775744, 0.0315777062170458572737697651657310,
+         0.0523843708209826924724680377615850, 0.0703320464104006509350004236311265,
+         0.0844987653012430211951219873545639, 0.0951780299318306801211150008666745,
+         0.102214180005702743915914938969645, 0.104743213564805844727591962771386)
+for _k in range(16):  # -x_0 .. -x_7, x_7 .. x_0
+    PX[_k] = -_xp[_k] if _k < 8 else _xp[15 - _k]
+    PW[_k] = _wp[_k if _k < 8 else 15 - _k]
+for _k in range(15):  # as RX[1]: -x_0 .. -x_6, 0, x_6 .. x_0
+    PW15[_k] = _wp15[_k if _k <= 7 else 14 - _k]
+
+
 def _rules():
     """The Gauss-Kronrod tables as held (for the tests): ((X, WK, WG), ...)."""
     return tuple((tuple(RX[r][q] for q in range(RN[r])), tuple(RWK[r][q] for q in range(RN[r])),
                   tuple(RWG[r][q] for q in range(RN[r]))) for r in range(2))
+
+
+def _patterson():
+    """Patterson's extension as held (for the tests): (new nodes, their
+    weights, the weights of the (7, 15) rule's nodes)."""
+    return tuple(PX[q] for q in range(16)), tuple(PW[q] for q in range(16)), tuple(PW15[q] for q in range(15))
 
 
 cdef inline double _qa(double x) noexcept nogil:
@@ -126,48 +164,52 @@ cdef int _frames(const double* P, int V, double* F) noexcept nogil:
 DEF NE = 14  # constants per live edge pair
 
 
-cdef void _interval_rule(const double* Er, double lo, double hi, double target, int stage,
-                         double* vK_out, double* est_out, double* floor_out) noexcept nogil:
-    """Kronrod value and error estimate of int_lo^hi c f_y R d lam over one
-    interval in theta = asin(rho) (tests/oracles/plackett_numpy.py is the numpy
-    reference): nodes with provably small contributions take the midpoint of
-    their bounds (R in [0, 1], or the Frechet bounds of R from the two
-    interval masses), with half its width as error, while those errors add
-    up to at most SKIP_FRAC of the target."""
-    cdef int n = RN[stage], q, i, m
+cdef void _rule(const double* Er, double lo, double hi, double budget, const double* X, const double* W,
+                const double* WG, const double* WP, int n, double* out) noexcept nogil:
+    """One rule's sums of int_lo^hi c f_y R d lam over one interval in theta
+    = asin(rho) (tests/oracles/plackett_numpy.py is the numpy reference), n
+    <= 16 nodes X with weights W on [-1, 1]: nodes with provably small
+    contributions take the midpoint of their bounds (R in [0, 1], or the
+    Frechet bounds of R from the two interval masses), with half its width
+    as error, while those errors add up to at most ``budget``. Sets out[0]
+    the value, out[1] the value with the weights WG (embedded rule; unless
+    NULL), out[2] the nodes' errors, out[3] sum |g| w, out[4] the rectangles'
+    errors; and with WP (unless NULL) out[5..8] the same four with the
+    weights WP on these nodes (the part of a higher rule they hold)."""
+    cdef int q, i, m
     cdef double half = 0.5 * (hi - lo), mid = 0.5 * (hi + lo)
     cdef double cE = Er[0], v2 = Er[1], A_ = Er[2], B_ = Er[3]
     cdef double cww = Er[4], cw1y2 = Er[5], cw2y1 = Er[6], s22 = Er[7], vw2 = Er[8]
     cdef double l1 = Er[9], u1 = Er[10], l2 = Er[11], u2 = Er[12], re = Er[13]
     cdef double sgn = 1.0 if cE > 0.0 else -1.0
-    cdef double th, lam, cl, det, Qf, thr = SKIP_FRAC / n * target
+    cdef double th, lam, cl, det, Qf, thr = budget / n
     cdef double s12, s21, i11, i12, i22, t1, t2, m1, m2, P11, P12, P21, P22, c11, c12, c22, sd1, sd2
-    cdef double nA1, nB1, nA2, nB2, P1, P2, rho, used, Rv
-    cdef double g[15]
-    cdef double gw[15]
-    cdef double wk[15]
-    cdef double R[15]
-    cdef double Rerr[15]
-    cdef double Bk[15]
-    cdef double lim[15][9]  # A1, B1, A2, B2, rho and Q(|.|) of the four limits, of candidate nodes
-    cdef double mp[15]      # Frechet midpoint
-    cdef int cand[15]
-    cdef int order[15]
-    cdef double vK = 0.0, vG = 0.0, est = 0.0, sgw = 0.0, floor = 0.0
+    cdef double nA1, nB1, nA2, nB2, P1, P2, rho, used, Rv, f
+    cdef double g[16]
+    cdef double gw[16]
+    cdef double wk[16]
+    cdef double R[16]
+    cdef double Rerr[16]
+    cdef double Bk[16]
+    cdef double lim[16][9]  # A1, B1, A2, B2, rho and Q(|.|) of the four limits, of candidate nodes
+    cdef double mp[16]      # Frechet midpoint
+    cdef double fl[16]      # rectangle error
+    cdef int cand[16]
+    cdef int order[16]
     for q in range(n):
-        th = mid + half * RX[stage][q]
+        th = mid + half * X[q]
         lam = sin(th) / re
         cl = lam * cE
         det = cos(th)
         det = v2 * det * det  # v2 - cl^2 without the cancellation near rho = 1
         Qf = (v2 * A_ * A_ - 2.0 * cl * A_ * B_ + B_ * B_) / det
         g[q] = sgn * exp(-0.5 * Qf) / TWO_PI
-        wk[q] = half * RWK[stage][q]
+        wk[q] = half * W[q]
         gw[q] = fabs(g[q]) * wk[q]
-        sgw += gw[q]
         R[q] = 0.5
         Rerr[q] = 0.5 * gw[q]
         Bk[q] = gw[q]
+        fl[q] = 0.0
         cand[q] = gw[q] > thr
         if cand[q]:
             # conditional law of the tangential coordinates w given y = (alpha, beta)
@@ -208,7 +250,7 @@ cdef void _interval_rule(const double* Er, double lo, double hi, double target, 
             mp[q] = 0.5 * (Rv + nA1)
             Bk[q] = gw[q] * (Rv - nA1)
     # greedy: skip the smallest 0.5 Bk (in increasing order) while they add up to
-    # at most SKIP_FRAC of the target; the other candidates get the rectangle
+    # at most the budget; the other candidates get the rectangle
     for q in range(n):
         order[q] = q
     sort_by(Bk, order, n)
@@ -217,7 +259,7 @@ cdef void _interval_rule(const double* Er, double lo, double hi, double target, 
     for i in range(n):
         q = order[i]
         used += 0.5 * Bk[q]
-        if used > SKIP_FRAC * target:
+        if used > budget:
             break
         if cand[q]:
             R[q] = mp[q]
@@ -229,16 +271,50 @@ cdef void _interval_rule(const double* Er, double lo, double hi, double target, 
             Rv = rect_q(lim[q][0], lim[q][1], lim[q][2], lim[q][3], lim[q][4], lim[q][5], lim[q][6], lim[q][7], lim[q][8])
             R[q] = 0.0 if Rv < 0.0 else (1.0 if Rv > 1.0 else Rv)
             Rerr[q] = gw[q] * RECT_ERR
-            floor += gw[q] * RECT_ERR
+            fl[q] = Rerr[q]
+    for i in range(9):
+        out[i] = 0.0
     for q in range(n):
-        vK += g[q] * R[q] * wk[q]
-        vG += g[q] * R[q] * half * RWG[stage][q]
-        est += Rerr[q]
-    vK_out[0] = vK
-    est_out[0] = fabs(vK - vG) + est + 16.0 * EPS * sgw
-    # the rectangles' absolute errors and the rounding scale with the interval's
-    # weight, so halving the interval leaves their sum where it is
-    floor_out[0] = floor + 16.0 * EPS * sgw
+        out[0] += g[q] * R[q] * wk[q]
+        if WG != NULL:
+            out[1] += g[q] * R[q] * half * WG[q]
+        out[2] += Rerr[q]
+        out[3] += gw[q]
+        out[4] += fl[q]
+        if WP != NULL:
+            # a node's errors scale with its weight
+            f = WP[q] / W[q]
+            out[5] += g[q] * R[q] * wk[q] * f
+            out[6] += Rerr[q] * f
+            out[7] += gw[q] * f
+            out[8] += fl[q] * f
+
+
+cdef void _evaluate(const double* Er, Interval* iv) noexcept nogil:
+    """The interval's rule (by its stage): sets its value, error estimate
+    (|value - the embedded rule's value| plus the nodes' errors and the
+    rounding) and floor (the rectangles' errors and the rounding, which
+    scale with the interval's weight, so halving the interval leaves their
+    sum where it is). Stage 2 is Patterson's (15, 31) rule on the 15 values
+    that stage 1 left in pv, pe, psg, pfl, against the (7, 15) value vK."""
+    cdef double o[9]
+    cdef double v, sg
+    cdef int r
+    if iv.stage == 2:
+        v = iv.pe if iv.pe < SKIP_FRAC * iv.target else SKIP_FRAC * iv.target
+        _rule(Er, iv.lo, iv.hi, SKIP_FRAC * iv.target - v, PX, PW, NULL, NULL, 16, o)
+        v = iv.pv + o[0]
+        sg = iv.psg + o[3]
+        iv.est = fabs(v - iv.vK) + iv.pe + o[2] + 16.0 * EPS * sg
+        iv.floor = iv.pfl + o[4] + 16.0 * EPS * sg
+        iv.vK = v
+        return
+    r = 0 if iv.stage == 0 else 1
+    _rule(Er, iv.lo, iv.hi, SKIP_FRAC * iv.target, RX[r], RWK[r], RWG[r], PW15 if iv.stage == 1 else NULL, RN[r], o)
+    iv.vK = o[0]
+    iv.est = fabs(o[0] - o[1]) + o[2] + 16.0 * EPS * o[3]
+    iv.floor = o[4] + 16.0 * EPS * o[3]
+    iv.pv, iv.pe, iv.psg, iv.pfl = o[5], o[6], o[7], o[8]
 
 
 cdef inline bint _done(const Interval* iv) noexcept nogil:
@@ -363,17 +439,19 @@ cdef int plackett_pair(const double* zs, int VA, const double* wt, int VB, const
             w.iv[nI].target = budget / ((nE - k) * D)
             nI += 1
     spent = 0.0
-    for level in range(LEVELS + 2):
+    # stages 0 -> 1 -> 2 on the first intervals, then halves (stage 3): at most
+    # LEVELS bisections
+    for level in range(LEVELS + 3):
         cur = w.iv
         tot = 0.0
         for i in range(nI):
-            _interval_rule(E + cur[i].e * NE, cur[i].lo, cur[i].hi, cur[i].target, cur[i].stage,
-                           &cur[i].vK, &cur[i].est, &cur[i].floor)
+            _evaluate(E + cur[i].e * NE, &cur[i])
             tot += cur[i].est
         # accept every interval when the estimates fit in what is left of the
         # budget together (global acceptance, as in QUADPACK's qag), else those
-        # meeting their own target; the others get the (7, 15) rule, then halves
-        if spent + tot <= budget or level == LEVELS + 1:
+        # meeting their own target; the others get the next rule (the (3, 7)
+        # rule the (7, 15) one, that one Patterson's extension), then halves
+        if spent + tot <= budget or level == LEVELS + 2:
             for i in range(nI):
                 val[0] += cur[i].vK
                 spent += cur[i].est
@@ -385,7 +463,7 @@ cdef int plackett_pair(const double* zs, int VA, const double* wt, int VB, const
                 val[0] += cur[i].vK
                 spent += cur[i].est
             else:
-                nN += 1 if cur[i].stage == 0 else 2
+                nN += 1 if cur[i].stage <= 1 else 2
         if nN == 0:
             break
         if grow_iv(w, nN):
@@ -397,10 +475,11 @@ cdef int plackett_pair(const double* zs, int VA, const double* wt, int VB, const
             if _done(&cur[i]):
                 continue
             nxt[nN] = cur[i]
-            if cur[i].stage == 0:
-                nxt[nN].stage = 1
+            if cur[i].stage <= 1:
+                nxt[nN].stage = cur[i].stage + 1
                 nN += 1
             else:
+                nxt[nN].stage = 3
                 nxt[nN].hi = 0.5 * (cur[i].lo + cur[i].hi)
                 nxt[nN].target = 0.5 * cur[i].target
                 nxt[nN + 1] = nxt[nN]

@@ -14,11 +14,14 @@ holds one per thread::
 
 cdef struct Interval:
     int e          # live edge pair
-    int stage      # 0: (3, 7) rule, 1: (7, 15) rule
+    int stage      # 0: (3, 7) rule, 1: (7, 15), 2: (15, 31) on the (7, 15) nodes, 3: (7, 15) on a half
     double lo, hi  # in theta = asin(rho)
     double target  # share of the tolerance
-    double vK, est # Kronrod value and error estimate
+    double vK, est # the value of the interval's highest rule and its error estimate
     double floor   # the part of est that halving cannot reduce (rounding, rectangle errors)
+    # after the (7, 15) rule, its 15 nodes' part of the (15, 31) rule: value,
+    # node errors, sum of |g| w, rectangle errors (what stage 2 adds to)
+    double pv, pe, psg, pfl
 
 
 cdef struct PairWork:
