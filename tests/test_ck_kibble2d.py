@@ -155,6 +155,20 @@ def test_missing_tables_fall_back():
     assert np.all(np.abs(v - v0) <= e + e0) and np.all(e <= tol * (1 + 1e-12))
 
 
+def test_strongly_correlated_pairs_ask_for_no_tables():
+    # beyond the series' reach (r1 > 0.72) no pair asks for a table: none is
+    # built, and the values are those of the per-pair kernel
+    zs, wt, K = random_pairs(3.0, 8, seed=32)
+    m = marginals(zs, wt, K)
+    tol = np.full(8, 1e-11)
+    polys, ia, ib, C = own_frames(zs, wt, K, np.zeros(8))
+    buf, off = CK.moment_tables(polys, K, tol, m, ia, ib)
+    assert np.all(off == -1) and buf.size == 1
+    v, e, c = CK.std_pair_mass(zs, wt, K, tol, m, frames=((buf, off), ia, ib, C))
+    v0, e0, c0 = CK.std_pair_mass(zs, wt, K, tol, m)
+    assert np.array_equal(v, v0) and np.array_equal(e, e0)
+
+
 def test_bad_frames_are_refused():
     zs, wt, K = random_pairs(0.4, 4, seed=3)
     m = marginals(zs, wt, K)

@@ -219,6 +219,8 @@ def moment_tables(polys, K, tol, marginals, ia, ib):
     polygon, to the largest order its pairs may need. Returns the
     ``tables`` of :func:`std_pair_mass`'s ``frames``."""
     orders = table_orders(K, tol, marginals, ia, ib, len(polys))
+    if not orders.any():  # every pair strongly correlated (the chain's consecutive pairs): no table
+        return np.zeros(1), np.full(len(polys), -1, dtype=np.intp)
     off, size = table_layout(orders)
     buf = np.empty(max(size, 1))
     # a table of order N costs about 2e-8 N^2 s (5 edges): threads from
