@@ -24,8 +24,8 @@ Workloads (the plan resampled to 1000 steps as well, except in 3D):
   (``bench_events.py``); the ratio targets Hunter <= 20x and the chain
   bound <= 3x Boole, and the fine-step targets;
 * ``demo``: the bundled demo, 64 steps, 7 polygons, four narrow gaps;
-* ``hard``: the demo with its noise tripled (Z = V = 3e-3; risk about 0.47);
-* ``hard x4``, ``hard x6``: the demo with 4 and 6 times its noise, against
+* ``hard``: the demo with its noise tripled (Z = V = 3e-3; risk 0.41 by Monte Carlo);
+* ``hard x4``, ``hard x6``: the demo with 4 and 6 times its noise (risk 0.50, 0.64), against
   the targets of ``hard`` (at the plan's own 64 steps only);
 * ``hard coupled``: the ``hard`` noise with correlated axes
   (Z = 3e-3 [[1, 0.6], [0.6, 1]], V = 3e-3 [[1, -0.3], [-0.3, 0.5]]), so that
