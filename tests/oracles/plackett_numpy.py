@@ -91,7 +91,7 @@ RULES = ((X7, W7K, W3), (X15, W15, W7))
 # adds (the roots of the degree-16 polynomial orthogonal to x^k, k < 16, under
 # the weight prod_q (x - x_q) of the 15 nodes), their weights, and the weights
 # of the 15 nodes (in X15's order) in the 31-point rule, exact to degree 47
-# (mpmath at 60 digits; tests/test_ck_pair2d.py checks them)
+# (mpmath at 60 digits; tests/test_plackett.py checks them)
 _XP = np.array([0.998687109678466729790660660569463, 0.975383588208893369675287074951628,
                 0.912204882783262878350584611171538, 0.807688939172437509088075575912030,
                 0.667348098104300175431382116612425, 0.498636786552832004293429260084633,
@@ -355,7 +355,7 @@ def _interval_rule(E, rows, lo, hi, budget, X, WK, WG, WP, n):
         and the first, third and fourth of these with the weights WP.
     """
     half = 0.5 * (hi - lo)
-    th = (0.5 * (hi + lo))[:, None] + half[:, None] * X  # (M, 15), theta = asin(rho)
+    th = (0.5 * (hi + lo))[:, None] + half[:, None] * X  # (M, 16), theta = asin(rho)
     Er = E[rows]
     cE, v2, A_, B_ = Er[:, 0:1], Er[:, 1:2], Er[:, 2:3], Er[:, 3:4]
     r1 = np.abs(cE) / np.sqrt(v2)

@@ -73,8 +73,8 @@ for _r, (_x, _wk, _wg) in enumerate(((_xk7, _wk7, _w3), (_xgk, _wgk, _wg7))):
 # the roots of the degree-16 polynomial orthogonal to x^k (k < 16) under the
 # weight prod_q (x - x_q) of the 15 nodes, and the interpolatory weights of
 # all 31 (positive; exact to degree 47), computed with mpmath at 60 digits;
-# tests/test_ck_pair2d.py checks the nesting, the exactness and that the
-# numpy reference holds the same. The (7, 15) rule's 15 values are reused:
+# tests/test_plackett.py checks the nesting and the exactness,
+# tests/test_ck_pair2d.py that the numpy reference holds the same. The (7, 15) rule's 15 values are reused:
 # a failed (7, 15) interval costs 16 evaluations more, not 30 for its halves.
 cdef double PX[16]    # the new nodes, ascending
 cdef double PW[16]    # their weights
