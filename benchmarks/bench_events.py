@@ -57,39 +57,29 @@ def median_time(fn, repeats: int, setup=None, min_seconds: float = 0.3) -> float
     its median. One untimed warm-up call first (a cold process pays lazy
     imports, allocator growth and a CPU clock still ramping up: measured up
     to 1.5x on the first calls here)."""
-    fn() if setup is None else fn(setup())
-    ts = []
-    start = time.perf_counter()
-    while len(ts) < repeats or (time.perf_counter() - start < min_seconds and len(ts) < 1000):
-        arg = setup() if setup is not None else None
-        t = time.perf_counter()
-        fn() if setup is None else fn(arg)
-        ts.append(time.perf_counter() - t)
-    return float(np.median(ts))
+    return interleaved_medians({"fn": fn}, repeats, setup, min_seconds)["fn"]
 
 
 def interleaved_medians(fns: dict, repeats: int, setup=None, min_seconds: float = 0.3) -> dict:
     """:func:`median_time` of each of ``fns`` (name -> fn), the calls taken
     in turns (one of each per round, the order of a round rotating) for at
     least ``repeats`` rounds and as many more as fit in ``min_seconds`` per
-    function, so that a slow spell of this shared machine falls on every
-    function alike and a ratio between two of them does not depend on when
-    each was measured (a spell of a few seconds moved a 3x ratio to 4.4x
-    when they were timed one after the other)."""
+    function (setups included), so that a slow spell of this shared machine
+    falls on every function alike and a ratio between two of them does not
+    depend on when each was measured (a spell of a few seconds moved a 3x
+    ratio to 4.4x when they were timed one after the other)."""
     names = list(fns)
     for n in names:
         fns[n]() if setup is None else fns[n](setup())
     ts = {n: [] for n in names}
-    spent = 0.0
     rounds = 0
-    while rounds < repeats or (spent < min_seconds * len(names) and rounds < 1000):
+    start = time.perf_counter()
+    while rounds < repeats or (time.perf_counter() - start < min_seconds * len(names) and rounds < 1000):
         for n in names[rounds % len(names):] + names[: rounds % len(names)]:
             arg = setup() if setup is not None else None
             t = time.perf_counter()
             fns[n]() if setup is None else fns[n](arg)
-            dt = time.perf_counter() - t
-            ts[n].append(dt)
-            spent += dt
+            ts[n].append(time.perf_counter() - t)
         rounds += 1
     return {n: float(np.median(v)) for n, v in ts.items()}
 

@@ -25,6 +25,10 @@ cdef inline double fmax2(double a, double b) noexcept nogil:
     return a if a > b else b
 
 
+cdef inline double fmin2(double a, double b) noexcept nogil:
+    return a if a < b else b
+
+
 cdef inline double fmin40(double x) noexcept nogil:
     """x clipped to [-40, 40] (beyond, every normal tail is below 1e-300)."""
     return 40.0 if x > 40.0 else (-40.0 if x < -40.0 else x)

@@ -19,7 +19,7 @@ interval's rule - value of the rule embedded in it|.
 from libc.math cimport asin, ceil, cos, erfc, exp, fabs, hypot, log2, sin, sqrt
 
 from trajrisk._ck._bvn2d cimport phi_diff, rect_q
-from trajrisk._ck._inline2d cimport DBL_EPSILON, fmax2, fmin40, sort_by, spectral_norm
+from trajrisk._ck._inline2d cimport DBL_EPSILON, fmax2, fmin2, fmin40, sort_by, spectral_norm
 from trajrisk._ck._work2d cimport Interval, PairWork, grow_edges, grow_idx, grow_iv
 
 cdef double EPS = DBL_EPSILON
@@ -298,11 +298,12 @@ cdef void _evaluate(const double* Er, Interval* iv) noexcept nogil:
     sum where it is). Stage 2 is Patterson's (15, 31) rule on the 15 values
     that stage 1 left in pv, pe, psg, pfl, against the (7, 15) value vK."""
     cdef double o[9]
-    cdef double v, sg
+    cdef double v, sg, taken
     cdef int r
     if iv.stage == 2:
-        v = iv.pe if iv.pe < SKIP_FRAC * iv.target else SKIP_FRAC * iv.target
-        _rule(Er, iv.lo, iv.hi, SKIP_FRAC * iv.target - v, PX, PW, NULL, NULL, 16, o)
+        # the new nodes may skip what the 15 nodes left of the skip budget
+        taken = fmin2(iv.pe, SKIP_FRAC * iv.target)
+        _rule(Er, iv.lo, iv.hi, SKIP_FRAC * iv.target - taken, PX, PW, NULL, NULL, 16, o)
         v = iv.pv + o[0]
         sg = iv.psg + o[3]
         iv.est = fabs(v - iv.vK) + iv.pe + o[2] + 16.0 * EPS * sg
