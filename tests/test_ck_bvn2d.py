@@ -155,3 +155,30 @@ def test_bvn_rect_accuracy():
     U = B2.bvn_upper_array
     got = B2.bvn_rect_array(a1, b1, a2, b2, r)
     assert np.max(np.abs(got - (U(a1, a2, r) - U(b1, a2, r) - U(a1, b2, r) + U(b1, b2, r)))) < 1e-15
+
+
+def test_rect_truncated_series_within_its_allowance():
+    # below |rho| = 0.6 the rectangle is the tetrachoric series, stopped where
+    # its proven tail bound meets the caller's allowance (the Plackett kernel
+    # gives each node its share of the interval's target): within it of Owen's
+    # formula, for every allowance, and no worse than the full series where
+    # the allowance is below 1e-17
+    rng = np.random.default_rng(7)
+    n = 20_000
+    a1 = rng.normal(0, 2, n)
+    b1 = a1 + rng.exponential(2, n)
+    a2 = rng.normal(0, 2, n)
+    b2 = a2 + rng.exponential(2, n)
+    r = rng.uniform(-0.6, 0.6, n)
+    want = owen_upper(a1, a2, r) - owen_upper(b1, a2, r) - owen_upper(a1, b2, r) + owen_upper(b1, b2, r)
+    full = B2.bvn_rect_array(a1, b1, a2, b2, r)
+    used = []
+    for tail in (1e-14, 1e-11, 1e-8, 1e-5, 1e-3):
+        got = B2.bvn_rect_array(a1, b1, a2, b2, r, np.full(n, tail))
+        assert np.max(np.abs(got - want)) <= tail + 1e-15
+        used.append(np.max(np.abs(got - full)))
+    assert used[-1] > 1e-6  # the series is truncated: the allowance is not an untested path
+    assert np.array_equal(B2.bvn_rect_array(a1, b1, a2, b2, r, np.full(n, 1e-30)), full)
+    # above |rho| = 0.6 the allowance is not used
+    r2 = np.where(r < 0, -1.0, 1.0) * (0.6 + 0.65 * np.abs(r))  # |r2| in [0.6, 0.99]
+    assert np.array_equal(B2.bvn_rect_array(a1, b1, a2, b2, r2, np.full(n, 1e-3)), B2.bvn_rect_array(a1, b1, a2, b2, r2))

@@ -73,9 +73,14 @@ def test_against_the_numpy_kernel(kmag):
     new, enew, cert = CK.std_pair_mass(zs, wt, K, tol, m)
     assert np.all(np.abs(new - old) <= enew + eold)
     assert np.all(enew <= tol) and np.all(enew >= 0)
-    # the compiled Plackett path is the numpy algorithm: the same values to rounding
+    # the compiled Plackett path is the numpy algorithm: the same intervals
+    # (errors within the rectangles' different rounding allowances), and the
+    # same values but for the tetrachoric series, which the compiled one
+    # truncates within the allowance both count (_TRUNC_FRAC of each
+    # interval's target: of the tolerance in all)
     pl, epl, _ = CK.plackett_pair_mass(zs, wt, K, tol, m)
-    assert np.all(np.abs(pl - old) <= 1e-14)
+    assert np.all(np.abs(pl - old) <= PK._TRUNC_FRAC * tol + 1e-14)
+    assert np.allclose(epl, eold, rtol=0.05, atol=1e-15)
 
 
 def _against_cells(kmag, n, seed, anisotropic=True):

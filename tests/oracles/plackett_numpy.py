@@ -123,6 +123,8 @@ _K15_FROM = 1.5  # |K| above which the (7, 15) rule, not (3, 7), is tried first
 _SCREEN_FRAC = 0.25  # share of tol for edge pairs skipped by the a-priori bound
 _TARGET_FRAC = 0.4  # share of tol for the quadrature (error estimates and skipped nodes)
 _SKIP_FRAC = 0.25  # share of an interval's target that negligible nodes may take
+_TRUNC_FRAC = 0.05  # share of it for the truncation of the compiled kernel's tetrachoric series
+_TET_TO, _TET_TAIL = 0.6, 1e-17  # the series' range of |rho| and least truncation bound (trajrisk._ck._bvn2d)
 
 
 def _graded_mesh(one_minus_r, owner, grade):
@@ -289,6 +291,10 @@ def std_pair_mass_plackett(zs, wt, K, tol, marginals):
         owner = pi[rows]
         fits = spent + np.bincount(owner, weights=est, minlength=N) <= budget
         acc = (est <= target) | fits[owner] | (level == _LEVELS + 2)
+        if not acc.all():
+            left = budget - spent - np.bincount(owner[acc], weights=est[acc], minlength=N)
+            acc, scale = _share_slack(acc, est, target, owner, left)
+            target = target * scale
         if acc.any():
             val += np.bincount(owner[acc], weights=vK[acc], minlength=N)
             spent += np.bincount(owner[acc], weights=est[acc], minlength=N)
@@ -305,6 +311,32 @@ def std_pair_mass_plackett(zs, wt, K, tol, marginals):
         part = np.concatenate([nxt_part[up], np.zeros((2 * np.count_nonzero(sp), 4))])
         stage = np.concatenate([stage[up] + 1, np.full(2 * np.count_nonzero(sp), 3)])
     return val, err + spent, certified
+
+
+def _share_slack(acc, est, target, owner, left):
+    """What the accepted intervals left of their targets, given to the
+    others (``left`` (N,): what is left of each polygon pair's budget after
+    the estimates accepted): those least over their targets are accepted
+    too while the estimates accepted and the targets of the rest fit in the
+    budget, and the rest get their targets scaled up to what is then left.
+    Returns the new ``acc`` and each interval's scale of its target (1
+    where accepted)."""
+    acc = acc.copy()
+    nd = np.flatnonzero(~acc)
+    over = est[nd] - target[nd]
+    o = np.lexsort((over, owner[nd]))  # per polygon pair, by increasing excess
+    nd, over = nd[o], over[o]
+    own = owner[nd]
+    slack = left - np.bincount(own, weights=target[nd], minlength=left.size)
+    first = np.flatnonzero(np.r_[True, own[1:] != own[:-1]])
+    run = np.cumsum(over)
+    run -= np.repeat(run[first] - over[first], np.diff(np.r_[first, own.size]))  # within the polygon pair
+    take = nd[run <= slack[own]]
+    acc[take] = True
+    left = left - np.bincount(owner[take], weights=est[take], minlength=left.size)
+    rest = np.bincount(owner[~acc], weights=target[~acc], minlength=left.size)
+    scale = np.where((rest > 0) & (left > rest), left / np.where(rest > 0, rest, 1.0), 1.0)
+    return acc, np.where(acc, 1.0, scale[owner])
 
 
 def _rules(E, rows, lo, hi, target, stage, part):
@@ -324,7 +356,8 @@ def _rules(E, rows, lo, hi, target, stage, part):
     s = np.empty((rows.size, 7))
     for i in groups:
         st = stage[i]
-        s[i] = _interval_rule(E, rows[i], lo[i], hi[i], skip[i], _RX[st], _RWK[st], _RWG[st], _RWP[st], _RN[st])
+        s[i] = _interval_rule(E, rows[i], lo[i], hi[i], skip[i], _TRUNC_FRAC * target[i], _RX[st], _RWK[st], _RWG[st],
+                              _RWP[st], _RN[st])
     v, vg, rerr, sgw = s[:, 0], s[:, 1], s[:, 2], s[:, 3]
     p2 = stage == 2
     vK = np.where(p2, part[:, 1] + v, v)
@@ -334,7 +367,7 @@ def _rules(E, rows, lo, hi, target, stage, part):
     return vK, est, nxt
 
 
-def _interval_rule(E, rows, lo, hi, budget, X, WK, WG, WP, n):
+def _interval_rule(E, rows, lo, hi, budget, trunc, X, WK, WG, WP, n):
     """One rule's sums of int_lo^hi c f_y R dlam per interval.
 
     E holds the edge-pair constants (one row each), rows the edge pair of
@@ -346,7 +379,11 @@ def _interval_rule(E, rows, lo, hi, budget, X, WK, WG, WP, n):
     width of the Frechet bounds max(0, P1 + P2 - 1) <= R <= min(P1, P2),
     P1 = P(w1 in I1), P2 = P(w2 in I2)) take the midpoint of those bounds,
     half their width as error, while these errors add up to at most
-    ``budget`` (M,).
+    ``budget`` (M,). The others' rectangle probabilities may err by
+    trunc / (n |g| w) more each where the compiled kernel sums the
+    tetrachoric series (|rho| < 0.6; at least 1e-17), ``trunc`` (M,) in all:
+    that allowance is counted in their errors here too (the values here are
+    Owen's formula's, within it).
 
     Returns
     -------
@@ -416,7 +453,9 @@ def _interval_rule(E, rows, lo, hi, budget, X, WK, WG, WP, n):
             Rv, Re = _rect_mass(A1[f_], B1[f_], A2[f_], B2[f_], nA1[f_], nB1[f_], nA2[f_], nB2[f_],
                                 rho, np.sqrt(np.maximum((1.0 - rho) * (1.0 + rho), 1e-300)))
             R[mi[f_], qi[f_]] = Rv
-            Rerr[mi[f_], qi[f_]] = gw[mi[f_], qi[f_]] * Re
+            gf = gw[mi[f_], qi[f_]]
+            allow = np.where(np.abs(rho) < _TET_TO, np.maximum(np.broadcast_to(trunc / n, (lam.shape[0],))[mi[f_]] / gf, _TET_TAIL), 0.0)
+            Rerr[mi[f_], qi[f_]] = gf * (Re + allow)
     R = np.where(cand, R, 0.5)
     gR = g * R
     # a node's errors scale with its weight

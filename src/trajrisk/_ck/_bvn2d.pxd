@@ -1,7 +1,7 @@
 # cython: language_level=3
 """C-level entry points of the standard bivariate normal probabilities (see _bvn2d.pyx)."""
 
-from libc.math cimport erfc
+from libc.math cimport erfc, fabs
 
 
 cdef inline double Q(double x) noexcept nogil:
@@ -14,4 +14,13 @@ cdef double bvn_upper(double h, double k, double r) noexcept nogil
 cdef double bvn_rect(double a1, double b1, double a2, double b2, double r) noexcept nogil
 cdef double phi_diff(double a, double b, double qa, double qb) noexcept nogil
 cdef double rect_q(double a1, double b1, double a2, double b2, double r,
-                   double qa1, double qb1, double qa2, double qb2) noexcept nogil
+                   double qa1, double qb1, double qa2, double qb2, double tail) noexcept nogil
+
+
+cdef inline double tail_allowance(double r, double tail) noexcept nogil:
+    """What :c:func:`rect_q` may add to its error at correlation r given
+    ``tail``: the tetrachoric series' truncation where |r| < TET_TO = 0.6,
+    at least TET_TAIL = 1e-17 (_bvn2d.pyx's constants), and 0 elsewhere."""
+    if fabs(r) < 0.6:
+        return tail if tail > 1e-17 else 1e-17
+    return 0.0

@@ -40,7 +40,7 @@ cdef double INV_SQRT2 = 0.7071067811865476
 cdef double BIG = 9.0  # Q(9) = 1.1e-19: a limit beyond counts as infinite (rect_q)
 cdef double GL_TO = 0.925  # Genz's Gauss-Legendre form below (cheaper there), Owen's formula above
 cdef double TET_TO = 0.6    # rect_q: the tetrachoric series below (cheaper there than Gauss-Legendre)
-cdef double TET_TAIL = 1e-17  # its proven truncation bound
+cdef double TET_TAIL = 1e-17  # its proven truncation bound (bvn_rect; rect_q takes its caller's, at least this)
 DEF TET_N = 160             # and its largest order (|r| < TET_TO needs at most 80)
 cdef double CRAMER = 0.4334178408720567  # Cramer's constant 1.086435 / sqrt(2 pi)
 
@@ -345,7 +345,8 @@ cdef double bvn_upper(double h, double k, double r) noexcept nogil:
             - _owen_t2(h, k, r, sqrt((1.0 - r) * (1.0 + r)), 1.0 - r, 1.0 + r, qh, qk))
 
 
-cdef double _tetrachoric(double a1, double b1, double a2, double b2, double r, double P1, double P2) noexcept nogil:
+cdef double _tetrachoric(double a1, double b1, double a2, double b2, double r, double P1, double P2,
+                         double tail) noexcept nogil:
     """P(a1 < W1 < b1, a2 < W2 < b2) for |r| < TET_TO by the tetrachoric
     series (Pearson 1900; Mehler's expansion of the bivariate density
     integrated over the rectangle, Kendall and Stuart, "The Advanced Theory
@@ -358,7 +359,7 @@ cdef double _tetrachoric(double a1, double b1, double a2, double b2, double r, d
     (Abramowitz and Stegun 22.14.17) bounds |g_k(x)| by CRAMER exp(-x^2 / 4),
     so the terms after order N add up to at most
     C1 C2 |r|^(N+1) / ((N + 1) (1 - |r|)), C_i = CRAMER (exp(-a_i^2 / 4) +
-    exp(-b_i^2 / 4)): the order grows until that is below TET_TAIL. Four
+    exp(-b_i^2 / 4)): the order grows until that is below ``tail``. Four
     exponentials and a short recurrence instead of 24 to 48 of Genz's.
     """
     cdef double x[4]
@@ -382,7 +383,7 @@ cdef double _tetrachoric(double a1, double b1, double a2, double b2, double r, d
         g1[i] = 0.0
     rn = ar * c1 * c2 / (1.0 - ar)  # bound of the tail after order 0, times (N + 1)
     for n in range(1, TET_N):
-        if rn <= TET_TAIL * n:
+        if rn <= tail * n:
             break
         pw *= r
         u = g0[0] - g0[1]
@@ -398,9 +399,11 @@ cdef double _tetrachoric(double a1, double b1, double a2, double b2, double r, d
 
 
 cdef double rect_q(double a1, double b1, double a2, double b2, double r,
-                   double qa1, double qb1, double qa2, double qb2) noexcept nogil:
+                   double qa1, double qb1, double qa2, double qb2, double tail) noexcept nogil:
     """P(a1 < W1 < b1, a2 < W2 < b2), standard bivariate normal of correlation
-    r, given the tail masses qx = Q(|x|) of the four limits.
+    r, given the tail masses qx = Q(|x|) of the four limits, within ``tail``
+    (>= TET_TAIL) more where |r| < TET_TO: the truncation bound of the
+    tetrachoric series, which the caller counts in its error.
 
     Inclusion-exclusion over the corners, by Genz's Gauss-Legendre form for
     |r| < GL_TO (cheaper there: 6 or 12 exponentials per corner, and the
@@ -423,15 +426,16 @@ cdef double rect_q(double a1, double b1, double a2, double b2, double r,
         return 0.0
     if fabs(r) < TET_TO:
         return _tetrachoric(a1, b1, a2, b2, r, phi_diff(a1, b1, qa1 if a1 > -BIG else 0.0, qb1 if b1 < BIG else 0.0),
-                            phi_diff(a2, b2, qa2 if a2 > -BIG else 0.0, qb2 if b2 < BIG else 0.0))
+                            phi_diff(a2, b2, qa2 if a2 > -BIG else 0.0, qb2 if b2 < BIG else 0.0),
+                            tail if tail > TET_TAIL else TET_TAIL)
     if a1 <= -BIG:
         if b1 >= BIG:
             return phi_diff(a2, b2, qa2, qb2)
-        return rect_q(-b1, BIG, a2, b2, -r, qb1, 0.0, qa2, qb2)
+        return rect_q(-b1, BIG, a2, b2, -r, qb1, 0.0, qa2, qb2, tail)
     if a2 <= -BIG:
         if b2 >= BIG:
             return phi_diff(a1, b1, qa1, qb1)
-        return rect_q(a1, b1, -b2, BIG, -r, qa1, qb1, qb2, 0.0)
+        return rect_q(a1, b1, -b2, BIG, -r, qa1, qb1, qb2, 0.0, tail)
     hi1 = b1 < BIG
     hi2 = b2 < BIG
     if r >= 1.0 or r <= -1.0:
@@ -465,7 +469,7 @@ cdef double rect_q(double a1, double b1, double a2, double b2, double r,
 cdef double bvn_rect(double a1, double b1, double a2, double b2, double r) noexcept nogil:
     """P(a1 < W1 < b1, a2 < W2 < b2), standard bivariate normal of correlation r
     (:c:func:`rect_q` with the four tail masses computed here)."""
-    return rect_q(a1, b1, a2, b2, r, Q(fabs(a1)), Q(fabs(b1)), Q(fabs(a2)), Q(fabs(b2)))
+    return rect_q(a1, b1, a2, b2, r, Q(fabs(a1)), Q(fabs(b1)), Q(fabs(a2)), Q(fabs(b2)), TET_TAIL)
 
 
 # ------------------------------------------------------------ Python level
@@ -505,12 +509,15 @@ def bvn_upper_array(h, k, r):
     return out
 
 
-def bvn_rect_array(a1, b1, a2, b2, r):
-    """P(a1 < W1 < b1, a2 < W2 < b2) elementwise (:c:func:`bvn_rect`)."""
+def bvn_rect_array(a1, b1, a2, b2, r, tail=None):
+    """P(a1 < W1 < b1, a2 < W2 < b2) elementwise (:c:func:`bvn_rect`), or
+    :c:func:`rect_q` with the truncation allowance ``tail`` (an array too)."""
     import numpy as np
 
-    a1, b1, a2, b2, r = (np.ascontiguousarray(x, dtype=np.float64) for x in np.broadcast_arrays(a1, b1, a2, b2, r))
+    a1, b1, a2, b2, r, tl = (np.ascontiguousarray(x, dtype=np.float64)
+                             for x in np.broadcast_arrays(a1, b1, a2, b2, r, TET_TAIL if tail is None else tail))
     out = np.empty(a1.shape[0])
+    cdef const double[::1] TL = tl
     cdef const double[::1] A1 = a1
     cdef const double[::1] B1 = b1
     cdef const double[::1] A2 = a2
@@ -520,5 +527,6 @@ def bvn_rect_array(a1, b1, a2, b2, r):
     cdef Py_ssize_t i
     with nogil:
         for i in range(A1.shape[0]):
-            O[i] = bvn_rect(A1[i], B1[i], A2[i], B2[i], R[i])
+            O[i] = rect_q(A1[i], B1[i], A2[i], B2[i], R[i], Q(fabs(A1[i])), Q(fabs(B1[i])), Q(fabs(A2[i])), Q(fabs(B2[i])),
+                          TL[i])
     return out

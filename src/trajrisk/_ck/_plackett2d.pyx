@@ -18,7 +18,7 @@ interval's rule - value of the rule embedded in it|.
 
 from libc.math cimport asin, ceil, cos, erfc, exp, fabs, hypot, log2, sin, sqrt
 
-from trajrisk._ck._bvn2d cimport phi_diff, rect_q
+from trajrisk._ck._bvn2d cimport phi_diff, rect_q, tail_allowance
 from trajrisk._ck._inline2d cimport DBL_EPSILON, fmax2, fmin2, fmin40, sort_by, spectral_norm
 from trajrisk._ck._work2d cimport Interval, PairWork, grow_edges, grow_idx, grow_iv
 
@@ -34,6 +34,7 @@ cdef double K15_FROM = 1.5
 cdef double SCREEN_FRAC = 0.25
 cdef double TARGET_FRAC = 0.4
 cdef double SKIP_FRAC = 0.25
+cdef double TRUNC_FRAC = 0.05
 cdef double RECT_ERR = 2e-15  # absolute error of one bvn_rect (tests/test_ck_bvn2d.py measures < 1e-15)
 
 # Gauss-Kronrod rules on [-1, 1]: (7, 15) (QUADPACK qk15) and (3, 7) (Kronrod 1965),
@@ -164,14 +165,17 @@ cdef int _frames(const double* P, int V, double* F) noexcept nogil:
 DEF NE = 14  # constants per live edge pair
 
 
-cdef void _rule(const double* Er, double lo, double hi, double budget, const double* X, const double* W,
-                const double* WG, const double* WP, int n, double* out) noexcept nogil:
+cdef void _rule(const double* Er, double lo, double hi, double budget, double trunc, const double* X,
+                const double* W, const double* WG, const double* WP, int n, double* out) noexcept nogil:
     """One rule's sums of int_lo^hi c f_y R d lam over one interval in theta
     = asin(rho) (tests/oracles/plackett_numpy.py is the numpy reference), n
     <= 16 nodes X with weights W on [-1, 1]: nodes with provably small
     contributions take the midpoint of their bounds (R in [0, 1], or the
     Frechet bounds of R from the two interval masses), with half its width
-    as error, while those errors add up to at most ``budget``. Sets out[0]
+    as error, while those errors add up to at most ``budget``; the others'
+    rectangle probabilities may err by trunc / (n |g| w) more each (the
+    tetrachoric series' truncation, :c:func:`rect_q`), at most ``trunc`` in
+    all, counted in their errors. Sets out[0]
     the value, out[1] the value with the weights WG (embedded rule; unless
     NULL), out[2] the nodes' errors, out[3] sum |g| w, out[4] the rectangles'
     errors; and with WP (unless NULL) out[5..8] the same four with the
@@ -268,10 +272,11 @@ cdef void _rule(const double* Er, double lo, double hi, double budget, const dou
     for i in range(m, n):
         q = order[i]
         if cand[q]:
-            Rv = rect_q(lim[q][0], lim[q][1], lim[q][2], lim[q][3], lim[q][4], lim[q][5], lim[q][6], lim[q][7], lim[q][8])
+            f = trunc / (n * gw[q])
+            Rv = rect_q(lim[q][0], lim[q][1], lim[q][2], lim[q][3], lim[q][4], lim[q][5], lim[q][6], lim[q][7], lim[q][8], f)
             R[q] = 0.0 if Rv < 0.0 else (1.0 if Rv > 1.0 else Rv)
-            Rerr[q] = gw[q] * RECT_ERR
-            fl[q] = Rerr[q]
+            fl[q] = gw[q] * RECT_ERR
+            Rerr[q] = fl[q] + gw[q] * tail_allowance(lim[q][4], f)
     for i in range(9):
         out[i] = 0.0
     for q in range(n):
@@ -303,7 +308,7 @@ cdef void _evaluate(const double* Er, Interval* iv) noexcept nogil:
     if iv.stage == 2:
         # the new nodes may skip what the 15 nodes left of the skip budget
         taken = fmin2(iv.pe, SKIP_FRAC * iv.target)
-        _rule(Er, iv.lo, iv.hi, SKIP_FRAC * iv.target - taken, PX, PW, NULL, NULL, 16, o)
+        _rule(Er, iv.lo, iv.hi, SKIP_FRAC * iv.target - taken, TRUNC_FRAC * iv.target, PX, PW, NULL, NULL, 16, o)
         v = iv.pv + o[0]
         sg = iv.psg + o[3]
         iv.est = fabs(v - iv.vK) + iv.pe + o[2] + 16.0 * EPS * sg
@@ -311,7 +316,8 @@ cdef void _evaluate(const double* Er, Interval* iv) noexcept nogil:
         iv.vK = v
         return
     r = 0 if iv.stage == 0 else 1
-    _rule(Er, iv.lo, iv.hi, SKIP_FRAC * iv.target, RX[r], RWK[r], RWG[r], PW15 if iv.stage == 1 else NULL, RN[r], o)
+    _rule(Er, iv.lo, iv.hi, SKIP_FRAC * iv.target, TRUNC_FRAC * iv.target, RX[r], RWK[r], RWG[r],
+          PW15 if iv.stage == 1 else NULL, RN[r], o)
     iv.vK = o[0]
     iv.est = fabs(o[0] - o[1]) + o[2] + 16.0 * EPS * o[3]
     iv.floor = o[4] + 16.0 * EPS * o[3]
@@ -324,6 +330,20 @@ cdef inline bint _done(const Interval* iv) noexcept nogil:
     than the floor itself (a tol below what doubles deliver): refining could
     not lower either much."""
     return iv.est <= iv.target or iv.est <= fmax2(iv.floor + 0.5 * iv.target, 2.0 * iv.floor)
+
+
+cdef inline void _sort_over(const Interval* iv, int* idx, int n) noexcept nogil:
+    """idx[0..n) reordered so that est - target increases (insertion sort, stable)."""
+    cdef int i, j, t
+    cdef double k
+    for i in range(1, n):
+        t = idx[i]
+        k = iv[t].est - iv[t].target
+        j = i - 1
+        while j >= 0 and iv[idx[j]].est - iv[idx[j]].target > k:
+            idx[j + 1] = idx[j]
+            j -= 1
+        idx[j + 1] = t
 
 
 cdef int plackett_pair(const double* zs, int VA, const double* wt, int VB, const double* K, double tol,
@@ -341,7 +361,10 @@ cdef int plackett_pair(const double* zs, int VA, const double* wt, int VB, const
     cdef double* E
     cdef double* bound
     cdef double ax, ay, tx, ty, bx, by, sx, sy, c, v2, sv2, Qmin, re, cum, budget, spent, tot
-    cdef double llo, lhi
+    cdef double llo, lhi, tnd, left, over, scale
+    cdef int* acc
+    cdef int* lst
+    cdef int nL
     cdef double* Er
     cdef Interval* cur
     cdef Interval* nxt
@@ -457,13 +480,45 @@ cdef int plackett_pair(const double* zs, int VA, const double* wt, int VB, const
                 val[0] += cur[i].vK
                 spent += cur[i].est
             break
-        # else the intervals that are done (_done) are accepted one by one
-        nN = 0
+        # else the intervals that are done (_done) are accepted one by one;
+        # acc = w.idx[0..nI) (1: accepted), the others listed in w.idx[nI..)
+        if grow_idx(w, 2 * nI):
+            return -1
+        acc = w.idx
+        lst = w.idx + nI
+        nL = 0
+        tnd = 0.0
         for i in range(nI):
-            if _done(&cur[i]):
+            acc[i] = _done(&cur[i])
+            if acc[i]:
                 val[0] += cur[i].vK
                 spent += cur[i].est
             else:
+                lst[nL] = i
+                nL += 1
+                tnd += cur[i].target
+        if nL == 0:
+            break
+        # what the accepted intervals left of their targets goes to the others:
+        # those least over their targets are accepted while the estimates
+        # accepted and the targets of the rest fit in the budget, and the rest
+        # get their targets scaled up to what is left
+        _sort_over(cur, lst, nL)
+        left = budget - spent - tnd
+        for j in range(nL):
+            i = lst[j]
+            over = cur[i].est - cur[i].target
+            if over > left:
+                break
+            left -= over
+            acc[i] = 1
+            val[0] += cur[i].vK
+            spent += cur[i].est
+            tnd -= cur[i].target
+        scale = (budget - spent) / tnd if tnd > 0.0 and budget - spent > tnd else 1.0
+        nN = 0
+        for i in range(nI):
+            if not acc[i]:
                 nN += 1 if cur[i].stage <= 1 else 2
         if nN == 0:
             break
@@ -471,18 +526,20 @@ cdef int plackett_pair(const double* zs, int VA, const double* wt, int VB, const
             return -1
         cur = w.iv
         nxt = w.iv_next
+        acc = w.idx
         nN = 0
         for i in range(nI):
-            if _done(&cur[i]):
+            if acc[i]:
                 continue
             nxt[nN] = cur[i]
+            nxt[nN].target = scale * cur[i].target
             if cur[i].stage <= 1:
                 nxt[nN].stage = cur[i].stage + 1
                 nN += 1
             else:
                 nxt[nN].stage = 3
                 nxt[nN].hi = 0.5 * (cur[i].lo + cur[i].hi)
-                nxt[nN].target = 0.5 * cur[i].target
+                nxt[nN].target = 0.5 * nxt[nN].target
                 nxt[nN + 1] = nxt[nN]
                 nxt[nN + 1].lo = nxt[nN].hi
                 nxt[nN + 1].hi = cur[i].hi
