@@ -131,19 +131,26 @@ def test_bvn_extremes_reference_values():
         assert abs(mp_upper(h, k, r) - want) <= 1e-17 + 1e-15 * want
 
 
+def random_rects(rng, n, spread, rmax):
+    """n random rectangles [a1, b1] x [a2, b2] (lower limits N(0, spread^2),
+    widths exponential of mean 2), correlations uniform in (-rmax, rmax),
+    and their probabilities by four Owen corners."""
+    a1 = rng.normal(0, spread, n)
+    b1 = a1 + rng.exponential(2, n)
+    a2 = rng.normal(0, spread, n)
+    b2 = a2 + rng.exponential(2, n)
+    r = rng.uniform(-rmax, rmax, n)
+    return a1, b1, a2, b2, r, owen_upper(a1, a2, r) - owen_upper(b1, a2, r) - owen_upper(a1, b2, r) + owen_upper(b1, b2, r)
+
+
 def test_bvn_rect_accuracy():
     # the rectangles' absolute error against four Owen corners (the kernel
     # assumes RECT_ERR = 2e-15), and the shared-node corners against four
     # separate bvn_upper calls near |rho| = 1
     rng = np.random.default_rng(1)
     n = 40_000
-    a1 = rng.normal(0, 3, n)
-    b1 = a1 + rng.exponential(2, n)
-    a2 = rng.normal(0, 3, n)
-    b2 = a2 + rng.exponential(2, n)
-    r = rng.uniform(-0.99, 0.99, n)
+    a1, b1, a2, b2, r, want = random_rects(rng, n, 3.0, 0.99)
     got = B2.bvn_rect_array(a1, b1, a2, b2, r)
-    want = owen_upper(a1, a2, r) - owen_upper(b1, a2, r) - owen_upper(a1, b2, r) + owen_upper(b1, b2, r)
     assert np.max(np.abs(got - want)) < 1e-15
     # infinite sides (a limit beyond +-9 counts as infinite): P(W1 < b1, W2 > a2), P(W1 > a1, W2 < b2), P(W2 in [a2, b2])
     inf = np.full(n, 40.0)
@@ -163,14 +170,8 @@ def test_rect_truncated_series_within_its_allowance():
     # gives each node its share of the interval's target): within it of Owen's
     # formula, for every allowance, and no worse than the full series where
     # the allowance is below 1e-17
-    rng = np.random.default_rng(7)
     n = 20_000
-    a1 = rng.normal(0, 2, n)
-    b1 = a1 + rng.exponential(2, n)
-    a2 = rng.normal(0, 2, n)
-    b2 = a2 + rng.exponential(2, n)
-    r = rng.uniform(-0.6, 0.6, n)
-    want = owen_upper(a1, a2, r) - owen_upper(b1, a2, r) - owen_upper(a1, b2, r) + owen_upper(b1, b2, r)
+    a1, b1, a2, b2, r, want = random_rects(np.random.default_rng(7), n, 2.0, 0.6)
     full = B2.bvn_rect_array(a1, b1, a2, b2, r)
     used = []
     for tail in (1e-14, 1e-11, 1e-8, 1e-5, 1e-3):

@@ -98,6 +98,25 @@ def test_against_cell_quadrature(kmag):
     _against_cells(kmag, 10, seed=int(100 * kmag) + 5)
 
 
+def test_very_strong_pair_errors_hold_at_every_tolerance():
+    # |K| = 30 (canonical correlation 0.9994, as consecutive steps of a fine
+    # plan): an edge pair of correlation 0.49 whose integrand turns in the
+    # last 2% of its range, where the rectangle probability follows the
+    # pair's near-degenerate law. On one interval, the (7, 15) rule and its
+    # embedded Gauss rule agreed within 7.8e-12 but were 2.2e-10 off, and the
+    # error reported between tol = 1.05e-10 and 1e-9 was up to 6 times too
+    # small; the mesh is now graded by the pair's correlation too
+    zs, wt, K = random_pairs(30.0, 40, 317, anisotropic=False)
+    k = slice(27, 28)
+    zs, wt, K = zs[k], wt[k], K[k]
+    m = marginals(zs, wt, K)
+    ref, ref_err = std_pair_mass_cells(zs, wt, K, np.full(1, 1e-14))
+    for tol in (1e-11, 1e-10, 1.05e-10, 1.1e-10, 1.5e-10, 3e-10, 1e-9, 3e-9):
+        for p, e, _ in (CK.std_pair_mass(zs, wt, K, np.full(1, tol), m), PK.std_pair_mass_plackett(zs, wt, K, np.full(1, tol), m)):
+            assert abs(p[0] - ref[0]) <= e[0] + ref_err[0] + 1e-15, tol
+            assert e[0] <= tol
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("kmag", [0.01, 0.1, 0.3, 0.5, 1.0, 2.0, 4.0, 8.0, 16.0, 30.0, 60.0])
 def test_against_cell_quadrature_many(kmag):

@@ -28,8 +28,8 @@ sqrt(var(b_j.x_t)) the correlation of the two normal coordinates (the
 substitution of Drezner and Wesolowsky 1990 for the bivariate normal): there
 f_y d lam = exp(-Q / 2) d theta / (2 pi |c_ij|), without the density's
 1 / sqrt(1 - rho^2), which peaks as rho nears 1. Gauss-Kronrod on a mesh
-graded towards theta_max = asin(rho(1)) (breaks lam = 1 - 2^-3k, mapped to
-theta, down to about 1 - rho(1)). Each interval first gets the (3, 7) rule
+graded towards theta_max = asin(rho(1)) (breaks lam = 1 - 2^-4k, mapped to
+theta, down to about 1 - max(rho(1), the pair's canonical correlation)). Each interval first gets the (3, 7) rule
 (weak correlation) or the (7, 15) rule; where |K - G| exceeds the
 interval's share of the tolerance (and the estimates of the polygon pair
 do not fit its budget together), the (3, 7) interval gets the (7, 15) rule,
@@ -269,18 +269,21 @@ def std_pair_mass_plackett(zs, wt, K, tol, marginals):
     # per edge pair, the correlation of (a.z, b.y) at lam = 1 and the mesh
     # in theta = asin(lam r1), graded towards Theta = asin(r1)
     r1 = np.minimum(np.abs(E[:, 0]) / np.sqrt(E[:, 1]), 1.0)
-    rows, lo, hi, DE = _graded_mesh(1.0 - r1, np.arange(r1.size), _GRADE)
+    # graded by the larger of r1 and the pair's largest canonical correlation
+    # |K| / sqrt(1 + |K|^2): near lam = 1 the rectangle probability of an edge
+    # pair of moderate r1 changes at the pair's rate
+    fro = np.sum(K * K, axis=(1, 2))
+    detK = K[:, 0, 0] * K[:, 1, 1] - K[:, 0, 1] * K[:, 1, 0]
+    kn = np.sqrt(0.5 * (fro + np.sqrt(np.maximum(fro * fro - 4.0 * detK * detK, 0.0))))  # spectral norm
+    rp = kn / np.sqrt(1.0 + kn * kn)
+    rows, lo, hi, DE = _graded_mesh(1.0 - np.maximum(r1, rp[pi]), np.arange(r1.size), _GRADE)
     lo, hi = np.arcsin(lo * r1[rows]), np.arcsin(hi * r1[rows])
     nE = np.bincount(pi, minlength=N)
     # quadrature error allowed per polygon pair: its share, with what the screening left of its own
     budget = _TARGET_FRAC * tol + (_SCREEN_FRAC * tol - screened)
     target = budget[pi[rows]] / (nE[pi[rows]] * DE[rows])
     spent = np.zeros(N)  # error estimates of the intervals accepted so far
-    # the (7, 15) rule first where the polygon pair is strongly correlated:
-    # its largest canonical correlation is k / sqrt(1 + k^2), k = |K|_2
-    fro = np.sum(K * K, axis=(1, 2))
-    detK = K[:, 0, 0] * K[:, 1, 1] - K[:, 0, 1] * K[:, 1, 0]
-    kn = np.sqrt(0.5 * (fro + np.sqrt(np.maximum(fro * fro - 4.0 * detK * detK, 0.0))))  # spectral norm
+    # the (7, 15) rule first where the polygon pair is strongly correlated
     stage = np.where(kn[pi[rows]] > _K15_FROM, 1, 0)
     part = np.zeros((rows.size, 4))  # stage 2's inputs: (7, 15) value, and the 15 nodes' part
     for level in range(_LEVELS + 3):  # stages 0 -> 1 -> 2, then at most _LEVELS bisections
@@ -291,10 +294,6 @@ def std_pair_mass_plackett(zs, wt, K, tol, marginals):
         owner = pi[rows]
         fits = spent + np.bincount(owner, weights=est, minlength=N) <= budget
         acc = (est <= target) | fits[owner] | (level == _LEVELS + 2)
-        if not acc.all():
-            left = budget - spent - np.bincount(owner[acc], weights=est[acc], minlength=N)
-            acc, scale = _share_slack(acc, est, target, owner, left)
-            target = target * scale
         if acc.any():
             val += np.bincount(owner[acc], weights=vK[acc], minlength=N)
             spent += np.bincount(owner[acc], weights=est[acc], minlength=N)
@@ -311,32 +310,6 @@ def std_pair_mass_plackett(zs, wt, K, tol, marginals):
         part = np.concatenate([nxt_part[up], np.zeros((2 * np.count_nonzero(sp), 4))])
         stage = np.concatenate([stage[up] + 1, np.full(2 * np.count_nonzero(sp), 3)])
     return val, err + spent, certified
-
-
-def _share_slack(acc, est, target, owner, left):
-    """What the accepted intervals left of their targets, given to the
-    others (``left`` (N,): what is left of each polygon pair's budget after
-    the estimates accepted): those least over their targets are accepted
-    too while the estimates accepted and the targets of the rest fit in the
-    budget, and the rest get their targets scaled up to what is then left.
-    Returns the new ``acc`` and each interval's scale of its target (1
-    where accepted)."""
-    acc = acc.copy()
-    nd = np.flatnonzero(~acc)
-    over = est[nd] - target[nd]
-    o = np.lexsort((over, owner[nd]))  # per polygon pair, by increasing excess
-    nd, over = nd[o], over[o]
-    own = owner[nd]
-    slack = left - np.bincount(own, weights=target[nd], minlength=left.size)
-    first = np.flatnonzero(np.r_[True, own[1:] != own[:-1]])
-    run = np.cumsum(over)
-    run -= np.repeat(run[first] - over[first], np.diff(np.r_[first, own.size]))  # within the polygon pair
-    take = nd[run <= slack[own]]
-    acc[take] = True
-    left = left - np.bincount(owner[take], weights=est[take], minlength=left.size)
-    rest = np.bincount(owner[~acc], weights=target[~acc], minlength=left.size)
-    scale = np.where((rest > 0) & (left > rest), left / np.where(rest > 0, rest, 1.0), 1.0)
-    return acc, np.where(acc, 1.0, scale[owner])
 
 
 def _rules(E, rows, lo, hi, target, stage, part):
@@ -454,7 +427,8 @@ def _interval_rule(E, rows, lo, hi, budget, trunc, X, WK, WG, WP, n):
                                 rho, np.sqrt(np.maximum((1.0 - rho) * (1.0 + rho), 1e-300)))
             R[mi[f_], qi[f_]] = Rv
             gf = gw[mi[f_], qi[f_]]
-            allow = np.where(np.abs(rho) < _TET_TO, np.maximum(np.broadcast_to(trunc / n, (lam.shape[0],))[mi[f_]] / gf, _TET_TAIL), 0.0)
+            per_node = np.broadcast_to(trunc / n, (lam.shape[0],))[mi[f_]] / gf
+            allow = np.where(np.abs(rho) < _TET_TO, np.maximum(per_node, _TET_TAIL), 0.0)
             Rerr[mi[f_], qi[f_]] = gf * (Re + allow)
     R = np.where(cand, R, 0.5)
     gR = g * R

@@ -39,9 +39,10 @@ cdef double INV_SQRT_TWO_PI = 0.3989422804014327
 cdef double INV_SQRT2 = 0.7071067811865476
 cdef double BIG = 9.0  # Q(9) = 1.1e-19: a limit beyond counts as infinite (rect_q)
 cdef double GL_TO = 0.925  # Genz's Gauss-Legendre form below (cheaper there), Owen's formula above
-cdef double TET_TO = 0.6    # rect_q: the tetrachoric series below (cheaper there than Gauss-Legendre)
-cdef double TET_TAIL = 1e-17  # its proven truncation bound (bvn_rect; rect_q takes its caller's, at least this)
-DEF TET_N = 160             # and its largest order (|r| < TET_TO needs at most 80)
+# rect_q sums the tetrachoric series for |r| < 0.6 (cheaper there than Gauss-Legendre) to the
+# caller's allowance, at least 1e-17: _bvn2d.pxd's tail_allowance, which the callers count
+cdef double TET_TAIL = 1e-17  # the least truncation bound (bvn_rect's)
+DEF TET_N = 160             # and its largest order (|r| < 0.6 needs at most 80 at TET_TAIL)
 cdef double CRAMER = 0.4334178408720567  # Cramer's constant 1.086435 / sqrt(2 pi)
 
 # Patefield and Tandy (2000), Table 4 for double precision: the (h, a) grid,
@@ -347,7 +348,7 @@ cdef double bvn_upper(double h, double k, double r) noexcept nogil:
 
 cdef double _tetrachoric(double a1, double b1, double a2, double b2, double r, double P1, double P2,
                          double tail) noexcept nogil:
-    """P(a1 < W1 < b1, a2 < W2 < b2) for |r| < TET_TO by the tetrachoric
+    """P(a1 < W1 < b1, a2 < W2 < b2) for |r| < 0.6 by the tetrachoric
     series (Pearson 1900; Mehler's expansion of the bivariate density
     integrated over the rectangle, Kendall and Stuart, "The Advanced Theory
     of Statistics" I, sec. 10.5): with g_k(x) = phi(x) He_k(x) / sqrt(k!)
@@ -401,9 +402,9 @@ cdef double _tetrachoric(double a1, double b1, double a2, double b2, double r, d
 cdef double rect_q(double a1, double b1, double a2, double b2, double r,
                    double qa1, double qb1, double qa2, double qb2, double tail) noexcept nogil:
     """P(a1 < W1 < b1, a2 < W2 < b2), standard bivariate normal of correlation
-    r, given the tail masses qx = Q(|x|) of the four limits, within ``tail``
-    (>= TET_TAIL) more where |r| < TET_TO: the truncation bound of the
-    tetrachoric series, which the caller counts in its error.
+    r, given the tail masses qx = Q(|x|) of the four limits, within
+    tail_allowance(r, tail) more (the truncation bound of the tetrachoric
+    series where |r| < 0.6), which the caller counts in its error.
 
     Inclusion-exclusion over the corners, by Genz's Gauss-Legendre form for
     |r| < GL_TO (cheaper there: 6 or 12 exponentials per corner, and the
@@ -424,10 +425,10 @@ cdef double rect_q(double a1, double b1, double a2, double b2, double r,
     cdef double qk[4]
     if a1 >= b1 or a2 >= b2 or a1 >= BIG or a2 >= BIG or b1 <= -BIG or b2 <= -BIG:
         return 0.0
-    if fabs(r) < TET_TO:
+    s = tail_allowance(r, tail)
+    if s > 0.0:
         return _tetrachoric(a1, b1, a2, b2, r, phi_diff(a1, b1, qa1 if a1 > -BIG else 0.0, qb1 if b1 < BIG else 0.0),
-                            phi_diff(a2, b2, qa2 if a2 > -BIG else 0.0, qb2 if b2 < BIG else 0.0),
-                            tail if tail > TET_TAIL else TET_TAIL)
+                            phi_diff(a2, b2, qa2 if a2 > -BIG else 0.0, qb2 if b2 < BIG else 0.0), s)
     if a1 <= -BIG:
         if b1 >= BIG:
             return phi_diff(a2, b2, qa2, qb2)

@@ -332,20 +332,6 @@ cdef inline bint _done(const Interval* iv) noexcept nogil:
     return iv.est <= iv.target or iv.est <= fmax2(iv.floor + 0.5 * iv.target, 2.0 * iv.floor)
 
 
-cdef inline void _sort_over(const Interval* iv, int* idx, int n) noexcept nogil:
-    """idx[0..n) reordered so that est - target increases (insertion sort, stable)."""
-    cdef int i, j, t
-    cdef double k
-    for i in range(1, n):
-        t = idx[i]
-        k = iv[t].est - iv[t].target
-        j = i - 1
-        while j >= 0 and iv[idx[j]].est - iv[idx[j]].target > k:
-            idx[j + 1] = idx[j]
-            j -= 1
-        idx[j + 1] = t
-
-
 cdef int plackett_pair(const double* zs, int VA, const double* wt, int VB, const double* K, double tol,
                        double ps, double pse, double pt, double pte, PairWork* w,
                        double* val, double* err) noexcept nogil:
@@ -360,11 +346,8 @@ cdef int plackett_pair(const double* zs, int VA, const double* wt, int VB, const
     cdef double* KB
     cdef double* E
     cdef double* bound
-    cdef double ax, ay, tx, ty, bx, by, sx, sy, c, v2, sv2, Qmin, re, cum, budget, spent, tot
-    cdef double llo, lhi, tnd, left, over, scale
-    cdef int* acc
-    cdef int* lst
-    cdef int nL
+    cdef double ax, ay, tx, ty, bx, by, sx, sy, c, v2, sv2, Qmin, re, cum, budget, spent, tot, kn, rp
+    cdef double llo, lhi
     cdef double* Er
     cdef Interval* cur
     cdef Interval* nxt
@@ -437,11 +420,17 @@ cdef int plackett_pair(const double* zs, int VA, const double* wt, int VB, const
         return 1
     # the quadrature's share of tol, with what the screening left of its own
     budget = TARGET_FRAC * tol + (SCREEN_FRAC * tol - cum)
-    # live edge pairs: idx[k..nE); graded mesh in lam, mapped to theta
-    stage0 = 1 if spectral_norm(K) > K15_FROM else 0
+    # live edge pairs: idx[k..nE); graded mesh in lam, mapped to theta, graded
+    # by the larger of the edge pair's correlation and the pair's largest
+    # canonical correlation rp = |K| / sqrt(1 + |K|^2): near lam = 1 the
+    # rectangle probability of an edge pair of moderate correlation changes
+    # at the pair's rate (tests/test_ck_pair2d.py, |K| = 30)
+    kn = spectral_norm(K)
+    stage0 = 1 if kn > K15_FROM else 0
+    rp = kn / sqrt(1.0 + kn * kn)
     nI = 0
     for i in range(k, nE):
-        re = E[w.idx[i] * NE + 13]
+        re = fmax2(E[w.idx[i] * NE + 13], rp)
         D = <int> fmin40(ceil(log2(1.0 / (1.0 - re)) / GRADE)) if re < 1.0 else 40
         D = 1 if D < 1 else D
         nI += D
@@ -450,9 +439,10 @@ cdef int plackett_pair(const double* zs, int VA, const double* wt, int VB, const
     nI = 0
     for i in range(k, nE):
         e = w.idx[i]
-        re = E[e * NE + 13]
+        re = fmax2(E[e * NE + 13], rp)
         D = <int> fmin40(ceil(log2(1.0 / (1.0 - re)) / GRADE)) if re < 1.0 else 40
         D = 1 if D < 1 else D
+        re = E[e * NE + 13]
         for j in range(D):
             llo = 0.0 if j == 0 else 1.0 - 2.0 ** (-GRADE * j)
             lhi = 1.0 if j == D - 1 else 1.0 - 2.0 ** (-GRADE * (j + 1))
@@ -480,45 +470,13 @@ cdef int plackett_pair(const double* zs, int VA, const double* wt, int VB, const
                 val[0] += cur[i].vK
                 spent += cur[i].est
             break
-        # else the intervals that are done (_done) are accepted one by one;
-        # acc = w.idx[0..nI) (1: accepted), the others listed in w.idx[nI..)
-        if grow_idx(w, 2 * nI):
-            return -1
-        acc = w.idx
-        lst = w.idx + nI
-        nL = 0
-        tnd = 0.0
+        # else the intervals that are done (_done) are accepted one by one
+        nN = 0
         for i in range(nI):
-            acc[i] = _done(&cur[i])
-            if acc[i]:
+            if _done(&cur[i]):
                 val[0] += cur[i].vK
                 spent += cur[i].est
             else:
-                lst[nL] = i
-                nL += 1
-                tnd += cur[i].target
-        if nL == 0:
-            break
-        # what the accepted intervals left of their targets goes to the others:
-        # those least over their targets are accepted while the estimates
-        # accepted and the targets of the rest fit in the budget, and the rest
-        # get their targets scaled up to what is left
-        _sort_over(cur, lst, nL)
-        left = budget - spent - tnd
-        for j in range(nL):
-            i = lst[j]
-            over = cur[i].est - cur[i].target
-            if over > left:
-                break
-            left -= over
-            acc[i] = 1
-            val[0] += cur[i].vK
-            spent += cur[i].est
-            tnd -= cur[i].target
-        scale = (budget - spent) / tnd if tnd > 0.0 and budget - spent > tnd else 1.0
-        nN = 0
-        for i in range(nI):
-            if not acc[i]:
                 nN += 1 if cur[i].stage <= 1 else 2
         if nN == 0:
             break
@@ -526,20 +484,18 @@ cdef int plackett_pair(const double* zs, int VA, const double* wt, int VB, const
             return -1
         cur = w.iv
         nxt = w.iv_next
-        acc = w.idx
         nN = 0
         for i in range(nI):
-            if acc[i]:
+            if _done(&cur[i]):
                 continue
             nxt[nN] = cur[i]
-            nxt[nN].target = scale * cur[i].target
             if cur[i].stage <= 1:
                 nxt[nN].stage = cur[i].stage + 1
                 nN += 1
             else:
                 nxt[nN].stage = 3
                 nxt[nN].hi = 0.5 * (cur[i].lo + cur[i].hi)
-                nxt[nN].target = 0.5 * nxt[nN].target
+                nxt[nN].target = 0.5 * cur[i].target
                 nxt[nN + 1] = nxt[nN]
                 nxt[nN + 1].lo = nxt[nN].hi
                 nxt[nN + 1].hi = cur[i].hi
