@@ -43,6 +43,13 @@ def own_frames(zs, wt, K, angles):
     return polys, 2 * np.arange(N), 2 * np.arange(N) + 1, C
 
 
+def aligned_batch(kmag, n, seed, tol):
+    """random_pairs(kmag, n, seed), their marginals, tol as an array, and
+    their own frames at angle 0: (zs, wt, K, m, tol, (polys, ia, ib, C))."""
+    zs, wt, K = random_pairs(kmag, n, seed=seed)
+    return zs, wt, K, marginals(zs, wt, K), np.full(n, tol), own_frames(zs, wt, K, np.zeros(n))
+
+
 def with_tables(zs, wt, K, tol, m, polys, ia, ib, C):
     tables = CK.moment_tables(polys, K, tol, m, ia, ib)
     return CK.std_pair_mass(zs, wt, K, tol, m, frames=(tables, ia, ib, C))
@@ -140,10 +147,7 @@ def test_tables_are_shared_and_results_do_not_depend_on_threads():
 def test_missing_tables_fall_back():
     # a pair whose tables are absent (off = -1) or too short takes the
     # per-pair kernel: the same values as without frames
-    zs, wt, K = random_pairs(0.4, 10, seed=31)
-    m = marginals(zs, wt, K)
-    tol = np.full(10, 1e-11)
-    polys, ia, ib, C = own_frames(zs, wt, K, np.zeros(10))
+    zs, wt, K, m, tol, (polys, ia, ib, C) = aligned_batch(0.4, 10, 31, 1e-11)
     buf, off = CK.moment_tables(polys, K, tol, m, ia, ib)
     off = off.copy()
     off[ia[:5]] = -1
@@ -158,10 +162,7 @@ def test_missing_tables_fall_back():
 def test_strongly_correlated_pairs_ask_for_no_tables():
     # beyond the series' reach (r1 > 0.72) no pair asks for a table: none is
     # built, and the values are those of the per-pair kernel
-    zs, wt, K = random_pairs(3.0, 8, seed=32)
-    m = marginals(zs, wt, K)
-    tol = np.full(8, 1e-11)
-    polys, ia, ib, C = own_frames(zs, wt, K, np.zeros(8))
+    zs, wt, K, m, tol, (polys, ia, ib, C) = aligned_batch(3.0, 8, 32, 1e-11)
     buf, off = CK.moment_tables(polys, K, tol, m, ia, ib)
     assert np.all(off == -1) and buf.size == 1
     v, e, c = CK.std_pair_mass(zs, wt, K, tol, m, frames=((buf, off), ia, ib, C))

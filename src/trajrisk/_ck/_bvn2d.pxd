@@ -20,7 +20,8 @@ cdef double rect_q(double a1, double b1, double a2, double b2, double r,
 cdef inline double tail_allowance(double r, double tail) noexcept nogil:
     """What :c:func:`rect_q` may add to its error at correlation r given
     ``tail``: the tetrachoric series' truncation where |r| < 0.6 (where
-    rect_q sums that series), at least 1e-17 (TET_TAIL), and 0 elsewhere."""
+    rect_q sums that series), at least 1e-17 (its least bound, which
+    bvn_rect takes), and 0 elsewhere."""
     if fabs(r) < 0.6:
         return tail if tail > 1e-17 else 1e-17
     return 0.0

@@ -41,8 +41,7 @@ cdef double BIG = 9.0  # Q(9) = 1.1e-19: a limit beyond counts as infinite (rect
 cdef double GL_TO = 0.925  # Genz's Gauss-Legendre form below (cheaper there), Owen's formula above
 # rect_q sums the tetrachoric series for |r| < 0.6 (cheaper there than Gauss-Legendre) to the
 # caller's allowance, at least 1e-17: _bvn2d.pxd's tail_allowance, which the callers count
-cdef double TET_TAIL = 1e-17  # the least truncation bound (bvn_rect's)
-DEF TET_N = 160             # and its largest order (|r| < 0.6 needs at most 80 at TET_TAIL)
+DEF TET_N = 160  # the series' largest order (|r| < 0.6 needs at most 80 at the least bound, 1e-17)
 cdef double CRAMER = 0.4334178408720567  # Cramer's constant 1.086435 / sqrt(2 pi)
 
 # Patefield and Tandy (2000), Table 4 for double precision: the (h, a) grid,
@@ -470,7 +469,7 @@ cdef double rect_q(double a1, double b1, double a2, double b2, double r,
 cdef double bvn_rect(double a1, double b1, double a2, double b2, double r) noexcept nogil:
     """P(a1 < W1 < b1, a2 < W2 < b2), standard bivariate normal of correlation r
     (:c:func:`rect_q` with the four tail masses computed here)."""
-    return rect_q(a1, b1, a2, b2, r, Q(fabs(a1)), Q(fabs(b1)), Q(fabs(a2)), Q(fabs(b2)), TET_TAIL)
+    return rect_q(a1, b1, a2, b2, r, Q(fabs(a1)), Q(fabs(b1)), Q(fabs(a2)), Q(fabs(b2)), 0.0)  # the least bound
 
 
 # ------------------------------------------------------------ Python level
@@ -516,7 +515,7 @@ def bvn_rect_array(a1, b1, a2, b2, r, tail=None):
     import numpy as np
 
     a1, b1, a2, b2, r, tl = (np.ascontiguousarray(x, dtype=np.float64)
-                             for x in np.broadcast_arrays(a1, b1, a2, b2, r, TET_TAIL if tail is None else tail))
+                             for x in np.broadcast_arrays(a1, b1, a2, b2, r, 0.0 if tail is None else tail))
     out = np.empty(a1.shape[0])
     cdef const double[::1] TL = tl
     cdef const double[::1] A1 = a1
