@@ -19,6 +19,7 @@ from trajrisk.gaussian import polytope_mass_3d
 from trajrisk.geometry import Polytope
 
 from oracles.plackett3d_numpy import pair_mass_plackett_3d
+from oracles.product_pairs import check_product_pair
 from oracles.slicing3d import _polytope_edges, _std_polytope_mass_3d
 
 LO = np.array([0.3, 0.3, 0.0])
@@ -278,6 +279,22 @@ def _pair_case(rho):
     A = rng.normal(size=(3, 3)) * 0.05
     S = A @ A.T + 0.002 * np.eye(3)
     return polys, mean, np.stack([S, 1.1 * S]), rho * np.sqrt(1.1) * S
+
+
+def test_pairs_match_a_product_of_rectangles_in_disguise():
+    # canonical correlations (0.994, 0.984, -0.021), boxes mapped by general
+    # matrices (tests/oracles/product_pairs.py): QUADPACK's scaled estimate of
+    # |K15 - G7| reported an error too small at tol = 1e-11 (0.41e-12 for an
+    # error of 0.49e-12); 16 of the first 60 seeds failed somewhere between
+    # tol = 1e-13 and 1e-11
+    check_product_pair(57, 3, tols=(1e-12, 3e-12, 1e-11))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seeds", [range(0, 20), range(20, 40)])
+def test_pairs_match_products_of_rectangles_at_every_tolerance(seeds):
+    for seed in seeds:
+        check_product_pair(seed, 3)
 
 
 @pytest.mark.parametrize("rho", [0.3, 0.9])

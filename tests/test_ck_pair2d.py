@@ -21,6 +21,7 @@ from trajrisk.gaussian._frames import whiten2 as _whiten2
 from trajrisk.screening import greedy_skip
 
 from oracles.cell_pairs import _fast_std_polygon_mass, std_pair_mass_cells
+from oracles.product_pairs import check_product_pair
 from test_plackett import bivariate_rect, box
 
 
@@ -115,6 +116,20 @@ def test_very_strong_pair_errors_hold_at_every_tolerance():
         for p, e, _ in (CK.std_pair_mass(zs, wt, K, np.full(1, tol), m), PK.std_pair_mass_plackett(zs, wt, K, np.full(1, tol), m)):
             assert abs(p[0] - ref[0]) <= e[0] + ref_err[0] + 1e-15, tol
             assert e[0] <= tol
+
+
+def test_products_of_rectangles_in_disguise():
+    # canonical correlations up to 0.99997 (the cell oracle is slow there),
+    # boxes mapped by general matrices (tests/oracles/product_pairs.py),
+    # nine tolerances from 1e-13 to 1e-7
+    for seed in range(10):
+        check_product_pair(seed, 2)
+
+
+@pytest.mark.slow
+def test_products_of_rectangles_in_disguise_many():
+    for seed in range(10, 400):
+        check_product_pair(seed, 2)
 
 
 @pytest.mark.slow

@@ -20,10 +20,11 @@ integrated in theta = asin(rho), rho the correlation of the two normal
 coordinates (Drezner and Wesolowsky 1990, "On the computation of the
 bivariate normal integral", J. Stat. Comput. Simul. 35; there c f_y dlam =
 sign(c) exp(-Q / 2) dtheta / (2 pi)), on the breaks lam = 1 - 2^-4k, by
-Gauss-Kronrod (7, 15) with QUADPACK's error estimate (that of
-scipy.integrate.quad), intervals bisected where it exceeds their share of
-0.4 tol. The inner pair masses are all asked for 0.2 tol over the sum of
-the live facet pairs' bounds (which bounds the sum of the nodes' weights).
+Gauss-Kronrod (7, 15) with |K15 - G7| as the error estimate (not
+QUADPACK's scaled one, which was too small on strongly correlated pairs),
+intervals bisected where it exceeds their share of 0.4 tol. The inner
+pair masses are all asked for 0.2 tol over the sum of the live facet pairs'
+bounds (which bounds the sum of the nodes' weights).
 Nodes whose weight (or weight times the width of the Frechet bounds of R
 from the two conditional marginal masses) bounds their contribution below a
 share of the interval's target take the midpoint of those bounds, with half
@@ -31,7 +32,7 @@ their width as error. The error is those rigorous parts plus the
 a-posteriori quadrature estimate and the inner kernels' errors (weighted).
 """
 
-from libc.math cimport sqrt, exp, fabs, fmax, fmin, ceil, log2, M_PI, atan2, sin, cos, asin, pow
+from libc.math cimport sqrt, exp, fabs, fmax, fmin, ceil, log2, M_PI, atan2, sin, cos, asin
 from libc.stdlib cimport malloc, free
 
 import numpy as np
@@ -240,13 +241,12 @@ cdef void interval(FacetPair* q, double lo, double hi, double target, double ito
     the correlation of the two normal coordinates (the substitution of
     Drezner and Wesolowsky 1990, as the 2D kernel): there
     c f_y dlam = sign(c) exp(-Q / 2) dtheta / (2 pi), without the density's
-    1 / sqrt(1 - rho^2). Returns the K15 value, QUADPACK's estimate of its
-    error (+ the rounding of the weights) and the other errors: the inner
+    1 / sqrt(1 - rho^2). Returns the K15 value, |K15 - G7| as the estimate of
+    its error (+ the rounding of the weights) and the other errors: the inner
     kernels' (asked for ``itol`` each), weighted, and the skipped nodes'."""
     cdef double half = 0.5 * (hi - lo), mid = 0.5 * (hi + lo), th, sn, cs, lam, Q, g, gw, R, re, sk = 0.0, sg = 0.0, ie = 0.0
     cdef double r = fabs(q.c) / sqrt(q.v1 * q.v2), sgn = 1.0 if q.c > 0.0 else -1.0
-    cdef double A = q.dy0 / sqrt(q.v1), B = sgn * q.dy1 / sqrt(q.v2), mean, asc = 0.0, e, wk
-    cdef double f[15]
+    cdef double A = q.dy0 / sqrt(q.v1), B = sgn * q.dy1 / sqrt(q.v2), wk
     cdef int j
     vk[0] = 0.0
     for j in range(15):
@@ -264,17 +264,14 @@ cdef void interval(FacetPair* q, double lo, double hi, double target, double ito
         else:
             R = node_R(q, lam, FA, VA, FB, VB, itol, gw, 2.0 * SKIP_FRAC / 15.0 * target, w, &re)
             ie += gw * re
-        f[j] = g * R
-        vk[0] += f[j] * wk
-        sg += f[j] * half * (WG7[j] if j < 8 else WG7[14 - j])
+        vk[0] += g * R * wk
+        sg += g * R * half * (WG7[j] if j < 8 else WG7[14 - j])
         sk += gw
-    mean = vk[0] / (hi - lo)
-    for j in range(15):
-        asc += fabs(f[j] - mean) * half * (WGK[j] if j < 8 else WGK[14 - j])
-    e = fabs(vk[0] - sg)
-    if asc > 0.0 and e > 0.0:
-        e *= fmin(1.0, pow(200.0 * e / asc, 1.5))
-    qerr[0] = e + 16.0 * EPS * sk
+    # |K15 - G7| itself, not QUADPACK's min(1, (200 |K15 - G7| / resasc)^1.5)
+    # of it: that scaling assumes G7's error far above K15's, and on pairs of
+    # canonical correlations above 0.99 it made the reported error up to 5
+    # times too small between tol = 1e-13 and 1e-11 (tests/test_ck3.py)
+    qerr[0] = fabs(vk[0] - sg) + 16.0 * EPS * sk
     ierr[0] = ie
 
 
