@@ -21,11 +21,14 @@ coordinates (Drezner and Wesolowsky 1990, "On the computation of the
 bivariate normal integral", J. Stat. Comput. Simul. 35; there c f_y dlam =
 sign(c) exp(-Q / 2) dtheta / (2 pi)), on the breaks lam = 1 - 2^-4k, by
 Gauss-Kronrod (7, 15) with |K15 - G7| as the error estimate (not
-QUADPACK's scaled one, which was too small on strongly correlated pairs),
-intervals bisected where it exceeds their share of 0.4 tol. The inner
-pair masses are all asked for 0.2 tol over the sum of the live facet pairs'
-bounds (which bounds the sum of the nodes' weights).
-Nodes whose weight (or weight times the width of the Frechet bounds of R
+QUADPACK's scaled one, which was too small on strongly correlated pairs).
+The quadrature's budget is 0.4 tol and what the screening left of its
+quarter; the first intervals are all accepted when their estimates fit in
+it together (global acceptance, as in QUADPACK's qag and the 2D kernel),
+else those within their equal share of it, and the others are bisected
+while their halves miss their halves of that share. The inner pair masses
+are all asked for 0.2 tol over the sum of the live facet pairs' bounds
+(which bounds the sum of the nodes' weights). Nodes whose weight (or weight times the width of the Frechet bounds of R
 from the two conditional marginal masses) bounds their contribution below a
 share of the interval's target take the midpoint of those bounds, with half
 their width as error. The error is those rigorous parts plus the
@@ -320,14 +323,22 @@ def plackett3_batch(const double[:, ::1] mean_s, const double[:, :, ::1] cov_s, 
     cdef double* ihi = <double*> malloc(4096 * sizeof(double))
     cdef double* itg = <double*> malloc(4096 * sizeof(double))
     cdef int* ilev = <int*> malloc(4096 * sizeof(int))
+    # the first intervals of one item: (facet pair, lo, hi, value, estimate, other errors)
+    cdef int* mi = <int*> malloc(Fa * Fb * 40 * sizeof(int))
+    cdef double* mlo = <double*> malloc(5 * Fa * Fb * 40 * sizeof(double))
+    cdef double* mhi = mlo + Fa * Fb * 40
+    cdef double* mv = mhi + Fa * Fb * 40
+    cdef double* me = mv + Fa * Fb * 40
+    cdef double* mie = me + Fa * Fb * 40
     cdef PairWork w
     cdef FacetPair* q
-    cdef double v1, v2, c, A1, B1, Qm, acc, target, vk, est, ie, itol, x, lo, hi, mid
+    cdef double v1, v2, c, A1, B1, Qm, acc, budget, target, vk, est, ie, itol, x, lo, hi, mid
     cdef double Sa[3]
     cdef double Sb[3]
     cdef double Cb[3]
     cdef double Ctb[3]
-    cdef int top, cnt
+    cdef int top, cnt, nI
+    cdef double tot
     work_init(&w)
     with nogil:
         for n in range(M):
@@ -395,6 +406,8 @@ def plackett3_batch(const double[:, ::1] mean_s, const double[:, :, ::1] cov_s, 
             E[n] += acc
             if nlive == 0:
                 continue
+            # the quadrature's share of tol, with what the screening left of its own (as in 2D)
+            budget = TARGET_FRAC * tol[n] + (SCREEN_FRAC * tol[n] - acc)
             D = <int> fmin(fmax(ceil(log2(1.0 / (1.0 - rmax[n])) / GRADE), 1.0), 40.0)
             # the mesh in theta: the breaks lam = 1 - 2^(-GRADE k) mapped by theta = asin(lam r_fg)
             # one tolerance for every inner pair mass: the nodes' weights sum to
@@ -403,25 +416,51 @@ def plackett3_batch(const double[:, ::1] mean_s, const double[:, :, ::1] cov_s, 
             for i in range(np_ - nlive, np_):
                 x += bound[order[i]]
             itol = fmax(INNER_FRAC * tol[n] / fmax(x, 1e-300), 1e-15)
+            # the graded mesh of every live facet pair, each interval's target
+            # its equal part of the budget
+            target = budget / (nlive * D)
+            nI = 0
+            tot = 0.0
             for i in range(np_ - nlive, np_):
                 q = &pairs[order[i]]
-                # graded mesh, then bisection of the intervals that miss their share
-                top = 0
                 x = fabs(q.c) / sqrt(q.v1 * q.v2)
                 for k in range(D):
-                    ilo[top] = 0.0 if k == 0 else asin(x * (1.0 - 2.0 ** (-GRADE * k)))
-                    ihi[top] = asin(x) if k == D - 1 else asin(x * (1.0 - 2.0 ** (-GRADE * (k + 1))))
-                    itg[top] = TARGET_FRAC * tol[n] / (nlive * D)
-                    ilev[top] = 0
-                    top += 1
+                    lo = 0.0 if k == 0 else asin(x * (1.0 - 2.0 ** (-GRADE * k)))
+                    hi = asin(x) if k == D - 1 else asin(x * (1.0 - 2.0 ** (-GRADE * (k + 1))))
+                    interval(q, lo, hi, target, itol, &FA[q.f, 0, 0], VA, &FB[q.g, 0, 0], VB, &w, &vk, &est, &ie)
+                    mi[nI] = order[i]
+                    mlo[nI] = lo
+                    mhi[nI] = hi
+                    mv[nI] = vk
+                    me[nI] = est
+                    mie[nI] = ie
+                    tot += est
+                    nI += 1
+            # all accepted when their estimates fit in the budget together
+            # (global acceptance, as in QUADPACK's qag and the 2D kernel), else
+            # those meeting their own target; the others are bisected while
+            # their halves miss theirs
+            for j in range(nI):
+                if tot <= budget or me[j] <= target:
+                    P[n] += mv[j]
+                    E[n] += me[j] + mie[j]
+                    continue
+                q = &pairs[mi[j]]
+                mid = 0.5 * (mlo[j] + mhi[j])
+                ilo[0] = mlo[j]
+                ihi[0] = mid
+                ilo[1] = mid
+                ihi[1] = mhi[j]
+                itg[0] = itg[1] = 0.5 * target
+                ilev[0] = ilev[1] = 1
+                top = 2
                 while top > 0:
                     top -= 1
                     lo = ilo[top]
                     hi = ihi[top]
-                    target = itg[top]
                     lev = ilev[top]
-                    interval(q, lo, hi, target, itol, &FA[q.f, 0, 0], VA, &FB[q.g, 0, 0], VB, &w, &vk, &est, &ie)
-                    if est <= target or lev >= LEVELS or top >= 4094:
+                    interval(q, lo, hi, itg[top], itol, &FA[q.f, 0, 0], VA, &FB[q.g, 0, 0], VB, &w, &vk, &est, &ie)
+                    if est <= itg[top] or lev >= LEVELS or top >= 4094:
                         P[n] += vk
                         E[n] += est + ie
                     else:
@@ -430,7 +469,7 @@ def plackett3_batch(const double[:, ::1] mean_s, const double[:, :, ::1] cov_s, 
                         ihi[top] = mid
                         ilo[top + 1] = mid
                         ihi[top + 1] = hi
-                        itg[top] = itg[top + 1] = 0.5 * target
+                        itg[top + 1] = itg[top] = 0.5 * itg[top]
                         ilev[top] = ilev[top + 1] = lev + 1
                         top += 2
     work_free(&w)
@@ -441,4 +480,6 @@ def plackett3_batch(const double[:, ::1] mean_s, const double[:, :, ::1] cov_s, 
     free(ihi)
     free(itg)
     free(ilev)
+    free(mi)
+    free(mlo)
     return np.clip(out_p, 0.0, 1.0), out_e
