@@ -27,11 +27,12 @@ quarter; the first intervals are all accepted when their estimates fit in
 it together (global acceptance, as in QUADPACK's qag and the 2D kernel),
 else those within their equal share of it, and the others are bisected
 while their halves miss their halves of that share. The inner pair masses
-are all asked for 0.2 tol over the sum of the live facet pairs' bounds
-(which bounds the sum of the nodes' weights). Nodes whose weight (or weight times the width of the Frechet bounds of R
-from the two conditional marginal masses) bounds their contribution below a
-share of the interval's target take the midpoint of those bounds, with half
-their width as error. The error is those rigorous parts plus the
+share 0.2 tol in proportion to the intervals' targets, each interval's part
+over its 15 nodes in equal parts (a node of weight gw asked for that part
+over gw). Nodes whose weight (or weight times the width of the Frechet
+bounds of R from the two conditional marginal masses) bounds their
+contribution below a share of the interval's target take the midpoint of
+those bounds, with half their width as error. The error is those rigorous parts plus the
 a-posteriori quadrature estimate and the inner kernels' errors (weighted).
 """
 
@@ -246,7 +247,8 @@ cdef void interval(FacetPair* q, double lo, double hi, double target, double ito
     c f_y dlam = sign(c) exp(-Q / 2) dtheta / (2 pi), without the density's
     1 / sqrt(1 - rho^2). Returns the K15 value, |K15 - G7| as the estimate of
     its error (+ the rounding of the weights) and the other errors: the inner
-    kernels' (asked for ``itol`` each), weighted, and the skipped nodes'."""
+    kernels' (a node of weight gw asked for ``itol`` target / (15 gw)),
+    weighted, and the skipped nodes'."""
     cdef double half = 0.5 * (hi - lo), mid = 0.5 * (hi + lo), th, sn, cs, lam, Q, g, gw, R, re, sk = 0.0, sg = 0.0, ie = 0.0
     cdef double r = fabs(q.c) / sqrt(q.v1 * q.v2), sgn = 1.0 if q.c > 0.0 else -1.0
     cdef double A = q.dy0 / sqrt(q.v1), B = sgn * q.dy1 / sqrt(q.v2), wk
@@ -265,7 +267,9 @@ cdef void interval(FacetPair* q, double lo, double hi, double target, double ito
             R = 0.5
             ie += 0.5 * gw
         else:
-            R = node_R(q, lam, FA, VA, FB, VB, itol, gw, 2.0 * SKIP_FRAC / 15.0 * target, w, &re)
+            # the node's share of the inner errors' part of the interval's target
+            R = node_R(q, lam, FA, VA, FB, VB, fmax(itol * target / (15.0 * gw), 1e-15), gw,
+                       2.0 * SKIP_FRAC / 15.0 * target, w, &re)
             ie += gw * re
         vk[0] += g * R * wk
         sg += g * R * half * (WG7[j] if j < 8 else WG7[14 - j])
@@ -410,12 +414,10 @@ def plackett3_batch(const double[:, ::1] mean_s, const double[:, :, ::1] cov_s, 
             budget = TARGET_FRAC * tol[n] + (SCREEN_FRAC * tol[n] - acc)
             D = <int> fmin(fmax(ceil(log2(1.0 / (1.0 - rmax[n])) / GRADE), 1.0), 40.0)
             # the mesh in theta: the breaks lam = 1 - 2^(-GRADE k) mapped by theta = asin(lam r_fg)
-            # one tolerance for every inner pair mass: the nodes' weights sum to
-            # about the integral of |c f_y|, at most the sum of the live bounds
-            x = 0.0
-            for i in range(np_ - nlive, np_):
-                x += bound[order[i]]
-            itol = fmax(INNER_FRAC * tol[n] / fmax(x, 1e-300), 1e-15)
+            # the inner pair masses' part: INNER_FRAC tol, in proportion to the
+            # intervals' targets (which sum to the budget) and over each
+            # interval's 15 nodes in equal parts, by the node's weight
+            itol = INNER_FRAC * tol[n] / budget
             # the graded mesh of every live facet pair, each interval's target
             # its equal part of the budget
             target = budget / (nlive * D)
