@@ -1,7 +1,8 @@
 """3D pair masses by Plackett's identity over facet pairs (C level).
 
 The algorithm of the numpy reference tests/oracles/plackett3d_numpy.py,
-compiled: with the cross-covariance C scaled by lam in [0, 1] (Plackett
+compiled (which integrates in lam, on a mesh graded by 2, accepting each
+interval by its own target; the differences are described below): with the cross-covariance C scaled by lam in [0, 1] (Plackett
 1954, "A reduction formula for normal multivariate integrals",
 Biometrika 41),
 
