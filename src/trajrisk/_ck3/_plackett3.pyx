@@ -2,9 +2,9 @@
 
 The algorithm of the numpy reference tests/oracles/plackett3d_numpy.py,
 compiled (which integrates in lam, on a mesh graded by 2, accepting each
-interval by its own target; the differences are described below): with the cross-covariance C scaled by lam in [0, 1] (Plackett
-1954, "A reduction formula for normal multivariate integrals",
-Biometrika 41),
+interval by its own target; the differences are described below): with
+the cross-covariance C scaled by lam in [0, 1] (Plackett 1954, "A
+reduction formula for normal multivariate integrals", Biometrika 41),
 
     P = p_s p_t + sum_{f, g} c_fg int_0^1 f_y(alpha_f, beta_g; lam) R_fg(lam) dlam,
 
@@ -33,8 +33,9 @@ over its 15 nodes in equal parts (a node of weight gw asked for that part
 over gw). Nodes whose weight (or weight times the width of the Frechet
 bounds of R from the two conditional marginal masses) bounds their
 contribution below a share of the interval's target take the midpoint of
-those bounds, with half their width as error. The error is those rigorous parts plus the
-a-posteriori quadrature estimate and the inner kernels' errors (weighted).
+those bounds, with half their width as error. The error is those rigorous
+parts plus the a-posteriori quadrature estimate and the inner kernels'
+errors (weighted).
 """
 
 from libc.math cimport sqrt, exp, fabs, fmax, fmin, ceil, log2, M_PI, atan2, sin, cos, asin
@@ -54,6 +55,7 @@ cdef double SKIP_FRAC = 0.25
 cdef double INNER_FRAC = 0.2  # share of tol for the inner pair masses
 cdef double GRADE = 4.0  # initial breaks at lam = 1 - 2^(-4 k)
 cdef int LEVELS = 12
+cdef int DMAX = 40  # first intervals per facet pair at most (the graded mesh)
 cdef int VMAX = 16  # vertices per facet polygon at most
 
 cdef double XGK[8]
@@ -329,12 +331,13 @@ def plackett3_batch(const double[:, ::1] mean_s, const double[:, :, ::1] cov_s, 
     cdef double* itg = <double*> malloc(4096 * sizeof(double))
     cdef int* ilev = <int*> malloc(4096 * sizeof(int))
     # the first intervals of one item: (facet pair, lo, hi, value, estimate, other errors)
-    cdef int* mi = <int*> malloc(Fa * Fb * 40 * sizeof(int))
-    cdef double* mlo = <double*> malloc(5 * Fa * Fb * 40 * sizeof(double))
-    cdef double* mhi = mlo + Fa * Fb * 40
-    cdef double* mv = mhi + Fa * Fb * 40
-    cdef double* me = mv + Fa * Fb * 40
-    cdef double* mie = me + Fa * Fb * 40
+    cdef int nmax = Fa * Fb * DMAX
+    cdef int* mi = <int*> malloc(nmax * sizeof(int))
+    cdef double* mlo = <double*> malloc(5 * nmax * sizeof(double))
+    cdef double* mhi = mlo + nmax
+    cdef double* mv = mhi + nmax
+    cdef double* me = mv + nmax
+    cdef double* mie = me + nmax
     cdef PairWork w
     cdef FacetPair* q
     cdef double v1, v2, c, A1, B1, Qm, acc, budget, target, vk, est, ie, itol, x, lo, hi, mid
@@ -413,7 +416,7 @@ def plackett3_batch(const double[:, ::1] mean_s, const double[:, :, ::1] cov_s, 
                 continue
             # the quadrature's share of tol, with what the screening left of its own (as in 2D)
             budget = TARGET_FRAC * tol[n] + (SCREEN_FRAC * tol[n] - acc)
-            D = <int> fmin(fmax(ceil(log2(1.0 / (1.0 - rmax[n])) / GRADE), 1.0), 40.0)
+            D = <int> fmin(fmax(ceil(log2(1.0 / (1.0 - rmax[n])) / GRADE), 1.0), <double> DMAX)
             # the mesh in theta: the breaks lam = 1 - 2^(-GRADE k) mapped by theta = asin(lam r_fg)
             # the inner pair masses' part: INNER_FRAC tol, in proportion to the
             # intervals' targets (which sum to the budget) and over each
