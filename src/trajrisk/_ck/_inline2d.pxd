@@ -7,6 +7,12 @@ from libc.math cimport sqrt
 cdef extern from "float.h":
     double DBL_EPSILON
 
+# pointers the compiler may take as not aliasing each other (C99 restrict),
+# so that the moment recurrences' loops vectorize
+cdef extern from *:
+    ctypedef double* dptr "double * __restrict__"
+    ctypedef const double* cdptr "const double * __restrict__"
+
 
 cdef inline void sort_by(const double* key, int* idx, int n) noexcept nogil:
     """idx[0..n) reordered so that key[idx] increases (insertion sort, stable:

@@ -36,7 +36,7 @@ functions (exp, erfc) are taken as accurate to a few ulps.
 
 from libc.math cimport atan2, ceil, cos, erfc, exp, fabs, hypot, log2, sin, sqrt
 
-from trajrisk._ck._inline2d cimport DBL_EPSILON, fmax2, pq_upper, spectral_norm
+from trajrisk._ck._inline2d cimport DBL_EPSILON, cdptr, dptr, fmax2, pq_upper, spectral_norm
 from trajrisk._ck._work2d cimport PairWork, grow_mom
 
 cdef double EPS = DBL_EPSILON
@@ -177,15 +177,29 @@ cdef void _vertex_terms(Poly* P, int d) noexcept nogil:
     (index c), with error bounds: the boundary terms of the degree-(d + 1)
     recurrence, shared by the two edges at each vertex."""
     cdef int v, c, S = P.S
-    cdef double hx, hy, b
+    cdef double hx, hy, b, ph, ep
+    cdef double eps3 = 3.0 * EPS
+    cdef cdptr HX
+    cdef cdptr HY
+    cdef cdptr EX
+    cdef cdptr EY
+    cdef dptr BV
+    cdef dptr EB
     for v in range(P.V):
+        ph = P.ph[v]
+        ep = P.eph[v] + eps3
+        HX = P.hx + v * S
+        HY = P.hy + v * S
+        EX = P.ehx + v * S
+        EY = P.ehy + v * S
+        BV = P.Bv + v * S
+        EB = P.eBv + v * S
         for c in range(d + 1):
-            hx = P.hx[v * S + d - c]
-            hy = P.hy[v * S + c]
-            b = P.ph[v] * hx * hy
-            P.Bv[v * S + c] = b
-            P.eBv[v * S + c] = (P.ph[v] * (P.ehx[v * S + d - c] * fabs(hy) + fabs(hx) * P.ehy[v * S + c])
-                                + fabs(b) * (P.eph[v] + 3.0 * EPS))
+            hx = HX[d - c]
+            hy = HY[c]
+            b = ph * hx * hy
+            BV[c] = b
+            EB[c] = ph * (EX[d - c] * fabs(hy) + fabs(hx) * EY[c]) + fabs(b) * ep
 
 
 cdef void _poly_degree(Poly* P, int d) noexcept nogil:
@@ -204,66 +218,94 @@ cdef void _poly_degree(Poly* P, int d) noexcept nogil:
     first-order running error bound: the propagated input errors plus 8 ulps
     of the terms summed (coefficients and operations).
     """
-    cdef int e, c, a, ap, cp, S = P.S, V = P.V, v0, v1
-    cdef double* Ec
-    cdef double* Ep
-    cdef double* Epp
-    cdef double* eEc
-    cdef double* eEp
-    cdef double* eEpp
-    cdef double n1, n2, t1, t2, h, dB, edB, x1, x2, co, t, val, s, er
+    cdef int e, c, S = P.S, V = P.V, v0, v1
+    cdef dptr Ec
+    cdef cdptr Ep
+    cdef cdptr Epp
+    cdef dptr eEc
+    cdef cdptr eEp
+    cdef cdptr eEpp
+    cdef cdptr B0
+    cdef cdptr B1
+    cdef cdptr eB0
+    cdef cdptr eB1
+    cdef double n1, n2, t1, t2, h, hn, ahn, at1, t22, t12, dB, edB, x1, x2, co, t, val, s, er
+    cdef double eps = EPS, eps8 = 8.0 * EPS
+    # 1 / sqrt(a) and sqrt(a - 1) by c (a = d - c), so that the loops over c
+    # run forward without branches (the same products in the same order)
+    cdef double ia[NMAX + 2]
+    cdef double sq[NMAX + 2]
+    cdef double sc[NMAX + 2]  # sqrt(c)
+    cdef double sm[NMAX + 2]  # the sums of |terms| (for the rounding)
     _poly_hermite(P, d - 1)
     _vertex_terms(P, d - 1)
+    for c in range(d):
+        ia[c] = ISQ[d - c]
+        sq[c] = SQ[d - c - 1]
+        sc[c] = SQ[c]
     for e in range(P.ne):
         n1, n2, t1, t2, h = P.nu1[e], P.nu2[e], P.ta1[e], P.ta2[e], P.hh[e]
         v0 = <int> P.iv0[e]
         v1 = v0 + 1 if v0 + 1 < V else 0
+        B0 = P.Bv + v0 * S
+        B1 = P.Bv + v1 * S
+        eB0 = P.eBv + v0 * S
+        eB1 = P.eBv + v1 * S
         Ec = P.E + (d % 3) * V * S + e * S
         eEc = P.eE + (d % 3) * V * S + e * S
         Ep = P.E + ((d - 1) % 3) * V * S + e * S
         eEp = P.eE + ((d - 1) % 3) * V * S + e * S
         Epp = P.E + ((d + 1) % 3) * V * S + e * S  # slot of d - 2 (unused when d = 1)
         eEpp = P.eE + ((d + 1) % 3) * V * S + e * S
-        for c in range(d + 1):
-            a = d - c
-            if a >= 1:
-                ap = a - 1  # from (ap, c)
-                dB = P.Bv[v1 * S + c] - P.Bv[v0 * S + c]
-                edB = P.eBv[v1 * S + c] + P.eBv[v0 * S + c]
-                x1 = h * n1 * Ep[c]
-                x2 = t1 * dB
-                val = (x1 - x2) * ISQ[a]
-                s = (fabs(x1) + fabs(x2)) * ISQ[a]
-                er = (fabs(h * n1) * eEp[c] + fabs(t1) * (edB + EPS * fabs(dB))) * ISQ[a]
-                if ap >= 1:
-                    co = t2 * t2 * SQ[ap] * ISQ[a]
-                    t = co * Epp[c]
-                    val -= t
-                    s += fabs(t)
-                    er += fabs(co) * eEpp[c]
-                if c >= 1:
-                    co = t1 * t2 * SQ[c] * ISQ[a]
-                    t = co * Epp[c - 1]
-                    val += t
-                    s += fabs(t)
-                    er += fabs(co) * eEpp[c - 1]
-            else:
-                cp = c - 1  # from (0, cp)
-                dB = P.Bv[v1 * S + cp] - P.Bv[v0 * S + cp]
-                edB = P.eBv[v1 * S + cp] + P.eBv[v0 * S + cp]
-                x1 = h * n2 * Ep[cp]
-                x2 = t2 * dB
-                val = (x1 - x2) * ISQ[c]
-                s = (fabs(x1) + fabs(x2)) * ISQ[c]
-                er = (fabs(h * n2) * eEp[cp] + fabs(t2) * (edB + EPS * fabs(dB))) * ISQ[c]
-                if cp >= 1:
-                    co = t1 * t1 * SQ[cp] * ISQ[c]
-                    t = co * Epp[cp - 1]
-                    val -= t
-                    s += fabs(t)
-                    er += fabs(co) * eEpp[cp - 1]
+        hn = h * n1
+        ahn = fabs(hn)
+        at1 = fabs(t1)
+        t22 = t2 * t2
+        t12 = t1 * t2
+        # a = d - c >= 1, from (a - 1, c): the first form; its a - 2 term
+        # where a >= 2 (c <= d - 2), its c - 1 term where c >= 1
+        for c in range(d):
+            dB = B1[c] - B0[c]
+            edB = eB1[c] + eB0[c]
+            x1 = hn * Ep[c]
+            x2 = t1 * dB
+            val = (x1 - x2) * ia[c]
+            s = (fabs(x1) + fabs(x2)) * ia[c]
+            er = (ahn * eEp[c] + at1 * (edB + eps * fabs(dB))) * ia[c]
             Ec[c] = val
-            eEc[c] = er + 8.0 * EPS * s
+            eEc[c] = er
+            sm[c] = s
+        for c in range(d - 1):
+            co = t22 * sq[c] * ia[c]
+            t = co * Epp[c]
+            Ec[c] -= t
+            sm[c] += fabs(t)
+            eEc[c] += fabs(co) * eEpp[c]
+        for c in range(1, d):
+            co = t12 * sc[c] * ia[c]
+            t = co * Epp[c - 1]
+            Ec[c] += t
+            sm[c] += fabs(t)
+            eEc[c] += fabs(co) * eEpp[c - 1]
+        for c in range(d):
+            eEc[c] += eps8 * sm[c]
+        # a = 0: the second form, from (0, d - 1)
+        c = d
+        dB = B1[d - 1] - B0[d - 1]
+        edB = eB1[d - 1] + eB0[d - 1]
+        x1 = h * n2 * Ep[d - 1]
+        x2 = t2 * dB
+        val = (x1 - x2) * ISQ[d]
+        s = (fabs(x1) + fabs(x2)) * ISQ[d]
+        er = (fabs(h * n2) * eEp[d - 1] + fabs(t2) * (edB + EPS * fabs(dB))) * ISQ[d]
+        if d >= 2:
+            co = t1 * t1 * SQ[d - 1] * ISQ[d]
+            t = co * Epp[d - 2]
+            val -= t
+            s += fabs(t)
+            er += fabs(co) * eEpp[d - 2]
+        Ec[d] = val
+        eEc[d] = er + 8.0 * EPS * s
 
 
 cdef void _poly_moments(Poly* P, int n) noexcept nogil:
