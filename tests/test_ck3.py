@@ -129,6 +129,58 @@ def test_box_masses_match_products_of_1d_probabilities():
     assert np.all(err[near] <= 1e-12 * exact[near])
 
 
+def _check_near_singular(seeds, k, rel=1e-10):
+    """Within the error bound of the exact mass of the given doubles
+    (tests/oracles/exact_boxes.py), and the bound informative (at most
+    ``rel`` of the mass, plus 1e-14)."""
+    from oracles.exact_boxes import dyadic_parallelepiped
+
+    worst = 0.0
+    for seed in seeds:
+        m, S, V, exact = dyadic_parallelepiped(seed, k)
+        p, err = polytope_mass_3d(m[None], S[None], Polytope.from_vertices(V))
+        assert abs(p[0] - exact) <= err[0], (seed, k, np.linalg.cond(S), p[0], exact, err[0])
+        assert err[0] <= rel * exact + 1e-14, (seed, k, err[0], exact)
+        worst = max(worst, abs(p[0] - exact) / err[0])
+    return worst
+
+
+@pytest.mark.parametrize("k", [4, 10])
+def test_masses_under_near_singular_covariances(k):
+    # condition numbers 1e2 to 1e10: the whitening in double precision was
+    # off by up to 90 (k = 4) and 3e5 (k = 10) times the error bound, before
+    # it was computed in double-double and the facets' slack counted
+    _check_near_singular(range(12), k)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("k", [4, 7, 10])
+def test_masses_under_near_singular_covariances_many(k):
+    # thin polytopes (2^-k across) have facets that tilt by more than an
+    # ulp: their slack makes the bound up to 6e-7 of the mass at k = 10.
+    # (From k = 13 on, condition numbers pass 1e12 = RANK_TOL and the
+    # covariance counts as singular: not a whitening question.)
+    assert _check_near_singular(range(100), k, rel=1e-6) <= 1.0
+
+
+def test_facet_slack_is_zero_on_exact_facets_and_bounds_rounded_ones():
+    from fractions import Fraction
+
+    assert np.all(_ck3.facet_slack(_ck3.topology(BOX)) <= 1e-30)
+    rng = np.random.default_rng(5)
+    for _ in range(10):
+        A = rng.normal(size=(3, 3))
+        A[2] = A[0] + A[1] + 1e-6 * rng.normal(size=3)  # thin: its facets tilt by more than an ulp
+        cube = np.array([[(j >> c) & 1 for c in range(3)] for j in range(8)], dtype=float)
+        P = Polytope.from_vertices(cube @ A.T + rng.normal(size=3))
+        top = _ck3.topology(P)
+        slack = _ck3.facet_slack(top)
+        for f in range(len(top.b)):
+            for v in top.fvert[top.fstart[f] : top.fstart[f + 1]]:
+                r = sum(Fraction(a) * Fraction(x) for a, x in zip(top.A[f], top.vertices[v])) - Fraction(top.b[f])
+                assert abs(r) <= slack[f]
+
+
 def test_far_tail_relative_accuracy():
     # a box 10 to 30 standard deviations away: the relative error stays near eps * distance^2
     for dist in (10.0, 20.0, 30.0):

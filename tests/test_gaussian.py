@@ -170,6 +170,65 @@ def test_polygon_mass_against_quad_500():
     _check_polygons(500, seed=2)
 
 
+def _check_ill_conditioned(seeds):
+    """|p - exact| <= err for boxes under maps of condition numbers up to
+    1e12 (the exact mass of the given doubles, tests/oracles/polygon_mp.py),
+    and err at most 1e-3 of the mass plus 1e-13 (informative)."""
+    from oracles.polygon_mp import ill_conditioned_parallelogram, polygon_mass_mp
+
+    worst = 0.0
+    for seed in seeds:
+        m, S, V = ill_conditioned_parallelogram(seed)
+        p, e = G.polygon_mass(m[None], S[None], V[None])
+        exact = polygon_mass_mp(m, S, V)
+        assert abs(p[0] - exact) <= e[0], (seed, np.linalg.cond(S), p[0], exact, e[0])
+        assert e[0] <= 1e-3 * exact + 1e-13, (seed, e[0], exact)
+        worst = max(worst, abs(p[0] - exact) / e[0])
+    return worst
+
+
+def test_polygon_mass_counts_the_whitening_under_ill_conditioned_covariances():
+    # seeds where, before the whitening was counted, the error exceeded the
+    # reported one by 60 to 1e7 times (condition numbers 6e9 to 2e11); 18,
+    # 20, 55 and 97 exceed it without the shift term, with the accurate l22
+    _check_ill_conditioned([18, 20, 44, 50, 55, 85, 97, 166, 217, 297])
+
+
+@pytest.mark.slow
+def test_polygon_mass_counts_the_whitening_many():
+    assert _check_ill_conditioned(range(300)) <= 1.0
+
+
+def test_chol2_is_accurate_however_ill_conditioned():
+    """Every factor within 4 ulps of the exact Cholesky factor of the given
+    doubles (mpmath), up to condition numbers of 1e14: l22 = sqrt(det / s11)
+    with an error-free determinant, not s22 - l21^2."""
+    from trajrisk._exact import det2_accurate
+    from trajrisk.gaussian._frames import chol2
+
+    rng = np.random.default_rng(3)
+    th = rng.uniform(0, np.pi, 200)
+    lam = np.exp(rng.uniform(np.log(1e-14), 0, 200)) * np.exp(rng.uniform(-300, 300, 200) / 10)
+    big = np.exp(rng.uniform(-300, 300, 200) / 10)
+    c, s = np.cos(th), np.sin(th)
+    S = np.empty((200, 2, 2))
+    S[:, 0, 0] = big * c * c + lam * s * s
+    S[:, 1, 1] = big * s * s + lam * c * c
+    S[:, 0, 1] = S[:, 1, 0] = (big - lam) * c * s
+    l11, l21, l22 = chol2(S)
+    det = det2_accurate(S[:, 0, 0], S[:, 1, 1], S[:, 1, 0], S[:, 1, 0])
+    with mp.workdps(50):
+        for i in range(200):
+            a, b, d = (mp.mpf(float(S[i, j, k])) for j, k in ((0, 0), (1, 0), (1, 1)))
+            if a * d - b * b <= 0:
+                continue
+            x11 = mp.sqrt(a)
+            x21 = b / x11
+            x22 = mp.sqrt(d - x21**2)
+            for got, want in ((l11[i], x11), (l21[i], x21), (l22[i], x22), (det[i], a * d - b * b)):
+                assert abs(mp.mpf(float(got)) - want) <= 4 * np.finfo(float).eps * abs(want), (i, got, want)
+
+
 def scaled_std_mass(W):
     """Log-domain reference: the standard normal mass of a ccw polygon W far
     from the origin as exp(-D^2/2) times an adaptive scipy.integrate.quad of

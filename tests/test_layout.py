@@ -15,7 +15,7 @@ ROOT = SRC.parents[1]
 
 # Layers, lowest first: a module may import only from its own layer or below.
 LAYERS = [
-    ("utilities", ["_validate", "_linalg"]),
+    ("utilities", ["_validate", "_linalg", "_exact"]),
     ("model", ["plans", "systems", "lqg", "models", "intra_step"]),
     ("closed-loop distribution", ["distribution", "closed_loop"]),
     ("event probabilities", ["geometry", "_ck", "_ck3", "gaussian", "screening", "pair_summary", "events", "triples", "continuous"]),

@@ -9,7 +9,7 @@ import numpy as np
 from libc.math cimport hypot, sqrt
 from libc.stdlib cimport free, malloc
 
-from trajrisk._ck._inline2d cimport sort_by
+from trajrisk._ck._inline2d cimport chol_l22, sort_by
 
 
 
@@ -201,8 +201,7 @@ def whiten_pairs(mean, cov, verts, s, t, l, m, cross, double rank_tol):
             ST[j, 0] = 1.0
             l11 = sqrt(St[0])
             l21 = St[2] / l11
-            l22 = St[3] - l21 * l21
-            l22 = sqrt(l22 if l22 > 0.0 else 0.0)
+            l22 = chol_l22(St[0], St[3], St[2])
             ST[j, 1], ST[j, 2], ST[j, 3] = l11, l21, l22
             for o in range(L):
                 for v in range(V):
@@ -228,8 +227,7 @@ def whiten_pairs(mean, cov, verts, s, t, l, m, cross, double rank_tol):
                 continue
             m11 = sqrt(c00)
             m21 = c01 / m11
-            m22 = c11 - m21 * m21
-            m22 = sqrt(m22 if m22 > 0.0 else 0.0)
+            m22 = chol_l22(c00, c11, c01)
             for v in range(V):
                 Z[k, v, 0] = ZT[S[k], Ll[k], v, 0]
                 Z[k, v, 1] = ZT[S[k], Ll[k], v, 1]

@@ -2,7 +2,7 @@
 """Inline arithmetic shared by the 2D kernels (``_plackett2d``, ``_mehler2d``,
 ``_screen2d``, ``_pair2d``)."""
 
-from libc.math cimport sqrt
+from libc.math cimport fabs, frexp, ldexp, sqrt
 
 cdef extern from "float.h":
     double DBL_EPSILON
@@ -58,3 +58,34 @@ cdef inline double pq_upper(double p, double e) noexcept nogil:
     if hi < 0.5:
         return hi * (1.0 - hi) * (1.0 + 4.0 * DBL_EPSILON)
     return lo * (1.0 - lo) * (1.0 + 4.0 * DBL_EPSILON)
+
+
+cdef inline void _two_product(double a, double b, double* p, double* e) noexcept nogil:
+    """a b = p + e exactly (Dekker, Veltkamp's split; trajrisk._exact.two_product)."""
+    cdef double c, ah, al, bh, bl
+    p[0] = a * b
+    c = 134217729.0 * a
+    ah = c - (c - a)
+    al = a - ah
+    c = 134217729.0 * b
+    bh = c - (c - b)
+    bl = b - bh
+    e[0] = ((ah * bh - p[0]) + ah * bl + al * bh) + al * bl
+
+
+cdef inline double chol_l22(double s11, double s22, double s21) noexcept nogil:
+    """l22 = sqrt(det / s11) of a 2x2 SPD matrix, det = s11 s22 - s21^2
+    from error-free products (trajrisk._exact.det2_accurate, bit for bit;
+    trajrisk.gaussian._frames.chol2): within a few ulps however
+    ill-conditioned, where s22 - l21^2 loses digits with the condition number."""
+    cdef double m = fabs(s11), p1, e1, p2, e2, det
+    cdef int k
+    if fabs(s22) > m:
+        m = fabs(s22)
+    if fabs(s21) > m:
+        m = fabs(s21)
+    frexp(m if m > 0.0 else 1.0, &k)
+    _two_product(ldexp(s11, -k), ldexp(s22, -k), &p1, &e1)
+    _two_product(ldexp(s21, -k), ldexp(s21, -k), &p2, &e2)
+    det = ldexp((p1 - p2) + (e1 - e2), 2 * k)
+    return sqrt((det if det > 0.0 else 0.0) / s11)

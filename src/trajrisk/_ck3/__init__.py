@@ -21,10 +21,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .._exact import two_product, two_sum
 from .._linalg import RANK_TOL
 from . import _mass3, _mehler3, _plackett3
 
-__all__ = ["Topology", "topology", "polytope_mass", "hermite_moments", "mehler_order", "pair_mass_mehler", "pair_mass_plackett", "pair_masses"]
+__all__ = ["Topology", "topology", "facet_slack", "polytope_mass", "hermite_moments", "mehler_order", "pair_mass_mehler", "pair_mass_plackett", "pair_masses"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -63,6 +64,35 @@ def topology(polytope) -> Topology:
     return Topology(polytope.vertices, polytope.A, polytope.b, f.fstart, f.fvert, f.edges.astype(np.int32), f.fedge)
 
 
+def facet_slack(top: Topology) -> np.ndarray:
+    """How far each facet's plane {a . x = b} may lie from the polytope's own
+    vertices on it, along its unit normal: the largest |a . v - b| over them
+    plus the rounding of that residual (4 eps (|a| |v| + |b|)). Facets and
+    vertices are each rounded, and a thin polytope's facets tilt by more
+    than an ulp of its size: the mass kernel counts this (``mass3_batch``).
+
+    Returns
+    -------
+    slack : ndarray, shape (F,)
+    """
+    F = top.A.shape[0]
+    owner = np.repeat(np.arange(F), np.diff(top.fstart))
+    v = top.vertices[top.fvert]
+    a = top.A[owner]
+    # a . v - b in double-double (error-free products and sums), so that an
+    # exact facet (a box's) has no slack at all
+    hi, lo = -top.b[owner], np.zeros(owner.size)
+    for k in range(3):
+        p, e = two_product(a[:, k], v[:, k])
+        hi, s = two_sum(hi, p)
+        lo = lo + s + e
+    scale = np.abs(a * v).sum(axis=1) + np.abs(top.b[owner])
+    res = np.abs(hi + lo) * (1.0 + 4.0 * _EPS) + 8.0 * _EPS**2 * scale
+    out = np.zeros(F)
+    np.maximum.at(out, owner, res)
+    return out
+
+
 def polytope_mass(mean, cov, polytope, skip: float = 1e-300):
     """P(x in polytope) for x ~ N(mean[i], cov[i]), positive definite covariances.
 
@@ -90,7 +120,8 @@ def polytope_mass(mean, cov, polytope, skip: float = 1e-300):
     top = topology(polytope)
     mean = np.ascontiguousarray(mean, dtype=float)
     cov = np.ascontiguousarray(cov, dtype=float)
-    p, err = _mass3.mass3_batch(mean, cov, top.vertices, top.A, top.b, top.fstart, top.fvert, float(skip))
+    p, err = _mass3.mass3_batch(mean, cov, top.vertices, top.A, top.b, top.fstart, top.fvert, float(skip),
+                                facet_slack(top))
     return np.clip(p, 0.0, 1.0), err
 
 

@@ -40,6 +40,7 @@ from libc.math cimport sqrt, fabs, atan2, fmax, fmin, M_PI, INFINITY
 
 import numpy as np
 
+from ._dd cimport DD, dd, dd_add, dd_div, dd_mul, dd_sqrt, dd_sub, two_prod, two_sum
 from ._special cimport phi, phic, phi_diff, gk15
 
 cdef double EPS = 2.220446049250313e-16
@@ -280,54 +281,87 @@ cdef double std_polytope_mass(const double* W, const double* nrm, const double* 
 
 
 cdef int chol3(const double* S, double* L) noexcept nogil:
-    """Lower Cholesky factor of a 3x3 matrix (row-major); 0 if not positive definite."""
-    cdef double d
-    L[1] = L[2] = L[5] = 0.0
-    d = S[0]
-    if not d > 0.0:
+    """Lower Cholesky factor of a 3x3 matrix (row-major) in double-double
+    (``_dd``): L[0:9] the high parts, L[9:18] the low ones; 0 if not
+    positive definite. In double precision the Schur complements s22 -
+    l21^2 and s33 - l31^2 - l32^2 lose digits in proportion to the
+    condition number: boxes under near-singular maps (condition numbers
+    1e6 to 1e13) had masses off by 50 times their error bound up to
+    100% (tests/test_ck3.py); in double-double the whitened geometry is
+    within a few ulps."""
+    cdef DD l11, l21, l31, l22, l32, l33, d
+    cdef int k
+    if not S[0] > 0.0:
         return 0
-    L[0] = sqrt(d)
-    L[3] = S[3] / L[0]
-    L[6] = S[6] / L[0]
-    d = S[4] - L[3] * L[3]
-    if not d > 0.0:
+    l11 = dd_sqrt(dd(S[0]))
+    l21 = dd_div(dd(S[3]), l11)
+    l31 = dd_div(dd(S[6]), l11)
+    d = dd_sub(dd(S[4]), dd_mul(l21, l21))
+    if not d.hi > 0.0:
         return 0
-    L[4] = sqrt(d)
-    L[7] = (S[7] - L[6] * L[3]) / L[4]
-    d = S[8] - L[6] * L[6] - L[7] * L[7]
-    if not d > 0.0:
+    l22 = dd_sqrt(d)
+    l32 = dd_div(dd_sub(dd(S[7]), dd_mul(l31, l21)), l22)
+    d = dd_sub(dd_sub(dd(S[8]), dd_mul(l31, l31)), dd_mul(l32, l32))
+    if not d.hi > 0.0:
         return 0
-    L[8] = sqrt(d)
+    l33 = dd_sqrt(d)
+    for k in range(18):
+        L[k] = 0.0
+    L[0], L[9] = l11.hi, l11.lo
+    L[3], L[12] = l21.hi, l21.lo
+    L[4], L[13] = l22.hi, l22.lo
+    L[6], L[15] = l31.hi, l31.lo
+    L[7], L[16] = l32.hi, l32.lo
+    L[8], L[17] = l33.hi, l33.lo
     return 1
 
 
+cdef inline DD _l(const double* L, int k) noexcept nogil:
+    cdef DD r
+    r.hi = L[k]
+    r.lo = L[9 + k]
+    return r
+
+
 cdef void whiten3(const double* L, const double* m, const double* x, double* z) noexcept nogil:
-    """z = L^-1 (x - m) by forward substitution."""
-    z[0] = (x[0] - m[0]) / L[0]
-    z[1] = (x[1] - m[1] - L[3] * z[0]) / L[4]
-    z[2] = (x[2] - m[2] - L[6] * z[0] - L[7] * z[1]) / L[8]
+    """z = L^-1 (x - m) by forward substitution in double-double (L from
+    :c:func:`chol3`), rounded once: within an ulp of |z| or so, however
+    ill-conditioned L."""
+    cdef DD z0, z1, z2
+    z0 = dd_div(two_sum(x[0], -m[0]), _l(L, 0))
+    z1 = dd_div(dd_sub(two_sum(x[1], -m[1]), dd_mul(_l(L, 3), z0)), _l(L, 4))
+    z2 = dd_div(dd_sub(dd_sub(two_sum(x[2], -m[2]), dd_mul(_l(L, 6), z0)), dd_mul(_l(L, 7), z1)), _l(L, 8))
+    z[0] = z0.hi + z0.lo
+    z[1] = z1.hi + z1.lo
+    z[2] = z2.hi + z2.lo
 
 
 cdef void whitened_facets(const double* L, const double* m, const double* A, const double* b, int F,
-                          double* nrm, double* hh) noexcept nogil:
+                          double* nrm, double* hh, double* lnorm) noexcept nogil:
     """Outward unit normals and signed distances of {A x >= b} in z = L^-1 (x - m):
-    A x >= b  <=>  (L^T a) . z >= b - a . m."""
+    A x >= b  <=>  (L^T a) . z >= b - a . m (in double-double, L from :c:func:`chol3`);
+    lnorm (unless NULL) gets |L^T a| (a distance along a in x over it is one in z)."""
     cdef int f
-    cdef double u0, u1, u2, ln
+    cdef DD u0, u1, u2, ln, am
     for f in range(F):
-        u0 = L[0] * A[3 * f] + L[3] * A[3 * f + 1] + L[6] * A[3 * f + 2]
-        u1 = L[4] * A[3 * f + 1] + L[7] * A[3 * f + 2]
-        u2 = L[8] * A[3 * f + 2]
-        ln = sqrt(u0 * u0 + u1 * u1 + u2 * u2)
-        nrm[3 * f] = -u0 / ln
-        nrm[3 * f + 1] = -u1 / ln
-        nrm[3 * f + 2] = -u2 / ln
-        hh[f] = (A[3 * f] * m[0] + A[3 * f + 1] * m[1] + A[3 * f + 2] * m[2] - b[f]) / ln
+        u0 = dd_add(dd_add(dd_mul(_l(L, 0), dd(A[3 * f])), dd_mul(_l(L, 3), dd(A[3 * f + 1]))),
+                    dd_mul(_l(L, 6), dd(A[3 * f + 2])))
+        u1 = dd_add(dd_mul(_l(L, 4), dd(A[3 * f + 1])), dd_mul(_l(L, 7), dd(A[3 * f + 2])))
+        u2 = dd_mul(_l(L, 8), dd(A[3 * f + 2]))
+        ln = dd_sqrt(dd_add(dd_add(dd_mul(u0, u0), dd_mul(u1, u1)), dd_mul(u2, u2)))
+        nrm[3 * f] = -dd_div(u0, ln).hi
+        nrm[3 * f + 1] = -dd_div(u1, ln).hi
+        nrm[3 * f + 2] = -dd_div(u2, ln).hi
+        am = dd_add(dd_add(dd_add(two_prod(A[3 * f], m[0]), two_prod(A[3 * f + 1], m[1])), two_prod(A[3 * f + 2], m[2])),
+                    dd(-b[f]))
+        hh[f] = dd_div(am, ln).hi
+        if lnorm != NULL:
+            lnorm[f] = ln.hi
 
 
 def mass3_batch(const double[:, ::1] mean, const double[:, :, ::1] cov, const double[:, ::1] verts,
                 const double[:, ::1] A, const double[::1] b, const int[::1] fstart, const int[::1] fvert,
-                double skip):
+                double skip, const double[::1] slack):
     """P(x in polytope) for x ~ N(mean[i], cov[i]), positive definite covariances.
 
     Parameters
@@ -339,6 +373,16 @@ def mass3_batch(const double[:, ::1] mean, const double[:, :, ::1] cov, const do
     skip : float
         Pieces whose rigorous bound is at most this are not integrated
         (the bound goes into the error).
+    slack : (F,)
+        How far facet f's plane may lie from the polytope's vertices, along
+        its unit normal in x (their rounding, ``trajrisk._ck3.facet_slack``):
+        d_f = slack_f / |L^T a_f| in z. The points within d_f of the facet
+        lie in the slab |n_f . z - h_f| <= d_f and (the polytope being at a
+        distance D >= max_f -h_f from the origin) at |z| >= D - d_f: their
+        mass is at most 2 d_f phi(max(D, |h_f|) - d_f), added to err (the
+        boundary moves by no more, to first order). The whitening itself is
+        in double-double (:c:func:`chol3`): its rounding is that of a
+        well-conditioned one, counted in :c:func:`std_polytope_mass`.
 
     Returns
     -------
@@ -354,8 +398,12 @@ def mass3_batch(const double[:, ::1] mean, const double[:, :, ::1] cov, const do
     cdef double[:, ::1] W = np.empty((V, 3))
     cdef double[:, ::1] nrm = np.empty((F, 3))
     cdef double[::1] hh = np.empty(F)
-    cdef double L[9]
-    cdef double er
+    cdef double[::1] ln = np.empty(F)
+    cdef double L[18]
+    cdef double er, dist, d
+    cdef Py_ssize_t f
+    if slack.shape[0] != F:
+        raise ValueError(f"slack: expected shape ({F},), got ({slack.shape[0]},)")
     with nogil:
         for i in range(N):
             if not chol3(&cov[i, 0, 0], L):
@@ -363,7 +411,14 @@ def mass3_batch(const double[:, ::1] mean, const double[:, :, ::1] cov, const do
                 continue
             for v in range(V):
                 whiten3(L, &mean[i, 0], &verts[v, 0], &W[v, 0])
-            whitened_facets(L, &mean[i, 0], &A[0, 0], &b[0], <int> F, &nrm[0, 0], &hh[0])
+            whitened_facets(L, &mean[i, 0], &A[0, 0], &b[0], <int> F, &nrm[0, 0], &hh[0], &ln[0])
             p[i] = std_polytope_mass(&W[0, 0], &nrm[0, 0], &hh[0], <int> F, &fstart[0], &fvert[0], skip, &er)
+            dist = 0.0  # a lower bound of the polytope's distance from the origin
+            for f in range(F):
+                dist = fmax(dist, -hh[f])
+            for f in range(F):
+                if slack[f] > 0.0:
+                    d = slack[f] / ln[f]
+                    er += 2.0 * d * phi(fmax(fmax(dist, fabs(hh[f])) - d, 0.0))
             e[i] = er
     return p_arr, e_arr

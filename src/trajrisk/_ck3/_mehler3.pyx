@@ -317,7 +317,7 @@ def moments_batch(const double[:, ::1] mean, const double[:, :, ::1] cov, const 
     cdef double[::1] fact = np.ones(N + 2)
     cdef Py_ssize_t nwork = V * 3 * (N + 1) + NE * max(tri(N), 1) + F * tri(N + 1) + 3 * (N + 2) * (N + 2)
     cdef double[::1] work = np.empty(nwork)
-    cdef double L[9]
+    cdef double L[18]  # (chol3: double-double)
     cdef double s, x
     for n in range(1, N + 2):
         fact[n] = fact[n - 1] * n
@@ -327,7 +327,7 @@ def moments_batch(const double[:, ::1] mean, const double[:, :, ::1] cov, const 
                 continue
             for v in range(V):
                 whiten3(L, &mean[i, 0], &verts[v, 0], &W[v, 0])
-            whitened_facets(L, &mean[i, 0], &A[0, 0], &b[0], <int> F, &nrm[0, 0], &hh[0])
+            whitened_facets(L, &mean[i, 0], &A[0, 0], &b[0], <int> F, &nrm[0, 0], &hh[0], NULL)
             moments(&W[0, 0], &nrm[0, 0], &hh[0], <int> F, <int> V, <int> NE, &fstart[0], &fvert[0], &fedge[0],
                     &edges[0, 0], p0[i], N, &H[i, 0], &work[0])
             for n in range(N + 1):

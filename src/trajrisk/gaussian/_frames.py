@@ -12,17 +12,26 @@ import math
 
 import numpy as np
 
+from .._exact import det2_accurate
 from .._linalg import PSD_TOL, RANK_TOL
 
 EPS = float(np.finfo(float).eps)
 TWO_PI = 2.0 * math.pi
 
 def chol2(S):
-    """Lower Cholesky factors of a stack of SPD 2x2 matrices, closed form."""
-    l11 = np.sqrt(S[..., 0, 0])
-    l21 = S[..., 1, 0] / l11
-    l22 = np.sqrt(np.maximum(S[..., 1, 1] - l21 * l21, 0.0))
-    return l11, l21, l22
+    """Lower Cholesky factors of a stack of SPD 2x2 matrices, closed form.
+
+    l22 = sqrt(det / s11) with the determinant from :func:`det2_accurate`
+    (not s22 - l21^2, which loses digits in proportion to the condition
+    number): every factor within 4 ulps, so that the whitening's rounding is
+    as :func:`whitening_shift` bounds it."""
+    s11, s21 = S[..., 0, 0], S[..., 1, 0]
+    l11 = np.sqrt(s11)
+    l21 = s21 / l11
+    det = det2_accurate(s11, S[..., 1, 1], s21, s21)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        l22 = np.sqrt(np.maximum(det, 0.0) / s11)
+    return l11, l21, np.where(s11 > 0, l22, 0.0)
 
 
 def whiten2(pts, m, l11, l21, l22):
@@ -31,6 +40,26 @@ def whiten2(pts, m, l11, l21, l22):
     z1 = d[..., 0] / l11[:, None]
     z2 = (d[..., 1] - l21[:, None] * z1) / l22[:, None]
     return np.stack([z1, z2], axis=-1)
+
+
+def whitening_shift(pts, m, l21, l22, w):
+    """Bound on how far the computed whitened points w = whiten2(pts, m,
+    *chol2(S)) (N, V, 2) lie from the exact L^-1 (pts - m), per polygon
+    (N,): the largest over its vertices.
+
+    First-order rounding analysis (unit roundoff u = EPS / 2), with
+    chol2's factors within 4 ulps: z1 = d1 / l11 errs by 3u |z1| (d = pts -
+    m, l11, the division), z2 = (d2 - l21 z1) / l22 by u (|d2| + 6 |l21 z1|)
+    / l22 + 6u |z2|; the bound doubles that (for the second-order terms
+    and this computation's own rounding). The (|d2| + |l21 z1|) / l22 term
+    grows like the square root of the condition number: it is the point's
+    distance from the mean over the smaller axis."""
+    d2 = np.abs(pts[..., 1] - m[:, None, 1])
+    z1, z2 = np.abs(w[..., 0]), np.abs(w[..., 1])
+    a = np.abs(l21)[:, None] * z1
+    with np.errstate(divide="ignore", invalid="ignore"):
+        shift = EPS * (3.0 * z1 + 6.0 * z2 + (d2 + 6.0 * a) / l22[:, None])
+    return np.max(np.where(np.isfinite(shift), shift, np.inf), axis=1)
 
 
 def eig2_values(S):

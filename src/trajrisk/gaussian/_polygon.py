@@ -10,11 +10,13 @@ lattice rule.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from scipy.special import ndtr
 
 from .._validate import check_batch
-from ._frames import EPS, TWO_PI, chol2, cov_rank2, eig2, inside_closed, unit_halfplanes, whiten2
+from ._frames import EPS, TWO_PI, chol2, cov_rank2, eig2, inside_closed, unit_halfplanes, whiten2, whitening_shift
 from ._owens import sector_mass
 
 __all__ = ["std_polygon_mass", "polygon_mass", "polygon_mass_bound"]
@@ -24,7 +26,7 @@ __all__ = ["std_polygon_mass", "polygon_mass", "polygon_mass_bound"]
 _UNDERFLOW_H = 37.5
 _PHI_UNDERFLOW = float(ndtr(-_UNDERFLOW_H))
 
-def std_polygon_mass(w: np.ndarray):
+def std_polygon_mass(w: np.ndarray, shift: np.ndarray | None = None):
     """Standard normal mass of convex polygons, exact via Owen's T.
 
     Fan the polygon into triangles from the origin: each
@@ -40,24 +42,37 @@ def std_polygon_mass(w: np.ndarray):
     ----------
     w : ndarray, shape (N, V, 2)
         Counter-clockwise vertices (padding by repeating a vertex is fine).
+    shift : ndarray, shape (N,), optional
+        How far each polygon's vertices may lie from those of the polygon
+        whose mass is asked (the rounding of its whitening,
+        :func:`._frames.whitening_shift`). The masses differ by at most the
+        standard normal mass of the points within ``shift`` of the boundary
+        (support functions move by at most the shift), which the sum over
+        the edges of the mass of the rectangles [t1 - s, t2 + s] x
+        [h - s, h + s] in each edge's frame bounds: 2 s phi(max(|h| - s, 0))
+        (Phi(t2 + s) - Phi(t1 - s)) each; it is added to ``err``.
 
     Returns
     -------
     p : ndarray, shape (N,)
     err : ndarray, shape (N,)
-        Bound on the rounding error: a few hundred ulps of the terms summed.
+        Bound on the error: a few hundred ulps of the terms summed, plus
+        the shift's bound.
     """
     w = np.asarray(w, dtype=float)
     # Polygons beyond an edge line at distance > _UNDERFLOW_H have a mass
     # below Phi(-37.5) = 4.6e-308, under the smallest normal double: return 0
     # with that bound as the error, without the tail quadrature.
     _, off = unit_halfplanes(w)
-    far = np.max(off, axis=1) > _UNDERFLOW_H
+    hmax = np.max(off, axis=1)
+    far = hmax > _UNDERFLOW_H
     if far.any():
         p = np.zeros(w.shape[0])
         err = np.where(far, _PHI_UNDERFLOW, 0.0)
+        if shift is not None:
+            err[far] = np.maximum(err[far], ndtr(-(hmax[far] - shift[far])))
         if (~far).any():
-            p[~far], err[~far] = std_polygon_mass(w[~far])
+            p[~far], err[~far] = std_polygon_mass(w[~far], None if shift is None else shift[~far])
         return p, err
     q = np.roll(w, -1, axis=1)
     e = q - w
@@ -97,6 +112,14 @@ def std_polygon_mass(w: np.ndarray):
     S = terms.sum(axis=1)
     p = W - S
     err = 400.0 * EPS * mags.sum(axis=1) + 4.0 * EPS * W
+    if shift is not None:
+        s = np.asarray(shift, dtype=float)[:, None]
+        band = 2.0 * s * np.exp(-0.5 * np.maximum(np.abs(h) - s, 0.0) ** 2) / math.sqrt(TWO_PI)
+        lo, hi = t1 - s, t2 + s
+        # Phi(hi) - Phi(lo) from the smaller tails (relative accuracy far out), rounded up
+        along = np.where(lo > 0, ndtr(-lo) - ndtr(-hi), np.where(hi < 0, ndtr(hi) - ndtr(lo), ndtr(hi) - ndtr(lo)))
+        along = np.minimum(along * (1.0 + 8.0 * EPS), 1.0)
+        err = err + np.sum(np.where(valid, band * along, 0.0), axis=1)
     return np.clip(p, 0.0, 1.0), err
 
 
@@ -148,9 +171,11 @@ def polygon_mass_bound(mean, cov, vertices):
     det = a * c - cov[:, 0, 1] * cov[:, 1, 0]
     pd = (a > 0) & (det > 1e-12 * np.maximum(a * c, 1e-300))
     if pd.any():
-        W = whiten2(vertices[pd], mean[pd], *chol2(cov[pd]))
+        l11, l21, l22 = chol2(cov[pd])
+        W = whiten2(vertices[pd], mean[pd], l11, l21, l22)
         _, off = unit_halfplanes(W)
-        h = np.max(off, axis=1)  # > 0: the mean violates that edge by h
+        # > 0: the mean violates that edge by h (less the whitening's rounding)
+        h = np.max(off, axis=1) - whitening_shift(vertices[pd], mean[pd], l21, l22, W)
         ub[pd] = np.where(h > 0, ndtr(-h), 1.0)
     return ub
 
@@ -201,5 +226,6 @@ def _polygon_mass(mean, cov, vertices):
     if r2.any():
         l11, l21, l22 = chol2(cov[r2])
         w = whiten2(vertices[r2], mean[r2], l11, l21, l22)
-        p[r2], err[r2] = std_polygon_mass(w)
+        # the whitening's rounding counted (it grows with the condition number)
+        p[r2], err[r2] = std_polygon_mass(w, whitening_shift(vertices[r2], mean[r2], l21, l22, w))
     return p, err
