@@ -199,6 +199,32 @@ def test_polygon_mass_counts_the_whitening_many():
     assert _check_ill_conditioned(range(300)) <= 1.0
 
 
+def test_polygon_mass_with_the_mean_at_a_vertex_or_on_an_edge():
+    """The mean exactly at a vertex or on an edge (dyadic vertices, so that
+    an edge's midpoint is exact) under rotated covariances: the whitened
+    edge through the origin has h within a few ulps of 0, not 0, and was
+    once taken as passing beside it (one edge at the vertex seeing the
+    origin inside, the other on its line: a mass of 0 for 0.24). Against
+    the 40-digit reference (tests/oracles/polygon_mp.py), which takes such
+    lines through the origin too, and the limit of the mass as the mean
+    moves off the vertex."""
+    from oracles.polygon_mp import polygon_mass_mp
+
+    rng = np.random.default_rng(11)
+    for trial in range(16):
+        P = np.round(rand_convex(rng, scale=1.0) * 64) / 64
+        P = P[ConvexHull(P).vertices]
+        A = rng.normal(size=(2, 2))
+        S = A @ A.T + 0.01 * np.eye(2)
+        i = trial % len(P)
+        m = P[i] if trial % 2 == 0 else 0.5 * (P[i] + P[(i + 1) % len(P)])
+        p, e = G.polygon_mass(m[None], S[None], P[None])
+        exact = polygon_mass_mp(m, S, P)
+        assert abs(p[0] - exact) <= e[0], (trial, p[0], exact, e[0])
+        off = polygon_mass_mp(m + 1e-9 * rng.normal(size=2), S, P)
+        assert abs(exact - off) <= 1e-8, (trial, exact, off)
+
+
 def test_chol2_is_accurate_however_ill_conditioned():
     """Every factor within 4 ulps of the exact Cholesky factor of the given
     doubles (mpmath), up to condition numbers of 1e14: l22 = sqrt(det / s11)

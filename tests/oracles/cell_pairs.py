@@ -46,6 +46,11 @@ def _fast_std_polygon_mass(w: np.ndarray):
     safe = np.where(valid, elen, 1.0)
     tx, ty = e[..., 0] / safe, e[..., 1] / safe
     h = w[..., 0] * ty - w[..., 1] * tx
+    # a line through the origin within 4 ulps of its ends' distance: through
+    # it (the library's SNAP_ULPS), the band's mass counted
+    rho = np.maximum(np.hypot(w[..., 0], w[..., 1]), np.hypot(q[..., 0], q[..., 1]))
+    snap = valid & (h != 0) & (np.abs(h) <= 4.0 * EPS * rho)
+    h = np.where(snap, 0.0, h)
     use = valid & (h != 0)
     ha = np.where(use, np.abs(h), 1.0)
     # An edge at distance |h| from the origin contributes at most 2 Phi(-|h|)
@@ -76,7 +81,8 @@ def _fast_std_polygon_mass(w: np.ndarray):
         ang = np.arctan2(wb[..., 0] * qb[..., 1] - wb[..., 1] * qb[..., 0], np.einsum("nvk,nvk->nv", wb, qb))
         W[boundary] = np.sum(np.where(use[boundary], ang, 0.0), axis=1) / TWO_PI
     p = W - terms.sum(axis=1)
-    return np.clip(p, 0.0, 1.0), 1e-15 + 64 * EPS + 2.0 * _PHI_H_SKIP * skipped
+    err = 1e-15 + 64 * EPS + 2.0 * _PHI_H_SKIP * skipped
+    return np.clip(p, 0.0, 1.0), err + np.sum(np.where(snap, 16.0 * EPS * rho / np.sqrt(TWO_PI), 0.0), axis=1)
 
 
 def _clip_box(P, R):

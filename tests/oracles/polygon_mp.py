@@ -31,7 +31,8 @@ def polygon_mass_mp(mean, cov, verts) -> float:
         for v in verts:
             z1 = (mp.mpf(float(v[0])) - m[0]) / l11
             Z.append((z1, (mp.mpf(float(v[1])) - m[1] - l21 * z1) / l22))
-        tot, inside = mp.mpf(0), True
+        tot, ang, hs = mp.mpf(0), mp.mpf(0), []
+        tiny = mp.mpf(10) ** (8 - DPS)  # a line through the origin, to the working precision
         for i in range(len(Z)):
             a, b = Z[i], Z[(i + 1) % len(Z)]
             L = mp.sqrt((b[0] - a[0]) ** 2 + (b[1] - a[1]) ** 2)
@@ -39,11 +40,16 @@ def polygon_mass_mp(mean, cov, verts) -> float:
                 continue
             tx, ty = (b[0] - a[0]) / L, (b[1] - a[1]) / L
             h = a[0] * ty - a[1] * tx  # > 0: the origin on the inner side
-            inside = inside and h >= 0
-            if h != 0:
-                t1, t2 = a[0] * tx + a[1] * ty, b[0] * tx + b[1] * ty
-                tot += mp.sign(h) * (_owens_t(abs(h), t2 / abs(h)) - _owens_t(abs(h), t1 / abs(h)))
-        return float((1 if inside else 0) - tot)
+            if abs(h) <= tiny:
+                hs.append(0)
+                continue
+            hs.append(h)
+            ang += mp.atan2(a[0] * b[1] - a[1] * b[0], a[0] * b[0] + a[1] * b[1])
+            t1, t2 = a[0] * tx + a[1] * ty, b[0] * tx + b[1] * ty
+            tot += mp.sign(h) * (_owens_t(abs(h), t2 / abs(h)) - _owens_t(abs(h), t1 / abs(h)))
+        # W: 1 inside, 0 outside, the interior angle / 2 pi on the boundary
+        W = 1 if all(h > 0 for h in hs) else (0 if any(h < 0 for h in hs) else ang / (2 * mp.pi))
+        return float(W - tot)
 
 
 def ill_conditioned_parallelogram(seed: int, spread: float = 1000.0):

@@ -4,11 +4,14 @@ accuracy (compiled): the fan of Owen's T terms about the origin (Owen
 1956), on the T function of ``_bvn2d``. The inner masses of the triple
 probabilities (:mod:`trajrisk.gaussian._triple2d`)."""
 
-from libc.math cimport atan2, fabs, hypot
+from libc.math cimport atan2, fabs, fmax, hypot
 
 from trajrisk._ck._bvn2d cimport Q, owens_t_core
 
 cdef double TWO_PI = 6.283185307179586
+cdef double EPS = 2.220446049250313e-16
+cdef double INV_SQRT_TWO_PI = 0.3989422804014327
+cdef double SNAP_ULPS = 4.0  # as trajrisk.gaussian._polygon.SNAP_ULPS
 
 cdef double H_SKIP = 9.0  # an edge farther from the origin contributes at most 2 Q(9) = 2.3e-19
 
@@ -40,7 +43,7 @@ cdef double std_polygon_mass_abs(const double* w, int V, double hskip, double* e
     tests/oracles/cell_pairs.py's numpy function, branch for branch."""
     cdef int i, j, nvalid = 0, skipped = 0
     cdef bint strict_in = True, outside = False
-    cdef double ex, ey, L, tx, ty, h, hn, t1, t2, ph, terms = 0.0, ang = 0.0, W, p
+    cdef double ex, ey, L, tx, ty, h, hn, t1, t2, ph, terms = 0.0, ang = 0.0, W, p, rho, snapped = 0.0
     for i in range(V):
         j = i + 1 if i + 1 < V else 0
         ex = w[2 * j] - w[2 * i]
@@ -52,6 +55,12 @@ cdef double std_polygon_mass_abs(const double* w, int V, double hskip, double* e
         tx = ex / L
         ty = ey / L
         h = w[2 * i] * ty - w[2 * i + 1] * tx
+        # a line through the origin within the rounding of h: through it
+        # (trajrisk.gaussian._polygon.std_polygon_mass, SNAP_ULPS)
+        rho = fmax(hypot(w[2 * i], w[2 * i + 1]), hypot(w[2 * j], w[2 * j + 1]))
+        if h != 0.0 and fabs(h) <= SNAP_ULPS * EPS * rho:
+            h = 0.0
+            snapped += 4.0 * SNAP_ULPS * EPS * rho * INV_SQRT_TWO_PI
         if not h > 0.0:
             strict_in = False
         if h < 0.0:
@@ -75,7 +84,7 @@ cdef double std_polygon_mass_abs(const double* w, int V, double hskip, double* e
     else:
         W = ang / TWO_PI
     p = W - terms
-    err[0] = 1e-15 + 64.0 * 2.220446049250313e-16 + 2.0 * Q(hskip) * skipped
+    err[0] = 1e-15 + 64.0 * EPS + 2.0 * Q(hskip) * skipped + snapped
     return 0.0 if p < 0.0 else (1.0 if p > 1.0 else p)
 
 

@@ -25,6 +25,9 @@ __all__ = ["std_polygon_mass", "polygon_mass", "polygon_mass_bound"]
 # Phi(-37.5) = 4.6e-308, under the smallest normal double.
 _UNDERFLOW_H = 37.5
 _PHI_UNDERFLOW = float(ndtr(-_UNDERFLOW_H))
+#: An edge whose line passes within SNAP_ULPS ulps of its ends' distance of
+#: the origin is taken through it (``_ck._polygon2d`` does the same).
+SNAP_ULPS = 4.0
 
 def std_polygon_mass(w: np.ndarray, shift: np.ndarray | None = None):
     """Standard normal mass of convex polygons, exact via Owen's T.
@@ -82,6 +85,14 @@ def std_polygon_mass(w: np.ndarray, shift: np.ndarray | None = None):
     tx, ty = e[..., 0] / safe, e[..., 1] / safe
     # outward normal of a ccw polygon is the right normal (ty, -tx)
     h = w[..., 0] * ty - w[..., 1] * tx  # > 0 when the origin is on the inner side
+    # an edge line through the origin within the rounding of h (4 ulps of
+    # its ends' distance: the origin at a vertex, or on an edge) is taken
+    # through it, so that both edges at such a vertex see the origin on
+    # their line and W is the interior angle; the line moves by at most
+    # twice that, and the mass by at most the band's 2 d phi(0) (counted)
+    rho = np.maximum(np.hypot(w[..., 0], w[..., 1]), np.hypot(q[..., 0], q[..., 1]))
+    snap = valid & (h != 0) & (np.abs(h) <= SNAP_ULPS * EPS * rho)
+    h = np.where(snap, 0.0, h)
     t1 = w[..., 0] * tx + w[..., 1] * ty
     t2 = q[..., 0] * tx + q[..., 1] * ty
     use = valid & (h != 0)
@@ -112,6 +123,7 @@ def std_polygon_mass(w: np.ndarray, shift: np.ndarray | None = None):
     S = terms.sum(axis=1)
     p = W - S
     err = 400.0 * EPS * mags.sum(axis=1) + 4.0 * EPS * W
+    err = err + np.sum(np.where(snap, 4.0 * SNAP_ULPS * EPS * rho / math.sqrt(TWO_PI), 0.0), axis=1)
     if shift is not None:
         s = np.asarray(shift, dtype=float)[:, None]
         band = 2.0 * s * np.exp(-0.5 * np.maximum(np.abs(h) - s, 0.0) ** 2) / math.sqrt(TWO_PI)
