@@ -207,6 +207,50 @@ def test_screening_is_the_numpy_greedy():
         assert np.all(skipped <= budget) and np.array_equal(nlive, np.sum(~skip, axis=(1, 2)))
 
 
+@pytest.mark.parametrize("seed", [8, 16])
+def test_pairs_under_ill_conditioned_maps_and_near_full_correlation(seed):
+    # boxes under dyadic near-singular maps whose doubles are exact, axes
+    # correlated up to 1 - 2^-12 (tests/oracles/exact_boxes.py): with the
+    # conditional covariance S_t - B B^T in double precision these two were
+    # off by 6.7 and 7.6 times the error bound at tol 1e-12 (2e-11 for a mass
+    # of 0.045); in double-double, within it
+    from oracles.exact_boxes import dyadic_pair
+    from trajrisk.gaussian import polytope_pair_mass
+
+    args, exact, exact_err = dyadic_pair(seed, 9)
+    for tol in (1e-12, 1e-10):
+        p, e = polytope_pair_mass(*args, tol=tol)
+        assert abs(p[0] - exact) <= e[0] + exact_err, (seed, tol, abs(p[0] - exact), e[0])
+
+
+def test_compiled_whitening_of_nearly_fully_correlated_pairs():
+    """K = L_c^-1 B of the compiled pair driver within 1e-12 (relative) of
+    the 50-digit frame, at |K| ~ 1e5 (1 - r of 1e-11) and anisotropic steps:
+    the conditional covariance in double-double (it was 2e-6 off)."""
+    import mpmath as mp
+    from trajrisk._ck._events2d import whiten_pairs
+
+    rng = np.random.default_rng(3)
+    T1 = 12
+    Ls = rng.normal(size=(T1, 2, 2)) * np.array([1, 1e-2])
+    cov = Ls @ np.swapaxes(Ls, 1, 2) + 1e-6 * np.eye(2)
+    s = np.arange(T1 - 1)
+    M = np.eye(2) + 1e-3 * rng.normal(size=(T1 - 1, 2, 2))
+    cov[s + 1] = M @ cov[s] @ np.swapaxes(M, 1, 2) + 1e-10 * np.eye(2)
+    cov = 0.5 * (cov + np.swapaxes(cov, 1, 2))
+    cross = cov[s] @ np.swapaxes(M, 1, 2)
+    verts = np.array([[[0, 0], [1, 0], [1, 1], [0, 1]]], float) - 0.5
+    l = np.zeros(T1 - 1, dtype=int)
+    _, _, K, ok, _, _ = whiten_pairs(rng.normal(size=(T1, 2)), cov, verts, s, s + 1, l, l, cross, RANK_TOL)
+    assert ok.any()
+    with mp.workdps(50):
+        for n in np.flatnonzero(ok):
+            Ss, St, X = (mp.matrix(x.tolist()) for x in (cov[n], cov[n + 1], cross[n]))
+            B = X.T * (mp.cholesky(Ss).T) ** -1
+            Kx = mp.cholesky(St - B * B.T) ** -1 * B
+            assert np.abs(np.array(Kx.tolist(), dtype=float) - K[n]).max() <= 1e-12 * float(mp.norm(Kx)), n
+
+
 def test_whitening_is_the_numpy_one():
     from trajrisk._ck._events2d import whiten_pairs
     from trajrisk.gaussian._frames import eig2_values as _eig2_values

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["two_sum", "two_product", "det2_accurate"]
+__all__ = ["two_sum", "two_product", "det2_accurate", "schur2_accurate"]
 
 
 def two_sum(a, b):
@@ -43,3 +43,62 @@ def det2_accurate(a, d, b, c):
     p1, e1 = two_product(a, d)
     p2, e2 = two_product(b, c)
     return np.ldexp((p1 - p2) + (e1 - e2), 2 * k)
+
+
+def _dd_add(ah, al, bh, bl):
+    s, e = two_sum(ah, bh)
+    e = e + (al + bl)
+    hi = s + e
+    return hi, e - (hi - s)
+
+
+def _dd_mul_d(ah, al, b):
+    p, e = two_product(ah, b)
+    e = e + al * b
+    hi = p + e
+    return hi, e - (hi - p)
+
+
+def schur2_accurate(cov_s, cov_t, cross):
+    """The conditional covariance C = S_t - S_ts S_s^-1 S_st of stacks of
+    2x2 blocks (S_st = cross), each entry within a few ulps of its value.
+
+    In double precision the difference loses digits in proportion to
+    |S_t| / |C|, which grows like 1 / (1 - r^2) as the steps' canonical
+    correlation r nears 1 (consecutive steps of fine plans), times the
+    blocks' own conditioning. Here S_ts adj(S_s) S_st and det(S_s) are
+    summed in double-double (error-free products of pairs, then the
+    third factor), so that only the final quotient and difference round.
+
+    Parameters
+    ----------
+    cov_s, cov_t, cross : ndarray, shape (N, 2, 2)
+
+    Returns
+    -------
+    C : ndarray, shape (N, 2, 2), symmetric
+    """
+    s11, s21, s22 = cov_s[:, 0, 0], cov_s[:, 1, 0], cov_s[:, 1, 1]
+    # adj(S_s), symmetric: [[s22, -s21], [-s21, s11]]
+    adj = ((0, 0, s22), (0, 1, -s21), (1, 0, -s21), (1, 1, s11))
+    dh, dl = two_product(s11, s22)
+    ph, pl = two_product(s21, s21)
+    dh, dl = _dd_add(dh, dl, -ph, -pl)  # det(S_s)
+    C = np.empty_like(cov_t)
+    for i, j in ((0, 0), (0, 1), (1, 1)):
+        nh, nl = np.zeros(len(s11)), np.zeros(len(s11))
+        for a, b, w in adj:
+            xh, xl = two_product(cross[:, a, i], cross[:, b, j])
+            xh, xl = _dd_mul_d(xh, xl, w)
+            nh, nl = _dd_add(nh, nl, xh, xl)
+        # S_t - N / det, the quotient in double-double (one correction)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            q = nh / dh
+            rh, rl = _dd_mul_d(dh, dl, q)
+            rh, rl = _dd_add(nh, nl, -rh, -rl)
+            q2 = (rh + rl) / dh
+        qh, ql = two_sum(q, q2)
+        ch, cl = _dd_add(cov_t[:, i, j], np.zeros(len(s11)), -qh, -ql)
+        C[:, i, j] = ch + cl
+    C[:, 1, 0] = C[:, 0, 1]
+    return C

@@ -82,7 +82,11 @@ def _fast_std_polygon_mass(w: np.ndarray):
         W[boundary] = np.sum(np.where(use[boundary], ang, 0.0), axis=1) / TWO_PI
     p = W - terms.sum(axis=1)
     err = 1e-15 + 64 * EPS + 2.0 * _PHI_H_SKIP * skipped
-    return np.clip(p, 0.0, 1.0), err + np.sum(np.where(snap, 16.0 * EPS * rho / np.sqrt(TWO_PI), 0.0), axis=1)
+    d = 8.0 * EPS * rho  # a snapped edge's band: 2 d phi(0) (Phi(t2 + d) - Phi(t1 - d))
+    t1 = w[..., 0] * tx + w[..., 1] * ty - d
+    t2 = q[..., 0] * tx + q[..., 1] * ty + d
+    along = np.minimum(np.where(t1 > 0, ndtr(-t1) - ndtr(-t2), ndtr(t2) - ndtr(t1)) * (1 + 8 * EPS), 1.0)
+    return np.clip(p, 0.0, 1.0), err + np.sum(np.where(snap, 2.0 * d / np.sqrt(TWO_PI) * along, 0.0), axis=1)
 
 
 def _clip_box(P, R):

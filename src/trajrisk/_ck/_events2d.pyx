@@ -9,6 +9,7 @@ import numpy as np
 from libc.math cimport hypot, sqrt
 from libc.stdlib cimport free, malloc
 
+from trajrisk._ck._dd cimport DD, dd, dd_add, dd_div, dd_mul, dd_sub, two_prod
 from trajrisk._ck._inline2d cimport chol_l22, sort_by
 
 
@@ -123,6 +124,29 @@ cdef inline void _eig2(double a, double b, double c, double* lo, double* hi) noe
     lo[0] = (a * c - b * b) / hi[0] if hi[0] > 0.0 else 0.0
 
 
+cdef inline void _schur2(const double* Ss, const double* St, const double* X, double* c00, double* c01,
+                         double* c11) noexcept nogil:
+    """C = S_t - S_ts S_s^-1 S_st for 2x2 blocks (row-major; X = S_st), each
+    entry within a few ulps: S_ts adj(S_s) S_st and det(S_s) summed in
+    double-double (trajrisk._exact.schur2_accurate)."""
+    cdef double adj[4]
+    cdef DD det, n, q
+    cdef double out[3]
+    cdef int r, a, b, i, j
+    adj[0], adj[1], adj[2], adj[3] = Ss[3], -Ss[2], -Ss[2], Ss[0]
+    det = dd_sub(two_prod(Ss[0], Ss[3]), two_prod(Ss[2], Ss[2]))
+    for r in range(3):
+        i = 0 if r < 2 else 1
+        j = 0 if r == 0 else 1
+        n = dd(0.0)
+        for a in range(2):
+            for b in range(2):
+                n = dd_add(n, dd_mul(two_prod(X[2 * a + i], X[2 * b + j]), dd(adj[2 * a + b])))
+        q = dd_sub(dd(St[2 * i + j]), dd_div(n, det))
+        out[r] = q.hi + q.lo
+    c00[0], c01[0], c11[0] = out[0], out[1], out[2]
+
+
 def whiten_pairs(mean, cov, verts, s, t, l, m, cross, double rank_tol):
     """The whitening of trajrisk.gaussian._pair2d._polygon_pair_mass for the generic
     pairs (both marginal and the conditional covariance nonsingular).
@@ -218,9 +242,8 @@ def whiten_pairs(mean, cov, verts, s, t, l, m, cross, double rank_tol):
             b10 = Xc[k, 0, 1] / l11
             b01 = (Xc[k, 1, 0] - l21 * b00) / l22
             b11 = (Xc[k, 1, 1] - l21 * b10) / l22
-            c00 = St[0] - (b00 * b00 + b01 * b01)
-            c01 = 0.5 * ((St[1] - (b00 * b10 + b01 * b11)) + (St[2] - (b10 * b00 + b11 * b01)))
-            c11 = St[3] - (b10 * b10 + b11 * b11)
+            # S_t - B B^T loses digits like 1 / (1 - r^2) near full correlation: in double-double
+            _schur2(&Cv[S[k], 0, 0], St, &Xc[k, 0, 0], &c00, &c01, &c11)
             scale = ST[T[k], 4] if ST[T[k], 4] > 1e-300 else 1e-300
             _eig2(c00, c01, c11, &lo, &hi)
             if hi <= rank_tol * scale or lo <= rank_tol * scale:

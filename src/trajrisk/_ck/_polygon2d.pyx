@@ -4,7 +4,7 @@ accuracy (compiled): the fan of Owen's T terms about the origin (Owen
 1956), on the T function of ``_bvn2d``. The inner masses of the triple
 probabilities (:mod:`trajrisk.gaussian._triple2d`)."""
 
-from libc.math cimport atan2, fabs, fmax, hypot
+from libc.math cimport atan2, fabs, fmax, fmin, hypot
 
 from trajrisk._ck._bvn2d cimport Q, owens_t_core
 
@@ -43,7 +43,7 @@ cdef double std_polygon_mass_abs(const double* w, int V, double hskip, double* e
     tests/oracles/cell_pairs.py's numpy function, branch for branch."""
     cdef int i, j, nvalid = 0, skipped = 0
     cdef bint strict_in = True, outside = False
-    cdef double ex, ey, L, tx, ty, h, hn, t1, t2, ph, terms = 0.0, ang = 0.0, W, p, rho, snapped = 0.0
+    cdef double ex, ey, L, tx, ty, h, hn, t1, t2, ph, terms = 0.0, ang = 0.0, W, p, rho, d, snapped = 0.0
     for i in range(V):
         j = i + 1 if i + 1 < V else 0
         ex = w[2 * j] - w[2 * i]
@@ -60,7 +60,15 @@ cdef double std_polygon_mass_abs(const double* w, int V, double hskip, double* e
         rho = fmax(hypot(w[2 * i], w[2 * i + 1]), hypot(w[2 * j], w[2 * j + 1]))
         if h != 0.0 and fabs(h) <= SNAP_ULPS * EPS * rho:
             h = 0.0
-            snapped += 4.0 * SNAP_ULPS * EPS * rho * INV_SQRT_TWO_PI
+            # its band: 2 d phi(0) (Phi(t2 + d) - Phi(t1 - d)), d = 2 SNAP_ULPS eps rho
+            d = 2.0 * SNAP_ULPS * EPS * rho
+            t1 = w[2 * i] * tx + w[2 * i + 1] * ty - d
+            t2 = w[2 * j] * tx + w[2 * j + 1] * ty + d
+            if t1 > 0.0:
+                ph = Q(t1) - Q(t2)
+            else:
+                ph = (1.0 - Q(t2)) - Q(-t1)
+            snapped += 2.0 * d * INV_SQRT_TWO_PI * fmin(ph * (1.0 + 8.0 * EPS), 1.0)
         if not h > 0.0:
             strict_in = False
         if h < 0.0:

@@ -40,7 +40,7 @@ from libc.math cimport sqrt, fabs, atan2, fmax, fmin, M_PI, INFINITY
 
 import numpy as np
 
-from ._dd cimport DD, dd, dd_add, dd_div, dd_mul, dd_sqrt, dd_sub, two_prod, two_sum
+from trajrisk._ck._dd cimport DD, dd, dd_add, dd_div, dd_mul, dd_sqrt, dd_sub, two_prod, two_sum
 from ._special cimport phi, phic, phi_diff, gk15
 
 cdef double EPS = 2.220446049250313e-16

@@ -11,6 +11,7 @@ import numpy as np
 
 from .._linalg import RANK_TOL
 from .._validate import as_array, check_batch
+from .._exact import schur2_accurate
 from ._frames import chol2, clip_halfplane, cov_rank2, eig2_values, inside_closed, unit_halfplanes, whiten2
 from .._ck import std_pair_mass
 from ._polygon import _polygon_mass, std_polygon_mass
@@ -142,8 +143,8 @@ def _polygon_pair_mass(mean_s, cov_s, verts_s, mean_t, cov_t, verts_t, cross, to
         bt1 = Sst[:, 0, :] / l11[:, None]
         bt2 = (Sst[:, 1, :] - l21[:, None] * bt1) / l22[:, None]
         B = np.stack([bt1, bt2], axis=1).transpose(0, 2, 1)
-        C = cov_t[idx] - B @ np.swapaxes(B, 1, 2)
-        C = 0.5 * (C + np.swapaxes(C, 1, 2))
+        # S_t - B B^T loses digits like 1 / (1 - r^2) near full correlation: in double-double
+        C = schur2_accurate(cov_s[idx], cov_t[idx], Sst)
         lo, hi = eig2_values(C)
         scale = np.maximum(hit[idx], 1e-300)
         badc = (lo < -1e-8 * scale) | (hi < -1e-8 * scale)

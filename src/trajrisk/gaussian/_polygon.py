@@ -29,6 +29,13 @@ _PHI_UNDERFLOW = float(ndtr(-_UNDERFLOW_H))
 #: the origin is taken through it (``_ck._polygon2d`` does the same).
 SNAP_ULPS = 4.0
 
+def _tail_diff(lo, hi):
+    """Phi(hi) - Phi(lo) (lo <= hi) from the smaller tails (relative accuracy
+    far out), rounded up, at most 1."""
+    d = np.where(lo > 0, ndtr(-lo) - ndtr(-hi), ndtr(hi) - ndtr(lo))
+    return np.minimum(d * (1.0 + 8.0 * EPS), 1.0)
+
+
 def std_polygon_mass(w: np.ndarray, shift: np.ndarray | None = None):
     """Standard normal mass of convex polygons, exact via Owen's T.
 
@@ -123,15 +130,14 @@ def std_polygon_mass(w: np.ndarray, shift: np.ndarray | None = None):
     S = terms.sum(axis=1)
     p = W - S
     err = 400.0 * EPS * mags.sum(axis=1) + 4.0 * EPS * W
-    err = err + np.sum(np.where(snap, 4.0 * SNAP_ULPS * EPS * rho / math.sqrt(TWO_PI), 0.0), axis=1)
+    if snap.any():
+        # the band of a snapped edge: 2 d phi(0) (Phi(t2 + d) - Phi(t1 - d)), d = 2 SNAP_ULPS eps rho
+        d = 2.0 * SNAP_ULPS * EPS * rho
+        err = err + np.sum(np.where(snap, 2.0 * d / math.sqrt(TWO_PI) * _tail_diff(t1 - d, t2 + d), 0.0), axis=1)
     if shift is not None:
         s = np.asarray(shift, dtype=float)[:, None]
         band = 2.0 * s * np.exp(-0.5 * np.maximum(np.abs(h) - s, 0.0) ** 2) / math.sqrt(TWO_PI)
-        lo, hi = t1 - s, t2 + s
-        # Phi(hi) - Phi(lo) from the smaller tails (relative accuracy far out), rounded up
-        along = np.where(lo > 0, ndtr(-lo) - ndtr(-hi), np.where(hi < 0, ndtr(hi) - ndtr(lo), ndtr(hi) - ndtr(lo)))
-        along = np.minimum(along * (1.0 + 8.0 * EPS), 1.0)
-        err = err + np.sum(np.where(valid, band * along, 0.0), axis=1)
+        err = err + np.sum(np.where(valid, band * _tail_diff(t1 - s, t2 + s), 0.0), axis=1)
     return np.clip(p, 0.0, 1.0), err
 
 

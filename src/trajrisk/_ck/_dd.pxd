@@ -3,7 +3,7 @@
 with |lo| <= ulp(hi) / 2, about 106 bits (Dekker 1971, "A floating-point
 technique for extending the available precision", Numer. Math. 18;
 Veltkamp's split, so no fused multiply-add is needed). For the whitening
-of ill-conditioned covariances (``_mass3.chol3``), where double precision
+of ill-conditioned covariances (``_ck3._mass3.chol3``, ``_events2d``), where double precision
 loses digits in proportion to the condition number. Exact barring over-
 and underflow (entries within about 1e-290 to 1e290)."""
 
