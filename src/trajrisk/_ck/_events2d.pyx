@@ -242,8 +242,11 @@ def whiten_pairs(mean, cov, verts, s, t, l, m, cross, double rank_tol):
             b10 = Xc[k, 0, 1] / l11
             b01 = (Xc[k, 1, 0] - l21 * b00) / l22
             b11 = (Xc[k, 1, 1] - l21 * b10) / l22
-            # S_t - B B^T loses digits like 1 / (1 - r^2) near full correlation: in double-double
-            _schur2(&Cv[S[k], 0, 0], St, &Xc[k, 0, 0], &c00, &c01, &c11)
+            # S_t - B B^T loses digits like 1 / (1 - r^2) near full correlation: in
+            # double-double, once per step pair (its obstacle pairs come in a run)
+            if not (k > 0 and S[k] == S[k - 1] and T[k] == T[k - 1] and Xc[k, 0, 0] == Xc[k - 1, 0, 0]
+                    and Xc[k, 0, 1] == Xc[k - 1, 0, 1] and Xc[k, 1, 0] == Xc[k - 1, 1, 0] and Xc[k, 1, 1] == Xc[k - 1, 1, 1]):
+                _schur2(&Cv[S[k], 0, 0], St, &Xc[k, 0, 0], &c00, &c01, &c11)
             scale = ST[T[k], 4] if ST[T[k], 4] > 1e-300 else 1e-300
             _eig2(c00, c01, c11, &lo, &hi)
             if hi <= rank_tol * scale or lo <= rank_tol * scale:
