@@ -181,6 +181,23 @@ def test_facet_slack_is_zero_on_exact_facets_and_bounds_rounded_ones():
                 assert abs(r) <= slack[f]
 
 
+@pytest.mark.parametrize("m", [[0.2, 0.4, 0.6], [0.4, 0.4, 0.6], [0.2, 0.3, 0.6], [0.3, 0.3, 0.6]])
+def test_mean_near_a_facet_plane_edge_or_vertex(m):
+    # within 1e-13 to 1e-8 of a facet's plane (beside the box, above a face,
+    # on an edge's line, at a vertex) the masses move by no more than the
+    # offset allows (the density is at most 1 / sqrt(2 pi) per unit of
+    # whitened distance, sd 0.05); the panels stop at the rounding of the
+    # integrand's first factor instead of bisecting to depth 30 (28 s for
+    # one mass before: benchmarks/bench_3d_boundary.py)
+    S = np.diag([0.05, 0.05, 0.05]) ** 2
+    box = Polytope.box([0.3, 0.3, 0.0], [0.5, 0.5, 0.6])
+    p0, e0 = polytope_mass_3d(np.asarray(m, float)[None], S[None], box)
+    for dz in (1e-13, 1e-10, 1e-8):
+        p, e = polytope_mass_3d(np.add(m, [0, 0, dz])[None], S[None], box)
+        assert abs(p[0] - p0[0]) <= dz / 0.05 * 0.4 + e[0] + e0[0], (m, dz, p[0], p0[0])
+        assert e[0] <= 1e-13
+
+
 def test_far_tail_relative_accuracy():
     # a box 10 to 30 standard deviations away: the relative error stays near eps * distance^2
     for dist in (10.0, 20.0, 30.0):

@@ -80,9 +80,14 @@ cdef inline double _bsup(double c1, double c2, double y) noexcept nogil:
 
 cdef double _integrate_panel(EdgeData* d, double lo, double hi, double ref, double floor, double* err, double* mag) noexcept nogil:
     """Adaptive bisection of one panel until each piece's estimate meets
-    max(RTOL max(|K|, ref), floor / 2^depth), ref the integral over the
-    panels before (depth at most 30: past that the piece is kept with its
-    estimate)."""
+    max(RTOL max(|K|, ref), floor / 2^depth, 2 eps m), ref the integral over
+    the panels before, m the integral of the factors' magnitudes (depth at
+    most 30: past that the piece is kept with its estimate). The last is
+    the rounding of the factors' differences, which bisection cannot lower:
+    with the mean within 1e-13 to 1e-8 of a facet's plane the first factor
+    Phi(-h) - Phi(-h y / a) is a difference of two numbers near 1/2 that
+    keeps only its last digits, and every piece was bisected to depth 30
+    (28 s for one mass); the error counts 50 eps m for it (edge_mass)."""
     cdef double slo[48]
     cdef double shi[48]
     cdef int dep[48]
@@ -99,7 +104,7 @@ cdef double _integrate_panel(EdgeData* d, double lo, double hi, double ref, doub
         a = slo[top]
         b = shi[top]
         gk15(_edge_f, <void*> d, a, b, &k, &e, &m)
-        if e <= fmax(RTOL * fmax(fabs(k), ref), floor / (1 << dep[top])) or dep[top] >= 30:
+        if e <= fmax(fmax(RTOL * fmax(fabs(k), ref), floor / (1 << dep[top])), 2.0 * EPS * m) or dep[top] >= 30:
             total += k
             err[0] += e
             mag[0] += m
