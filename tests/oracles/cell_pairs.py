@@ -47,10 +47,15 @@ def _fast_std_polygon_mass(w: np.ndarray):
     tx, ty = e[..., 0] / safe, e[..., 1] / safe
     h = w[..., 0] * ty - w[..., 1] * tx
     # a line through the origin within 4 ulps of its ends' distance: through
-    # it (the library's SNAP_ULPS), the band's mass counted
-    rho = np.maximum(np.hypot(w[..., 0], w[..., 1]), np.hypot(q[..., 0], q[..., 1]))
-    snap = valid & (h != 0) & (np.abs(h) <= 4.0 * EPS * rho)
-    h = np.where(snap, 0.0, h)
+    # it (the library's SNAP_ULPS), the band's mass counted; looked for among
+    # the few small |h| only (the cells' batches are large)
+    near0 = np.flatnonzero((np.abs(h) <= 6.0 * EPS * np.abs(w).max(initial=0.0)) & (h != 0) & valid)
+    wf, qf, hf = w.reshape(-1, 2), q.reshape(-1, 2), h.reshape(-1)
+    rho = np.maximum(np.hypot(*wf[near0].T), np.hypot(*qf[near0].T))
+    sel = np.abs(hf[near0]) <= 4.0 * EPS * rho
+    snapped, rho = near0[sel], rho[sel]
+    h = h.copy()
+    h.reshape(-1)[snapped] = 0.0
     use = valid & (h != 0)
     ha = np.where(use, np.abs(h), 1.0)
     # An edge at distance |h| from the origin contributes at most 2 Phi(-|h|)
@@ -82,11 +87,14 @@ def _fast_std_polygon_mass(w: np.ndarray):
         W[boundary] = np.sum(np.where(use[boundary], ang, 0.0), axis=1) / TWO_PI
     p = W - terms.sum(axis=1)
     err = 1e-15 + 64 * EPS + 2.0 * _PHI_H_SKIP * skipped
-    d = 8.0 * EPS * rho  # a snapped edge's band: 2 d phi(0) (Phi(t2 + d) - Phi(t1 - d))
-    t1 = w[..., 0] * tx + w[..., 1] * ty - d
-    t2 = q[..., 0] * tx + q[..., 1] * ty + d
-    along = np.minimum(np.where(t1 > 0, ndtr(-t1) - ndtr(-t2), ndtr(t2) - ndtr(t1)) * (1 + 8 * EPS), 1.0)
-    return np.clip(p, 0.0, 1.0), err + np.sum(np.where(snap, 2.0 * d / np.sqrt(TWO_PI) * along, 0.0), axis=1)
+    if snapped.size:
+        d = 8.0 * EPS * rho  # a snapped edge's band: 2 d phi(0) (Phi(t2 + d) - Phi(t1 - d))
+        txf, tyf = tx.reshape(-1)[snapped], ty.reshape(-1)[snapped]
+        t1 = wf[snapped, 0] * txf + wf[snapped, 1] * tyf - d
+        t2 = qf[snapped, 0] * txf + qf[snapped, 1] * tyf + d
+        along = np.minimum(np.where(t1 > 0, ndtr(-t1) - ndtr(-t2), ndtr(t2) - ndtr(t1)) * (1 + 8 * EPS), 1.0)
+        err = err + np.bincount(snapped // h.shape[1], weights=2.0 * d / np.sqrt(TWO_PI) * along, minlength=h.shape[0])
+    return np.clip(p, 0.0, 1.0), err
 
 
 def _clip_box(P, R):

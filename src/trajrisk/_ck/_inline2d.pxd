@@ -4,6 +4,8 @@
 
 from libc.math cimport fabs, frexp, ldexp, sqrt
 
+from trajrisk._ck._dd cimport DD, two_prod
+
 cdef extern from "float.h":
     double DBL_EPSILON
 
@@ -60,32 +62,20 @@ cdef inline double pq_upper(double p, double e) noexcept nogil:
     return lo * (1.0 - lo) * (1.0 + 4.0 * DBL_EPSILON)
 
 
-cdef inline void _two_product(double a, double b, double* p, double* e) noexcept nogil:
-    """a b = p + e exactly (Dekker, Veltkamp's split; trajrisk._exact.two_product)."""
-    cdef double c, ah, al, bh, bl
-    p[0] = a * b
-    c = 134217729.0 * a
-    ah = c - (c - a)
-    al = a - ah
-    c = 134217729.0 * b
-    bh = c - (c - b)
-    bl = b - bh
-    e[0] = ((ah * bh - p[0]) + ah * bl + al * bh) + al * bl
-
-
 cdef inline double chol_l22(double s11, double s22, double s21) noexcept nogil:
     """l22 = sqrt(det / s11) of a 2x2 SPD matrix, det = s11 s22 - s21^2
     from error-free products (trajrisk._exact.det2_accurate, bit for bit;
     trajrisk.gaussian._frames.chol2): within a few ulps however
     ill-conditioned, where s22 - l21^2 loses digits with the condition number."""
-    cdef double m = fabs(s11), p1, e1, p2, e2, det
+    cdef double m = fabs(s11), det
+    cdef DD p1, p2
     cdef int k
     if fabs(s22) > m:
         m = fabs(s22)
     if fabs(s21) > m:
         m = fabs(s21)
     frexp(m if m > 0.0 else 1.0, &k)
-    _two_product(ldexp(s11, -k), ldexp(s22, -k), &p1, &e1)
-    _two_product(ldexp(s21, -k), ldexp(s21, -k), &p2, &e2)
-    det = ldexp((p1 - p2) + (e1 - e2), 2 * k)
+    p1 = two_prod(ldexp(s11, -k), ldexp(s22, -k))
+    p2 = two_prod(ldexp(s21, -k), ldexp(s21, -k))
+    det = ldexp((p1.hi - p2.hi) + (p1.lo - p2.lo), 2 * k)
     return sqrt((det if det > 0.0 else 0.0) / s11)

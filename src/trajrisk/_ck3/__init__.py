@@ -66,9 +66,10 @@ def topology(polytope) -> Topology:
 
 def facet_slack(top: Topology) -> np.ndarray:
     """How far each facet's plane {a . x = b} may lie from the polytope's own
-    vertices on it, along its unit normal: the largest |a . v - b| over them
-    plus the rounding of that residual (4 eps (|a| |v| + |b|)). Facets and
-    vertices are each rounded, and a thin polytope's facets tilt by more
+    vertices on it, along its unit normal: the largest |a . v - b| over them,
+    the residual summed in double-double (Dekker's products, so an exact
+    facet, a box's, has a slack of 8 eps^2 |b| at most), rounded up. Facets
+    and vertices are each rounded, and a thin polytope's facets tilt by more
     than an ulp of its size: the mass kernel counts this (``mass3_batch``).
 
     Returns

@@ -29,6 +29,7 @@ _PHI_UNDERFLOW = float(ndtr(-_UNDERFLOW_H))
 #: the origin is taken through it (``_ck._polygon2d`` does the same).
 SNAP_ULPS = 4.0
 
+
 def _tail_diff(lo, hi):
     """Phi(hi) - Phi(lo) (lo <= hi) from the smaller tails (relative accuracy
     far out), rounded up, at most 1."""
