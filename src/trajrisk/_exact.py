@@ -2,8 +2,11 @@
 doubles as unevaluated pairs hi + lo that hold them exactly (Dekker 1971,
 "A floating-point technique for extending the available precision",
 Numer. Math. 18; Knuth's two-sum), for the few quantities whose rounding
-an ill-conditioned covariance would amplify (a 2x2 determinant, a facet's
-residual at its vertices)."""
+an ill-conditioned covariance would amplify (a 2x2 determinant, the
+conditional covariance of two strongly correlated steps, a facet's residual
+at its vertices). ``trajrisk._ck._dd`` holds the same transformations for C
+scalars in the compiled kernels; ``det2_accurate`` and its compiled twin
+``_ck._inline2d.chol_l22`` agree bit for bit."""
 
 from __future__ import annotations
 
