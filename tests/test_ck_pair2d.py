@@ -369,3 +369,21 @@ def test_bad_shapes_fail_alike_with_threads():
             CK.std_pair_mass(zs, np.concatenate([wt, wt[:1]]), K, 1e-10, m, threads=n)
         with pytest.raises(ValueError, match="expected zs"):
             CK.std_pair_mass(zs, wt, K[:-1], 1e-10, m, threads=n)
+
+
+@pytest.mark.parametrize("kmag", [0.2, 0.9, 3.0])
+def test_the_marginals_error_comes_out_of_the_tolerance(kmag):
+    # every kernel starts from p_s p_t, whose error (pse pt + pte ps + pse
+    # pte) it cannot lower: with the marginals' errors at 45% of tol, the
+    # whole error must still be within tol (weak correlation: Mehler's
+    # series; strong: Plackett's identity). Before the kernels' tolerance
+    # was net of that part, kmag 0.2 at 1e-13 came to 1.02 tol.
+    zs, wt, K = random_pairs(kmag, 12, seed=int(10 * kmag) + 5)
+    ps, _, pt, _ = marginals(zs, wt, K)
+    for tol in (1e-13, 1e-11, 1e-9):
+        m = (ps, np.full(12, 0.45 * tol), pt, np.full(12, 0.45 * tol))
+        part = m[1] * pt + m[3] * ps + m[1] * m[3]
+        assert np.any(part > 0.1 * tol)
+        for f in (CK.std_pair_mass, CK.plackett_pair_mass):
+            v, e, _ = f(zs, wt, K, np.full(12, tol), m)
+            assert np.all(e >= part) and np.all(e <= tol), (f.__name__, tol, e.max() / tol)

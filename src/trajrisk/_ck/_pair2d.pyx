@@ -22,7 +22,7 @@ from trajrisk._ck._plackett2d cimport plackett_pair
 from trajrisk._ck._screen2d cimport halfplane_bvn, product_bound
 from trajrisk._ck._work2d cimport PairWork, work_free, work_init
 
-from trajrisk._ck._work2d import check_pairs
+from trajrisk._ck._work2d import check_pairs, kernel_target
 
 cdef int MEHLER_N = 24  # the largest order Mehler may need (a priori): about where Plackett gets cheaper
 cdef int HP_FROM = 6    # Mehler pairs asking for fewer orders cost less than the screens
@@ -117,6 +117,7 @@ def _batch(int method, zs, wt, K, tol, marginals, int nmax=NMAX, frames=None):
     import numpy as np
 
     zs, wt, K, tol, (ps, pse, pt, pte) = check_pairs(zs, wt, K, tol, marginals)
+    tol = kernel_target(tol, ps, pse, pt, pte)  # the whole error within tol, the marginals' part with it
     cdef Py_ssize_t N = zs.shape[0], n
     cdef bint tab = frames is not None
     if tab:
@@ -223,6 +224,7 @@ def table_orders(K, tol, marginals, ia, ib, Py_ssize_t NT):
     cdef Py_ssize_t N = K.shape[0], n
     tol, ps, pse, pt, pte = (np.ascontiguousarray(np.broadcast_to(np.asarray(x, dtype=np.float64), (N,)))
                              for x in (tol, *marginals))
+    tol = kernel_target(tol, ps, pse, pt, pte)  # as _batch asks the kernels
     A = np.ascontiguousarray(ia, dtype=np.intp)
     B = np.ascontiguousarray(ib, dtype=np.intp)
     _check_index(A, B, N, NT)

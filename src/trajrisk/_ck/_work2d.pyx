@@ -89,3 +89,29 @@ def check_pairs(zs, wt, K, tol, marginals):
     tol = np.ascontiguousarray(np.broadcast_to(np.asarray(tol, dtype=np.float64), (N,)))
     ms = [np.ascontiguousarray(np.broadcast_to(np.asarray(m, dtype=np.float64), (N,))) for m in marginals]
     return zs, wt, K, tol, ms
+
+
+def kernel_target(tol, ps, pse, pt, pte):
+    """The error a pair kernel may spend of a value asked within ``tol``.
+
+    Every pair kernel (Mehler's series, Kibble's on shared tables,
+    Plackett's identity; in 2D and 3D) starts from the product p_s p_t, whose
+    error pse pt + pte ps + pse pte + 4 eps its own quadrature or truncation
+    cannot lower: that part comes off ``tol`` first, so that the value's
+    whole error stays within ``tol``. At least a tenth of ``tol`` is left
+    (where the marginals' part alone is near ``tol``, no kernel can meet it).
+
+    Parameters
+    ----------
+    tol, ps, pse, pt, pte : ndarray, shape (N,)
+        Tolerances; the two marginal masses and their error bounds.
+
+    Returns
+    -------
+    ktol : ndarray, shape (N,)
+    """
+    import numpy as np
+
+    tol = np.asarray(tol, dtype=np.float64)
+    part = np.asarray(pse) * pt + np.asarray(pte) * ps + np.asarray(pse) * pte + 4.0 * 2.220446049250313e-16
+    return np.maximum(tol - part, 0.1 * tol)

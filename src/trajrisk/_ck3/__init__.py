@@ -23,6 +23,7 @@ import numpy as np
 
 from .._exact import two_product, two_sum
 from .._linalg import RANK_TOL
+from .._ck._work2d import kernel_target
 from . import _mass3, _mehler3, _plackett3
 
 __all__ = ["Topology", "topology", "facet_slack", "polytope_mass", "hermite_moments", "mehler_order", "pair_mass_mehler", "pair_mass_plackett", "pair_masses"]
@@ -309,6 +310,8 @@ def pair_masses(mean, cov, obstacles, s, t, l, m, cross, tol, pl, el, singular, 
     p = np.zeros(Kn)
     err = np.zeros(Kn)
     cert = np.zeros(Kn, dtype=bool)
+    # the whole error within tol, the marginals' part of it with it
+    tol = kernel_target(tol, pl[s, l], el[s, l], pl[t, m], el[t, m])
     lam = np.linalg.eigvalsh(cov)
     pd_step = lam[:, 0] > RANK_TOL * np.maximum(lam[:, -1], 1e-300)
     ok = pd_step[s] & pd_step[t]
