@@ -219,8 +219,11 @@ def test_long_plans_report_progress_in_2d():
     data["noise"] = {"Z": 3e-3, "V": 3e-3}
     sc = parse_scenario(data)
     calls = []
-    event_probabilities(sc.distribution(), sc.environment, pairs="all", tol=1e-6, progress=lambda d, n: calls.append((d, n)))
+    ev = event_probabilities(sc.distribution(), sc.environment, pairs="all", tol=1e-6, progress=lambda d, n: calls.append((d, n)))
     assert len(calls) >= 2 and calls[-1][0] == calls[-1][1] and [d for d, _ in calls] == list(range(1, len(calls) + 1))
+    # without a callback the pairs go to the kernel in one call: the same values
+    quiet = event_probabilities(sc.distribution(), sc.environment, pairs="all", tol=1e-6)
+    assert np.array_equal(ev.p_pair, quiet.p_pair) and np.array_equal(ev.p_pair_err, quiet.p_pair_err)
 
 
 def test_long_plans_keep_summaries_that_give_the_same_bounds(monkeypatch):

@@ -469,9 +469,11 @@ def _pair_values(mean, cov, cross_of, environment, pl, el, p, p_err, s_idx, t_id
         # weakly correlated pairs of every chunk (std_pair_mass's frames)
         ia, ib = s * nobs + ll, t * nobs + mm
         tables = moment_tables(polys, K[g], ktol[g], tuple(x[g] for x in marg), ia[g], ib[g])
-        chunks = range(0, g.size, _PAIR_CHUNK)
+        # chunks only for the progress callback (one call shares its pairs among the threads best)
+        step = _PAIR_CHUNK if progress is not None else max(g.size, 1)
+        chunks = range(0, g.size, step)
         for i, a in enumerate(chunks):
-            k = g[a : a + _PAIR_CHUNK]
+            k = g[a : a + step]
             frames = (tables, ia[k], ib[k], C[k])
             v[k], e[k], c[k] = std_pair_mass(zs[k], wt[k], K[k], ktol[k], tuple(x[k] for x in marg), frames=frames)
             if progress is not None and len(chunks) > 1:

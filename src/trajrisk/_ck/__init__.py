@@ -62,32 +62,23 @@ def kernel_threads() -> int:
 
 def _threaded(method, zs, wt, K, tol, marginals, threads=None, frames=None):
     """``_batch`` over the pairs, shared among threads (the compiled loop
-    releases the GIL; each call has its own scratch memory). Pair i goes to
-    thread i mod n, so that runs of costly neighbouring pairs are shared out
-    (on the consecutive pairs of the demo with its noise tripled or
-    sextupled, the two halves' costs within 25% of each other). Every value
-    is computed as in one thread: the result does not depend on n.
-    ``frames`` (:func:`std_pair_mass`'s) are split with the pairs, the
-    tables shared."""
+    releases the GIL; each thread has its own scratch memory and takes the
+    next few pairs from a shared counter, so that the threads finish
+    together however the pairs' costs vary: on hard x6, a strongly
+    correlated pair costs 30 to 100 times a weakly correlated one). Every
+    value is computed as in one thread: the result does not depend on n."""
     # the shapes checked once, here, so that a bad input fails alike with any n
     zs, wt, K, tol, marginals = check_pairs(zs, wt, K, tol, marginals)
     N = len(zs)
+    f = None
     if frames is not None:
         (buf, off), ia, ib, C = frames
-        ia, ib = np.asarray(ia, dtype=np.intp), np.asarray(ib, dtype=np.intp)
-        C = np.ascontiguousarray(C, dtype=np.float64)
-
-    def part(p):
-        f = None if frames is None else (buf, off, ia[p], ib[p], C[p])
-        return _batch(method, zs[p], wt[p], K[p], tol[p], [m[p] for m in marginals], frames=f)
-
+        f = (buf, off, ia, ib, C)
     strong = int(np.count_nonzero(np.einsum("nij,nij->n", K, K) > STRONG_K**2))
     n = int(strong + (N - strong) / 20) // WORK_PER_THREAD
     if n >= 2:
         n = min(n, kernel_threads() if threads is None else max(1, int(threads)))
-    if n <= 1:
-        return part(slice(None))
-    return _in_parts(n, N, part, (np.float64, np.float64, np.int8))
+    return _batch(method, zs, wt, K, tol, marginals, frames=f, threads=max(n, 1))
 
 
 def _in_parts(n, N, call, dtypes):

@@ -105,20 +105,133 @@ cdef inline int _order(double need) noexcept nogil:
     return o if o < NMAX else NMAX
 
 
+# ------------------------------------------------------------ the batch loop
+cdef extern from *:
+    """
+    #if defined(_MSC_VER)
+    #include <intrin.h>
+    static Py_ssize_t trajrisk_fetch_add(Py_ssize_t* p, Py_ssize_t v) { return (Py_ssize_t) _InterlockedExchangeAdd64((volatile long long*) p, (long long) v); }
+    #else
+    static inline Py_ssize_t trajrisk_fetch_add(Py_ssize_t* p, Py_ssize_t v) { return __atomic_fetch_add(p, v, __ATOMIC_RELAXED); }
+    #endif
+    """
+    Py_ssize_t fetch_add "trajrisk_fetch_add" (Py_ssize_t* p, Py_ssize_t v) noexcept nogil
+
+# pairs a thread takes at a time from the shared counter (a pair costs 1 to 100 us)
+cdef Py_ssize_t GRAB = 4
+
+
+cdef struct Batch:
+    # the inputs and outputs of one _batch call (arrays kept alive by _BatchRun)
+    int method, nmax, VA, VB, tab
+    Py_ssize_t N
+    const double* Z
+    const double* Wt
+    const double* KK
+    const double* T
+    const double* PS
+    const double* PSE
+    const double* PT
+    const double* PTE
+    const double* CC
+    const double* TB
+    const Py_ssize_t* OF
+    const Py_ssize_t* IA
+    const Py_ssize_t* IB
+    double* vv
+    double* ee
+    signed char* ff
+    Py_ssize_t next   # the next pair no thread has taken (shared; atomic)
+    int failed        # a thread ran out of memory (set once, read after the join)
+
+
+cdef void _pair(Batch* b, Py_ssize_t n, PairWork* w, double* M0, int* r) noexcept nogil:
+    """Pair n of the batch by its method (see :func:`_batch`); r[0] as the
+    kernels return (< 0: out of memory)."""
+    cdef const double* z = b.Z + n * 2 * b.VA
+    cdef const double* wt = b.Wt + n * 2 * b.VB
+    cdef const double* K = b.KK + 4 * n
+    cdef double tol = b.T[n], ps = b.PS[n], pse = b.PSE[n], pt = b.PT[n], pte = b.PTE[n], need
+    if b.method == 0:
+        r[0] = pair_mass_2d(z, b.VA, wt, b.VB, K, tol, ps, pse, pt, pte, w, &b.vv[n], &b.ee[n])
+    elif b.method == 1:
+        r[0] = plackett_pair(z, b.VA, wt, b.VB, K, tol, ps, pse, pt, pte, w, &b.vv[n], &b.ee[n])
+    elif b.method == 2:
+        r[0] = mehler_pair(z, b.VA, wt, b.VB, K, tol, ps, pse, pt, pte, b.nmax, w, &b.vv[n], &b.ee[n])
+    else:
+        if b.tab:
+            need = series_need(K, tol, ps, pse, pt, pte, KIBBLE_R1)
+            if 1.0 <= need <= KIBBLE_N and b.OF[b.IA[n]] >= 0 and b.OF[b.IB[n]] >= 0:
+                if need >= KIBBLE_HP and _screens(z, b.VA, wt, b.VB, K, tol, ps, pse, pt, pte, &b.vv[n], &b.ee[n]):
+                    r[0] = 1
+                    return
+                # at most the orders the pair asked its tables for, so that its
+                # value does not depend on what the batch's other pairs asked
+                if kibble_pair(&b.TB[b.OF[b.IA[n]]], &b.TB[b.OF[b.IB[n]]], b.CC + 4 * n, K, _order(need), tol,
+                               ps, pse, pt, pte, M0, M0 + (NMAX + 1) * (NMAX + 1), &b.vv[n], &b.ee[n]):
+                    r[0] = 1
+                    return
+        r[0] = pair_mass_screened(z, b.VA, wt, b.VB, K, tol, ps, pse, pt, pte, w, &b.vv[n], &b.ee[n])
+
+
+cdef void _loop(Batch* b) noexcept nogil:
+    """One thread's share of the batch: GRAB pairs at a time from the shared
+    counter until none is left (so the threads finish together, however the
+    pairs' costs vary), each pair with this thread's scratch memory."""
+    cdef PairWork w
+    cdef double* M0 = NULL
+    cdef Py_ssize_t n0, n, n1
+    cdef int r = 0
+    if b.tab:
+        M0 = <double*> malloc(2 * (NMAX + 1) * (NMAX + 1) * sizeof(double))
+        if M0 == NULL:
+            b.failed = 1
+            return
+    work_init(&w)
+    while not b.failed:
+        n0 = fetch_add(&b.next, GRAB)
+        if n0 >= b.N:
+            break
+        n1 = n0 + GRAB if n0 + GRAB < b.N else b.N
+        for n in range(n0, n1):
+            _pair(b, n, &w, M0, &r)
+            if r < 0:
+                b.failed = 1
+                break
+            b.ff[n] = r
+    work_free(&w)
+    free(M0)
+
+
+cdef class _BatchRun:
+    """A :c:type:`Batch` and the arrays it points into; ``run`` is one
+    thread's share of it, without the GIL."""
+    cdef Batch b
+    cdef object keep
+
+    def run(self):
+        with nogil:
+            _loop(&self.b)
+
+
 # ------------------------------------------------------------ Python level
-def _batch(int method, zs, wt, K, tol, marginals, int nmax=NMAX, frames=None):
-    """Loop over the N pairs: method 0 = pair_mass_2d, 1 = plackett_pair,
+def _batch(int method, zs, wt, K, tol, marginals, int nmax=NMAX, frames=None, int threads=1):
+    """The N pairs: method 0 = pair_mass_2d, 1 = plackett_pair,
     2 = mehler_pair (nmax orders), 3 = pair_mass_screened, the last with
     ``frames`` = (buf, off, ia, ib, C) after the series on shared tables
     where it takes the pair (KIBBLE_N, KIBBLE_R1; :c:func:`kibble_pair` on
     the tables of ``trajrisk._ck.moment_tables``, buf and off, ia, ib the
     pairs' tables, C (N, 2, 2) their frames' cross-covariances, the screens
-    first from KIBBLE_HP orders on). Returns (val, err, flag) arrays."""
+    first from KIBBLE_HP orders on). ``threads`` threads (the calling one
+    among them) take the pairs a few at a time from a shared counter; every
+    value is computed as in one thread. Returns (val, err, flag) arrays."""
+    import threading
+
     import numpy as np
 
     zs, wt, K, tol, (ps, pse, pt, pte) = check_pairs(zs, wt, K, tol, marginals)
     tol = kernel_target(tol, ps, pse, pt, pte)  # the whole error within tol, the marginals' part with it
-    cdef Py_ssize_t N = zs.shape[0], n
+    cdef Py_ssize_t N = zs.shape[0]
     cdef bint tab = frames is not None
     if tab:
         if method != 3:
@@ -137,7 +250,11 @@ def _batch(int method, zs, wt, K, tol, marginals, int nmax=NMAX, frames=None):
     else:
         buf, offs, A, C = np.zeros(1), np.zeros(1, dtype=np.intp), np.zeros(1, dtype=np.intp), np.zeros((1, 2, 2))
         B = A  # (not read)
-    cdef int VA = zs.shape[1], VB = wt.shape[1], r = 0
+    val = np.zeros(N)
+    err = np.zeros(N)
+    flag = np.zeros(N, dtype=np.int8)
+    if N == 0:
+        return val, err, flag
     cdef const double[:, :, ::1] Z = zs
     cdef const double[:, :, ::1] Wt = wt
     cdef const double[:, :, ::1] KK = K
@@ -151,55 +268,24 @@ def _batch(int method, zs, wt, K, tol, marginals, int nmax=NMAX, frames=None):
     cdef const Py_ssize_t[::1] OF = offs
     cdef const Py_ssize_t[::1] IA = A
     cdef const Py_ssize_t[::1] IB = B
-    val = np.zeros(N)
-    err = np.zeros(N)
-    flag = np.zeros(N, dtype=np.int8)
     cdef double[::1] vv = val
     cdef double[::1] ee = err
     cdef signed char[::1] ff = flag
-    cdef PairWork w
-    cdef double need
-    cdef double* M0 = NULL
-    if N == 0:
-        return val, err, flag
-    if tab:
-        M0 = <double*> malloc(2 * (NMAX + 1) * (NMAX + 1) * sizeof(double))
-        if M0 == NULL:
-            raise MemoryError("pair kernel: out of memory")
-    work_init(&w)
-    with nogil:
-        for n in range(N):
-            if method == 0:
-                r = pair_mass_2d(&Z[n, 0, 0], VA, &Wt[n, 0, 0], VB, &KK[n, 0, 0], T[n], PS[n], PSE[n], PT[n], PTE[n],
-                                 &w, &vv[n], &ee[n])
-            elif method == 1:
-                r = plackett_pair(&Z[n, 0, 0], VA, &Wt[n, 0, 0], VB, &KK[n, 0, 0], T[n], PS[n], PSE[n], PT[n], PTE[n],
-                                  &w, &vv[n], &ee[n])
-            elif method == 2:
-                r = mehler_pair(&Z[n, 0, 0], VA, &Wt[n, 0, 0], VB, &KK[n, 0, 0], T[n], PS[n], PSE[n], PT[n], PTE[n],
-                                nmax, &w, &vv[n], &ee[n])
-            else:
-                if tab:
-                    need = series_need(&KK[n, 0, 0], T[n], PS[n], PSE[n], PT[n], PTE[n], KIBBLE_R1)
-                    if 1.0 <= need <= KIBBLE_N and OF[IA[n]] >= 0 and OF[IB[n]] >= 0:
-                        if need >= KIBBLE_HP and _screens(&Z[n, 0, 0], VA, &Wt[n, 0, 0], VB, &KK[n, 0, 0], T[n], PS[n],
-                                                          PSE[n], PT[n], PTE[n], &vv[n], &ee[n]):
-                            ff[n] = 1
-                            continue
-                        # at most the orders the pair asked its tables for, so that its
-                        # value does not depend on what the batch's other pairs asked
-                        if kibble_pair(&TB[OF[IA[n]]], &TB[OF[IB[n]]], &CC[n, 0, 0], &KK[n, 0, 0], _order(need), T[n],
-                                       PS[n], PSE[n], PT[n], PTE[n], M0, M0 + (NMAX + 1) * (NMAX + 1), &vv[n], &ee[n]):
-                            ff[n] = 1
-                            continue
-                r = pair_mass_screened(&Z[n, 0, 0], VA, &Wt[n, 0, 0], VB, &KK[n, 0, 0], T[n], PS[n], PSE[n], PT[n],
-                                       PTE[n], &w, &vv[n], &ee[n])
-            if r < 0:
-                break
-            ff[n] = r
-    work_free(&w)
-    free(M0)
-    if r < 0:
+    cdef _BatchRun job = _BatchRun()
+    job.keep = (zs, wt, K, tol, ps, pse, pt, pte, C, buf, offs, A, B, val, err, flag)
+    job.b.method, job.b.nmax, job.b.VA, job.b.VB, job.b.tab, job.b.N = method, nmax, zs.shape[1], wt.shape[1], tab, N
+    job.b.Z, job.b.Wt, job.b.KK, job.b.T = &Z[0, 0, 0], &Wt[0, 0, 0], &KK[0, 0, 0], &T[0]
+    job.b.PS, job.b.PSE, job.b.PT, job.b.PTE = &PS[0], &PSE[0], &PT[0], &PTE[0]
+    job.b.CC, job.b.TB, job.b.OF, job.b.IA, job.b.IB = &CC[0, 0, 0], &TB[0], &OF[0], &IA[0], &IB[0]
+    job.b.vv, job.b.ee, job.b.ff = &vv[0], &ee[0], &ff[0]
+    job.b.next, job.b.failed = 0, 0
+    workers = [threading.Thread(target=job.run, daemon=True) for _ in range(1, max(1, threads))]
+    for t in workers:
+        t.start()
+    job.run()
+    for t in workers:
+        t.join()
+    if job.b.failed:
         raise MemoryError("pair kernel: out of memory")
     return val, err, flag
 
