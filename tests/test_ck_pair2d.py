@@ -305,18 +305,21 @@ def _mixed_batch(n_each=150):
 
 
 def _counting_batch(monkeypatch, fail_in_workers=False):
-    """CK._batch wrapped: the calls per thread, and optionally a failure in
-    every thread but the calling one."""
+    """CK._on_threads wrapped: the threads that run a share of the batch,
+    and optionally a failure in every thread but the calling one."""
     calls = []
-    inner = CK._batch
+    inner = CK._on_threads
 
-    def batch(*a, **kw):
-        calls.append(threading.current_thread())  # (idents are reused; thread objects are not)
-        if fail_in_workers and threading.current_thread() is not threading.main_thread():
-            raise RuntimeError("worker failed")
-        return inner(*a, **kw)
+    def on_threads(n, run):
+        def share(j):
+            calls.append(threading.current_thread())  # (idents are reused; thread objects are not)
+            if fail_in_workers and threading.current_thread() is not threading.main_thread():
+                raise RuntimeError("worker failed")
+            return run(j)
 
-    monkeypatch.setattr(CK, "_batch", batch)
+        return inner(n, share)
+
+    monkeypatch.setattr(CK, "_on_threads", on_threads)
     return calls
 
 
@@ -329,7 +332,7 @@ def test_threads_do_not_change_the_values(monkeypatch):
     for n in (2, 3):
         calls.clear()
         got = CK.std_pair_mass(zs, wt, K, tol, m, threads=n)
-        assert len(calls) == n and len(set(calls)) == n  # n parts, in n threads
+        assert len(calls) == n and len(set(calls)) == n  # n shares, in n threads
         for a, b in zip(one, got):
             assert np.array_equal(a, b)
 

@@ -21,7 +21,7 @@ import warnings
 import numpy as np
 
 from ._kibble2d import fill_tables, table_layout
-from ._pair2d import _batch, table_orders
+from ._pair2d import _batch, prepare, table_orders
 from ._polygon2d import std_polygon_masses as _polygon_masses
 from ._work2d import check_pairs
 
@@ -78,7 +78,32 @@ def _threaded(method, zs, wt, K, tol, marginals, threads=None, frames=None):
     n = int(strong + (N - strong) / 20) // WORK_PER_THREAD
     if n >= 2:
         n = min(n, kernel_threads() if threads is None else max(1, int(threads)))
-    return _batch(method, zs, wt, K, tol, marginals, frames=f, threads=max(n, 1))
+    job = prepare(method, zs, wt, K, tol, marginals, frames=f)
+    _on_threads(max(n, 1), lambda j: job.run())
+    return job.result()
+
+
+def _on_threads(n, run):
+    """``run(j)`` for j = 0 .. n-1 on n threads at once (the calling thread
+    is thread 0); a failure in any of them is raised here, after all have
+    returned."""
+    failed: list = [None] * n
+
+    def call(j):
+        try:
+            run(j)
+        except BaseException as exc:  # re-raised in the calling thread
+            failed[j] = exc
+
+    workers = [threading.Thread(target=call, args=(j,), daemon=True) for j in range(1, n)]
+    for w in workers:
+        w.start()
+    call(0)
+    for w in workers:
+        w.join()
+    for r in failed:
+        if r is not None:
+            raise r
 
 
 def _in_parts(n, N, call, dtypes):
@@ -90,20 +115,9 @@ def _in_parts(n, N, call, dtypes):
     out: list = [None] * n
 
     def run(j):
-        try:
-            out[j] = call(parts[j])
-        except BaseException as exc:  # re-raised in the calling thread
-            out[j] = exc
+        out[j] = call(parts[j])
 
-    workers = [threading.Thread(target=run, args=(j,), daemon=True) for j in range(1, n)]
-    for w in workers:
-        w.start()
-    run(0)
-    for w in workers:
-        w.join()
-    for r in out:
-        if isinstance(r, BaseException):
-            raise r
+    _on_threads(n, run)
     res = tuple(np.empty(N, dtype=d) for d in dtypes)
     for p, r in zip(parts, out, strict=True):
         for a, v in zip(res, r, strict=True):

@@ -203,30 +203,44 @@ cdef void _loop(Batch* b) noexcept nogil:
     free(M0)
 
 
-cdef class _BatchRun:
-    """A :c:type:`Batch` and the arrays it points into; ``run`` is one
-    thread's share of it, without the GIL."""
+cdef class BatchRun:
+    """A batch of pairs (:func:`prepare`): a :c:type:`Batch` and the arrays
+    it points into. ``run()`` is one thread's share of it, without the GIL;
+    any number of threads may call it at once. ``result()`` after they have
+    all returned."""
     cdef Batch b
     cdef object keep
+    cdef object out
 
     def run(self):
         with nogil:
             _loop(&self.b)
 
+    def result(self):
+        """(val, err, flag), arrays (N,); MemoryError if a thread ran out of memory."""
+        if self.b.failed:
+            raise MemoryError("pair kernel: out of memory")
+        return self.out
+
 
 # ------------------------------------------------------------ Python level
-def _batch(int method, zs, wt, K, tol, marginals, int nmax=NMAX, frames=None, int threads=1):
-    """The N pairs: method 0 = pair_mass_2d, 1 = plackett_pair,
+def _batch(int method, zs, wt, K, tol, marginals, int nmax=NMAX, frames=None):
+    """:func:`prepare`'s batch, run in the calling thread: (val, err, flag)."""
+    job = prepare(method, zs, wt, K, tol, marginals, nmax, frames)
+    job.run()
+    return job.result()
+
+
+def prepare(int method, zs, wt, K, tol, marginals, int nmax=NMAX, frames=None):
+    """A batch of N pairs to run (:class:`BatchRun`): method 0 = pair_mass_2d, 1 = plackett_pair,
     2 = mehler_pair (nmax orders), 3 = pair_mass_screened, the last with
     ``frames`` = (buf, off, ia, ib, C) after the series on shared tables
     where it takes the pair (KIBBLE_N, KIBBLE_R1; :c:func:`kibble_pair` on
     the tables of ``trajrisk._ck.moment_tables``, buf and off, ia, ib the
     pairs' tables, C (N, 2, 2) their frames' cross-covariances, the screens
-    first from KIBBLE_HP orders on). ``threads`` threads (the calling one
-    among them) take the pairs a few at a time from a shared counter; every
-    value is computed as in one thread. Returns (val, err, flag) arrays."""
-    import threading
-
+    first from KIBBLE_HP orders on). The threads that call its ``run``
+    take the pairs a few at a time from a shared counter; every value is
+    computed as in one thread."""
     import numpy as np
 
     zs, wt, K, tol, (ps, pse, pt, pte) = check_pairs(zs, wt, K, tol, marginals)
@@ -253,8 +267,11 @@ def _batch(int method, zs, wt, K, tol, marginals, int nmax=NMAX, frames=None, in
     val = np.zeros(N)
     err = np.zeros(N)
     flag = np.zeros(N, dtype=np.int8)
+    cdef BatchRun job = BatchRun()
+    job.out = (val, err, flag)
+    job.b.N, job.b.next, job.b.failed = N, 0, 0
     if N == 0:
-        return val, err, flag
+        return job
     cdef const double[:, :, ::1] Z = zs
     cdef const double[:, :, ::1] Wt = wt
     cdef const double[:, :, ::1] KK = K
@@ -271,23 +288,13 @@ def _batch(int method, zs, wt, K, tol, marginals, int nmax=NMAX, frames=None, in
     cdef double[::1] vv = val
     cdef double[::1] ee = err
     cdef signed char[::1] ff = flag
-    cdef _BatchRun job = _BatchRun()
-    job.keep = (zs, wt, K, tol, ps, pse, pt, pte, C, buf, offs, A, B, val, err, flag)
-    job.b.method, job.b.nmax, job.b.VA, job.b.VB, job.b.tab, job.b.N = method, nmax, zs.shape[1], wt.shape[1], tab, N
+    job.keep = (zs, wt, K, tol, ps, pse, pt, pte, C, buf, offs, A, B)
+    job.b.method, job.b.nmax, job.b.VA, job.b.VB, job.b.tab = method, nmax, zs.shape[1], wt.shape[1], tab
     job.b.Z, job.b.Wt, job.b.KK, job.b.T = &Z[0, 0, 0], &Wt[0, 0, 0], &KK[0, 0, 0], &T[0]
     job.b.PS, job.b.PSE, job.b.PT, job.b.PTE = &PS[0], &PSE[0], &PT[0], &PTE[0]
     job.b.CC, job.b.TB, job.b.OF, job.b.IA, job.b.IB = &CC[0, 0, 0], &TB[0], &OF[0], &IA[0], &IB[0]
     job.b.vv, job.b.ee, job.b.ff = &vv[0], &ee[0], &ff[0]
-    job.b.next, job.b.failed = 0, 0
-    workers = [threading.Thread(target=job.run, daemon=True) for _ in range(1, max(1, threads))]
-    for t in workers:
-        t.start()
-    job.run()
-    for t in workers:
-        t.join()
-    if job.b.failed:
-        raise MemoryError("pair kernel: out of memory")
-    return val, err, flag
+    return job
 
 
 def _check_index(A, B, N, NT):
