@@ -20,6 +20,7 @@ import warnings
 
 import numpy as np
 
+from ._heap import retain_freed_heap
 from ._kibble2d import fill_tables, table_layout
 from ._pair2d import _batch, prepare, table_orders
 from ._polygon2d import std_polygon_masses as _polygon_masses
@@ -36,6 +37,9 @@ __all__ = ["std_pair_mass", "moment_tables", "std_polygon_masses", "plackett_pai
 WORK_PER_THREAD = 40
 STRONG_K = 0.75  # r1 = |K| / sqrt(1 + |K|^2) = 0.6, where the kernel turns to Plackett
 MAX_THREADS = 16
+
+# the freed heap kept for the next call's arrays (see _heap.py): once, here
+retain_freed_heap()
 
 
 def kernel_threads() -> int:
