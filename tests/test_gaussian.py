@@ -640,3 +640,72 @@ def test_noise_free_height_in_3d():
     assert r.events.max_abs_error < 1e-9
     assert r.bounds["hunter_chain"].value < 0.7 * r.bounds["boole"].value
     assert mc.value - 4 * mc.std_error <= r.bounds["hunter_chain"].value <= mc.value + 4 * mc.std_error + 0.01
+
+
+# ------------------------------------------------- thin directions of a singular law
+def _strip(a, b, c, d, beta, v):
+    """P(X in [a, b], beta X + sqrt(v) Z in [c, d]), X, Z standard normal, by quad."""
+    sv = math.sqrt(v)
+
+    def f(x):
+        return norm.pdf(x) * (norm.cdf((d - beta * x) / sv) - norm.cdf((c - beta * x) / sv))
+
+    pts = [q + k * sv / abs(beta) for q in (c / beta, d / beta) for k in (-8.0, -2.0, 0.0, 2.0, 8.0)]
+    pts = sorted(p for p in pts if a < p < b)
+    return integrate.quad(f, a, b, points=pts or None, epsabs=1e-16, epsrel=1e-12, limit=500)[0]
+
+
+@pytest.mark.parametrize("delta", [1e-14, 1e-13, 5e-13])
+def test_pairs_with_a_thin_conditional_direction_are_bracketed(delta):
+    # x_t = x_s + e with e of variance delta (crank 0: x_t given x_s is taken as
+    # fixed) or only in its first coordinate (crank 1): the rank decision drops
+    # e, and the mass of the singular law is off by about sqrt(delta) times a
+    # boundary density (5e-8 at delta = 1e-13, where the error said 4e-14
+    # before the bracket). The value must be within its error of the law given.
+    lo, hi = np.array([0.5, -1.0]), np.array([2.0, 1.0])
+    box = np.array([[[lo[0], lo[1]], [hi[0], lo[1]], [hi[0], hi[1]], [lo[0], hi[1]]]])
+    m = np.zeros((1, 2))
+    cases = [  # (cov_t, cross, the two coordinates' (beta, conditional variance))
+        (np.eye(2) * (1 + delta), np.eye(2), [(1.0, delta), (1.0, delta)]),
+        (np.diag([1 + delta, 1.5]), np.diag([1.0, 0.5]), [(1.0, delta), (0.5, 1.25)]),
+    ]
+    for ct, cx, coords in cases:
+        want = np.prod([_strip(lo[c], hi[c], lo[c], hi[c], beta, v) for c, (beta, v) in enumerate(coords)])
+        p, e = G.polygon_pair_mass(m, np.eye(2)[None], box, m, ct[None], box, cx[None], tol=1e-12)
+        assert abs(p[0] - want) <= e[0] + 1e-12, (delta, p[0], want, e[0])
+        assert e[0] <= 1e-5  # a bracket, not the free interval
+
+
+def test_a_thin_marginal_direction_is_bracketed():
+    # cov = diag(1, 1e-13): rank one by RANK_TOL; a strip of half-width 1e-6
+    # along the thin axis holds 0.998 of the mass in that axis, not all of it
+    from scipy.special import ndtr
+
+    sig = math.sqrt(1e-13)
+    for half in (1e-6, 3e-6, 1e-5):
+        strip = np.array([[[-1.0, -half], [2.0, -half], [2.0, half], [-1.0, half]]])
+        p, e = G.polygon_mass(np.zeros((1, 2)), np.diag([1.0, 1e-13])[None], strip)
+        want = (ndtr(2.0) - ndtr(-1.0)) * (ndtr(half / sig) - ndtr(-half / sig))
+        assert abs(p[0] - want) <= e[0], (half, p[0], want, e[0])
+    # a direction at rounding level is still exact (a robot on rails): v v^T
+    v = np.array([0.6, 0.8])
+    p, e = G.polygon_mass(np.zeros((1, 2)), np.outer(v, v)[None] * 2.0, strip)
+    assert e[0] <= 1e-14
+
+
+def test_exact_masses_of_thin_dyadic_laws():
+    # the dyadic references are exact for the given doubles (tests/oracles/exact_boxes.py):
+    # 2D pairs whose conditional (seed 4) or marginal (seed 16) thin direction
+    # the rank decision drops, off by 3e-2 with an error of 1e-14 before
+    # the bracket; 3D boxes at condition numbers 1e15 to 1e19
+    from oracles.exact_boxes import dyadic_pair, dyadic_parallelepiped
+
+    for k, seed in ((16, 4), (18, 16), (13, 16)):
+        args, exact, ee = dyadic_pair(seed, k)
+        p, e = G.polytope_pair_mass(*args, tol=1e-12)
+        assert abs(p[0] - exact) <= e[0] + ee, (k, seed, p[0], exact, e[0])
+    for k in (13, 16):
+        for seed in range(6):
+            m, S, V, exact = dyadic_parallelepiped(seed, k)
+            p, e = G.polytope_mass_3d(m[None], S[None], Polytope.from_vertices(V))
+            assert abs(p[0] - exact) <= e[0] + 1e-15, (k, seed, p[0], exact, e[0])

@@ -8,19 +8,51 @@ Two tolerances, both relative to the largest eigenvalue of the matrix:
 * ``RANK_TOL``: an eigenvalue at most ``RANK_TOL`` times the largest counts
   as zero (the matrix is treated as exactly singular: its inverse square
   root would amplify rounding by more than 1e6).
+
+What that drops is not always rounding: an eigenvalue between
+``ROUNDING_TOL`` (16 eps; the eigensolver puts the zero eigenvalues of
+rounded singular products within 2.2 eps of zero) and
+``RANK_TOL`` times the largest is a real, thin direction of the law. The
+masses computed on the singular law then count its effect
+(:func:`dropped_eigenvalue`; ``gaussian._degenerate``).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["PSD_TOL", "RANK_TOL", "psd_eig", "psd_factor", "pinv_psd"]
+__all__ = ["PSD_TOL", "RANK_TOL", "ROUNDING_TOL", "DROP_TAIL", "psd_eig", "dropped_eigenvalue", "psd_factor", "pinv_psd"]
 
 PSD_TOL = 1e-10
 RANK_TOL = 1e-12
+ROUNDING_TOL = 16.0 * np.finfo(float).eps
+#: The probability left out where a mass brackets the dropped directions:
+#: that they move x by more than the pad (``gaussian._degenerate``).
+DROP_TAIL = 1e-20
 
 
-def psd_eig(S: np.ndarray, name: str | None = None):
+def dropped_eigenvalue(lam: np.ndarray) -> np.ndarray:
+    """The largest eigenvalue that counts as zero but is not rounding.
+
+    Parameters
+    ----------
+    lam : ndarray, shape (..., n)
+        Eigenvalues of symmetric PSD matrices, as computed (not clipped).
+
+    Returns
+    -------
+    drop : ndarray, shape (...)
+        The largest of those in (``ROUNDING_TOL``, ``RANK_TOL``] times the
+        largest eigenvalue (0 where there is none): the variance of the
+        thickest direction that the singular law leaves out.
+    """
+    lam = np.asarray(lam, dtype=float)
+    top = np.maximum(np.abs(lam).max(axis=-1, keepdims=True), 1e-300)
+    gone = (lam <= RANK_TOL * top) & (lam > ROUNDING_TOL * top)
+    return np.max(np.where(gone, lam, 0.0), axis=-1)
+
+
+def psd_eig(S: np.ndarray, name: str | None = None, dropped: bool = False):
     """Eigen-decomposition of symmetric PSD matrices with small eigenvalues
     clipped to zero.
 
@@ -33,6 +65,9 @@ def psd_eig(S: np.ndarray, name: str | None = None):
         (for matrices computed by differences, such as conditional
         covariances, whose rounding is relative to the terms, not the result).
 
+    dropped : bool
+        Also return :func:`dropped_eigenvalue` of each matrix.
+
     Returns
     -------
     lam : ndarray, shape (..., n)
@@ -40,6 +75,8 @@ def psd_eig(S: np.ndarray, name: str | None = None):
         (and negative rounding) are exactly 0.
     U : ndarray, shape (..., n, n)
         Orthonormal eigenvectors (columns).
+    drop : ndarray, shape (...)
+        With ``dropped`` only.
     """
     S = 0.5 * (S + np.swapaxes(S, -1, -2))
     lam, U = np.linalg.eigh(S)
@@ -49,8 +86,9 @@ def psd_eig(S: np.ndarray, name: str | None = None):
         idx = np.argwhere(np.any(bad, axis=-1))[0]
         where = "" if S.ndim == 2 else f"[{', '.join(map(str, idx))}]"
         raise ValueError(f"{name}{where}: not positive semidefinite")
+    drop = dropped_eigenvalue(lam) if dropped else None
     lam = np.where(lam > RANK_TOL * top, lam, 0.0)
-    return lam, U
+    return (lam, U, drop) if dropped else (lam, U)
 
 
 def psd_factor(S: np.ndarray) -> np.ndarray:

@@ -7,13 +7,27 @@ degenerate law (a robot on rails, a known coordinate, a pair of steps whose
 joint covariance is singular) needs no approximation: the mass is that of a
 standard normal on an interval (r = 1), a polygon (r = 2, Owen's T) or a 3D
 polytope (r = 3), each exact up to rounding.
+
+Where the law was made singular by dropping thin directions (eigenvalues
+below ``RANK_TOL`` but above rounding, :func:`trajrisk._linalg.dropped_eigenvalue`),
+the covariance given is S = L L^T + D with D PSD of largest eigenvalue
+``dropped``: x = x' + e, e ~ N(0, D) independent of x' = m + L xi, and
+|e| <= rho except with probability DROP_TAIL (rho^2 = dropped times the
+chi-square quantile). Then A x' >= b + rho |A| implies A x >= b, which
+implies A x' >= b - rho |A|: the masses of the shrunk and the grown
+polytope under the singular law bracket the mass under the law given
+(their midpoint is the value, half their gap plus DROP_TAIL is added to the
+error). Without this a covariance with an eigenvalue 1e-13 times its
+largest gave the mass of its singular part with a rounding-sized error,
+off by 1e-3 of the value on polygons as thin as its thin direction.
 """
 
 from __future__ import annotations
 
 import numpy as np
-from scipy.special import ndtr
+from scipy.special import chdtri, ndtr
 
+from .._linalg import DROP_TAIL
 from ._frames import EPS, clip_halfplane
 from ._polygon import std_polygon_mass
 
@@ -90,30 +104,10 @@ def _polytope3(G, h):
     return p, err
 
 
-def degenerate_mass(mean, factor, A, b):
-    """P(A x >= b) for x = mean + factor xi, xi ~ N(0, I_r), r <= 3.
-
-    Parameters
-    ----------
-    mean : ndarray, shape (N, k)
-    factor : ndarray, shape (N, k, r)
-        L with L L^T the covariance of x (its rank r: 0 to 3).
-    A : ndarray, shape (N, M, k)
-        Rows of the constraints, which together describe a convex polytope
-        (e.g. the obstacles at two steps, stacked block-diagonally).
-    b : ndarray, shape (N, M)
-
-    Returns
-    -------
-    p : ndarray, shape (N,)
-    err : ndarray, shape (N,)
-        Bound on the absolute error (rounding).
-    """
-    r = factor.shape[2]
-    h = b - np.einsum("nmk,nk->nm", A, mean)
-    G = np.einsum("nmk,nkr->nmr", A, factor)
+def _mass(G, h, r):
+    """P(G xi >= h), xi ~ N(0, I_r): (p, err)."""
     if r == 0:
-        return np.all(h <= 0, axis=1).astype(float), np.zeros(mean.shape[0])
+        return np.all(h <= 0, axis=1).astype(float), np.zeros(h.shape[0])
     if r == 1:
         return _interval(G[..., 0], h)
     if r == 2:
@@ -121,3 +115,50 @@ def degenerate_mass(mean, factor, A, b):
     if r == 3:
         return _polytope3(G, h)
     raise ValueError(f"factor: rank {r} is not degenerate here (at most 3)")
+
+
+def degenerate_mass(mean, factor, A, b, dropped=None):
+    """P(A x >= b) for x = mean + factor xi + e, xi ~ N(0, I_r), r <= 3, and e
+    the directions dropped from the law (none, or of variance at most
+    ``dropped``; see the module's note).
+
+    Parameters
+    ----------
+    mean : ndarray, shape (N, k)
+    factor : ndarray, shape (N, k, r)
+        L with L L^T the covariance of x (its rank r: 0 to 3) but for e.
+    A : ndarray, shape (N, M, k)
+        Rows of the constraints, which together describe a convex polytope
+        (e.g. the obstacles at two steps, stacked block-diagonally).
+    b : ndarray, shape (N, M)
+    dropped : ndarray, shape (N,) or (N, j), optional
+        Largest eigenvalue of e's covariance (:func:`trajrisk._linalg.dropped_eigenvalue`),
+        or of each of j parts e = e_1 + ... + e_j (their pads add up, and
+        their tails).
+
+    Returns
+    -------
+    p : ndarray, shape (N,)
+    err : ndarray, shape (N,)
+        Bound on the absolute error: rounding, plus the bracket of the
+        dropped directions.
+    """
+    r = factor.shape[2]
+    h = b - np.einsum("nmk,nk->nm", A, mean)
+    G = np.einsum("nmk,nkr->nmr", A, factor)
+    p, err = _mass(G, h, r)
+    if dropped is None or not np.any(np.asarray(dropped) > 0):
+        return p, err
+    d = np.asarray(dropped, dtype=float)
+    d = d[:, None] if d.ndim == 1 else d
+    i = np.flatnonzero(np.any(d > 0, axis=1))
+    parts = np.count_nonzero(d[i] > 0, axis=1)
+    rho = np.sum(np.sqrt(chdtri(mean.shape[1], DROP_TAIL) * np.maximum(d[i], 0.0)), axis=1)
+    pad = rho[:, None] * np.linalg.norm(A[i], axis=2)
+    lo, elo = _mass(G[i], h[i] + pad, r)  # the shrunk polytope: inside for every e within rho
+    hi, ehi = _mass(G[i], h[i] - pad, r)  # the grown one
+    hi = np.maximum(hi, lo)
+    p, err = p.copy(), err.copy()
+    p[i] = 0.5 * (lo + hi)
+    err[i] = 0.5 * (hi - lo) + np.maximum(elo, ehi) + parts * DROP_TAIL
+    return p, err

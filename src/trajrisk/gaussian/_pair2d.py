@@ -8,11 +8,12 @@ correlation, Plackett's identity otherwise).
 from __future__ import annotations
 
 import numpy as np
+from scipy.special import chdtri
 
-from .._linalg import RANK_TOL
+from .._linalg import DROP_TAIL, RANK_TOL, ROUNDING_TOL
 from .._validate import as_array, check_batch
-from .._exact import schur2_accurate
-from ._frames import chol2, clip_halfplane, cov_rank2, eig2_values, inside_closed, unit_halfplanes, whiten2
+from .._exact import det2_accurate, schur2_accurate
+from ._frames import chol2, clip_halfplane, cov_rank2, eig2, eig2_values, inside_closed, unit_halfplanes, whiten2
 from .._ck import std_pair_mass
 from ._polygon import _polygon_mass, std_polygon_mass
 
@@ -120,6 +121,7 @@ def _polygon_pair_mass(mean_s, cov_s, verts_s, mean_t, cov_t, verts_t, cross, to
     rs, _ = cov_rank2(cov_s)
     rt, hit = cov_rank2(cov_t)
     done = np.zeros(N, dtype=bool)
+    cond_thin = np.zeros((N, 3))  # (c_lo, w): a thin conditional direction of the pairs with crank 1
     # zero covariance at s: x_s = m_s, independent of x_t
     z = rs == 0
     if z.any():
@@ -164,19 +166,43 @@ def _polygon_pair_mass(mean_s, cov_s, verts_s, mean_t, cov_t, verts_t, cross, to
             v2, e2, c2 = std_pair_mass(zs[g2], wt, K, tol[sel], tuple(m[sel] for m in marginals))
             p[sel], err[sel], certified[sel] = v2, e2, c2
             done[idx[g2]] = True
+        g1 = crank == 1
+        if g1.any():
+            # x_t given x_s varies along one line only but for a thin direction w
+            # (C's small eigenvalue, accurate: C is in double-double): the pair goes
+            # to the joint below with that direction's residual taken out of x_t
+            # (x_t' = x_t - w w^T (x_t - E[x_t | x_s]), independent of x_s, so the
+            # joint loses c_lo w w^T from its t block) and bracketed by it
+            c_lo, _, u = _small_eig2(C[g1])
+            thin_c = c_lo > ROUNDING_TOL * scale[g1]
+            cond_thin[idx[g1][thin_c]] = np.stack([c_lo[thin_c], u[thin_c, 0], u[thin_c, 1]], axis=1)
         g0 = crank == 0
         if g0.any():
-            # x_t = m_t + B z exactly: clip P_s' by A_t (m_t + B z) >= b_t
-            Q = zs[g0]
+            # x_t = m_t + B z (+ e, the conditional covariance C dropped): clip
+            # P_s' by A_t (m_t + B z) >= b_t, its offsets moved by +-rho where C is
+            # more than rounding (|e| <= rho but for DROP_TAIL): the two masses
+            # bracket the one under the law given (._degenerate)
+            drop = np.where(hi[g0] > ROUNDING_TOL * scale[g0], np.maximum(hi[g0], 0.0), 0.0)
+            rho = np.sqrt(chdtri(2, DROP_TAIL) * drop)
             nrm_t, off_t = unit_halfplanes(verts_t[idx[g0]])
             Bg = B[g0]
-            for j in range(verts_t.shape[1]):
-                okj = np.isfinite(off_t[:, j])
-                nz = np.einsum("nk,nkl->nl", nrm_t[:, j], Bg)
-                cz = np.where(okj, off_t[:, j] - np.einsum("nk,nk->n", nrm_t[:, j], mean_t[idx[g0]]), -1.0)
-                nz = np.where(okj[:, None], nz, 0.0)
-                Q, _ = clip_halfplane(Q, nz, cz)
-            p[idx[g0]], err[idx[g0]] = std_polygon_mass(Q)
+            masses = []
+            for pad in ((0.0,) if not np.any(rho > 0) else (rho, -rho)):
+                Q = zs[g0]
+                for j in range(verts_t.shape[1]):
+                    okj = np.isfinite(off_t[:, j])
+                    nz = np.einsum("nk,nkl->nl", nrm_t[:, j], Bg)
+                    cz = np.where(okj, off_t[:, j] + pad - np.einsum("nk,nk->n", nrm_t[:, j], mean_t[idx[g0]]), -1.0)
+                    nz = np.where(okj[:, None], nz, 0.0)
+                    Q, _ = clip_halfplane(Q, nz, cz)
+                masses.append(std_polygon_mass(Q))
+            if len(masses) == 1:
+                p[idx[g0]], err[idx[g0]] = masses[0]
+            else:
+                (lo, elo), (up, eup) = masses
+                up = np.maximum(up, lo)
+                p[idx[g0]] = 0.5 * (lo + up)
+                err[idx[g0]] = 0.5 * (up - lo) + np.maximum(elo, eup) + np.where(rho > 0, DROP_TAIL, 0.0)
             done[idx[g0]] = True
     rest = np.flatnonzero(~done)
     if rest.size:
@@ -184,10 +210,41 @@ def _polygon_pair_mass(mean_s, cov_s, verts_s, mean_t, cov_t, verts_t, cross, to
         # plus noise along one line): the event is a polytope of the space that
         # carries the mass
         joint = np.block([[cov_s[rest], cross[rest]], [np.swapaxes(cross[rest], 1, 2), cov_t[rest]]])
+        thin = np.zeros((rest.size, 3))
+        # a rank-one marginal whose small eigenvalue is more than rounding (from
+        # the accurate determinant): the component along that direction w is
+        # projected out of x (the joint becomes P J P) and bracketed by its variance
+        for side, (cv, rk) in enumerate(((cov_s, rs), (cov_t, rt))):
+            lo_m, _, w = _small_eig2(cv[rest])
+            th = (rk[rest] == 1) & (lo_m > ROUNDING_TOL * eig2_values(cv[rest])[1])
+            if th.any():
+                v = np.zeros((int(th.sum()), 4))
+                v[:, 2 * side: 2 * side + 2] = w[th]
+                P = np.eye(4) - v[:, :, None] * v[:, None, :]
+                joint[th] = P @ joint[th] @ P
+                thin[th, side] = lo_m[th]
+        c = cond_thin[rest]
+        th = c[:, 0] > 0
+        if th.any():
+            v = np.zeros((int(th.sum()), 4))
+            v[:, 2:] = c[th, 1:]
+            joint[th] -= c[th, 0][:, None, None] * v[:, :, None] * v[:, None, :]
+            thin[th, 2] = c[th, 0]
         p[rest], err[rest] = joint_polytope_mass(
-            np.concatenate([mean_s[rest], mean_t[rest]], axis=1), joint, [(verts_s[rest], slice(0, 2)), (verts_t[rest], slice(2, 4))]
+            np.concatenate([mean_s[rest], mean_t[rest]], axis=1), joint, [(verts_s[rest], slice(0, 2)), (verts_t[rest], slice(2, 4))],
+            thin,
         )
     return np.clip(p, 0.0, 1.0), err, certified
+
+
+def _small_eig2(S):
+    """The small eigenvalue of 2x2 symmetric PSD S (N, 2, 2), from the accurate
+    determinant (det / hi: a few ulps of itself, however small), clipped at 0;
+    the large one; and the unit eigenvector of the small one (N, 2)."""
+    _, hi, v = eig2(S)
+    det = det2_accurate(S[:, 0, 0], S[:, 1, 1], S[:, 0, 1], S[:, 1, 0])
+    lo = np.where(hi > 0, np.maximum(det, 0.0) / np.where(hi > 0, hi, 1.0), 0.0)
+    return lo, hi, np.stack([-v[:, 1], v[:, 0]], axis=1)
 
 
 def polygon_constraints(verts, cols: slice, k: int):
@@ -200,7 +257,7 @@ def polygon_constraints(verts, cols: slice, k: int):
     return A, np.where(np.isfinite(off), off, -1.0)
 
 
-def joint_polytope_mass(mean, cov, parts):
+def joint_polytope_mass(mean, cov, parts, thin=None):
     """P(x in the product of polygons) for x ~ N(mean, cov) with a singular cov
     of rank at most 3 (:func:`._degenerate.degenerate_mass`); rank 4 and more
     gets the free interval of its two marginals instead.
@@ -211,6 +268,10 @@ def joint_polytope_mass(mean, cov, parts):
     cov : ndarray, shape (N, k, k)
     parts : list of (vertices (N, V, 2), slice)
         Each polygon and the coordinates of x it constrains.
+    thin : ndarray, shape (N, j), optional
+        Variances of components that were taken out of the law asked for to
+        give ``cov`` (x = x' + e_1 + ... + e_j, |e_i| normal with these
+        variances): bracketed with the directions the rank decision drops.
     """
     from .._linalg import psd_eig
     from ._degenerate import degenerate_mass
@@ -219,7 +280,7 @@ def joint_polytope_mass(mean, cov, parts):
     rows = [polygon_constraints(v, c, k) for v, c in parts]
     A = np.concatenate([r[0] for r in rows], axis=1)
     b = np.concatenate([r[1] for r in rows], axis=1)
-    lam, U = psd_eig(cov)
+    lam, U, drop = psd_eig(cov, dropped=True)
     rank = np.count_nonzero(lam > 0, axis=1)
     p = np.zeros(mean.shape[0])
     err = np.zeros(mean.shape[0])
@@ -228,5 +289,7 @@ def joint_polytope_mass(mean, cov, parts):
         if r > 3:
             raise ValueError(f"cov: joint rank {r} is not degenerate (at most 3 here)")
         L = U[i][:, :, k - r:] * np.sqrt(lam[i][:, None, k - r:])
-        p[i], err[i] = degenerate_mass(mean[i], L, A[i], b[i])
+        # the thin directions the rank decision dropped are bracketed, not ignored
+        d = drop[i][:, None] if thin is None else np.concatenate([drop[i][:, None], thin[i]], axis=1)
+        p[i], err[i] = degenerate_mass(mean[i], L, A[i], b[i], d)
     return p, err

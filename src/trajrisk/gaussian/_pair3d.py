@@ -160,7 +160,7 @@ def _singular_pairs(mean_s, cov_s, polytope_s, mean_t, cov_t, polytope_t, cross,
     p, err = np.zeros(N), np.zeros(N)
     exact = np.zeros(N, dtype=bool)
     joint = np.block([[cov_s, cross], [np.swapaxes(cross, 1, 2), cov_t]])
-    lam, U = psd_eig(joint)
+    lam, U, drop = psd_eig(joint, dropped=True)
     rank = np.count_nonzero(lam > 0, axis=1)
     mean = np.concatenate([mean_s, mean_t], axis=1)
     A = np.zeros((N, len(polytope_s.b) + len(polytope_t.b), 6))
@@ -171,11 +171,14 @@ def _singular_pairs(mean_s, cov_s, polytope_s, mean_t, cov_t, polytope_t, cross,
         i = np.flatnonzero(rank == r)
         if i.size:
             L = U[i][:, :, 6 - r:] * np.sqrt(lam[i][:, None, 6 - r:])
-            p[i], err[i] = degenerate_mass(mean[i], L, A[i], b[i])
+            # the thin directions the rank decision dropped are bracketed, not ignored
+            p[i], err[i] = degenerate_mass(mean[i], L, A[i], b[i], drop[i])
             exact[i] = True
-    ls, Us = psd_eig(cov_s)
-    lt, Ut = psd_eig(cov_t)
+    ls, Us, drop_s = psd_eig(cov_s, dropped=True)
+    lt, Ut, drop_t = psd_eig(cov_t, dropped=True)
     two = (rank == 4) & (np.count_nonzero(ls > 0, axis=1) == 2) & (np.count_nonzero(lt > 0, axis=1) == 2)
+    # (sections by the planes ignore a thin third direction: such pairs keep the free interval)
+    two &= (drop_s == 0) & (drop_t == 0)
     i = np.flatnonzero(two)
     if i.size:
         Bs, Bt = Us[i][:, :, 1:], Ut[i][:, :, 1:]  # the planes' orthonormal bases (eigh is ascending)

@@ -13,8 +13,10 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.special import ndtr
+from scipy.special import chdtri, ndtr
 
+from .._exact import det2_accurate
+from .._linalg import DROP_TAIL, ROUNDING_TOL
 from .._validate import check_batch
 from ._frames import EPS, TWO_PI, chol2, cov_rank2, eig2, inside_closed, unit_halfplanes, whiten2, whitening_shift
 from ._owens import sector_mass
@@ -142,16 +144,17 @@ def std_polygon_mass(w: np.ndarray, shift: np.ndarray | None = None):
     return np.clip(p, 0.0, 1.0), err
 
 
-def _interval_mass(m, sigma_u, verts):
+def _interval_mass(m, sigma_u, verts, pad=0.0):
     """P(m + s Z in polygon), Z ~ N(0, 1), s u = sigma_u (N, 2): a 1D interval.
 
     Each edge v_i -> v_{i+1} with (unnormalized) inward normal n_i gives
     n_i.(m - v_i) + (n_i.sigma_u) Z >= 0; the mass is Phi(hi) - Phi(lo),
-    evaluated on the side of the smaller tail.
+    evaluated on the side of the smaller tail. With ``pad`` (N,), each edge
+    line moves inward by it (outward where negative).
     """
     e = np.roll(verts, -1, axis=1) - verts
     n = np.stack([-e[..., 1], e[..., 0]], axis=-1)
-    c = np.einsum("nvk,nvk->nv", n, m[:, None, :] - verts)
+    c = np.einsum("nvk,nvk->nv", n, m[:, None, :] - verts) - np.asarray(pad)[..., None] * np.hypot(n[..., 0], n[..., 1])
     d = np.einsum("nvk,nk->nv", n, sigma_u)
     scale = np.hypot(n[..., 0], n[..., 1]) * np.hypot(sigma_u[:, 0], sigma_u[:, 1])[:, None]
     par = np.abs(d) <= 1e-14 * scale
@@ -239,8 +242,22 @@ def _polygon_mass(mean, cov, vertices):
     r1 = rank == 1
     if r1.any():
         _, _, v = eig2(cov[r1])
-        p[r1] = _interval_mass(mean[r1], np.sqrt(hi[r1])[:, None] * v, vertices[r1])
+        c1 = cov[r1]
+        # the small eigenvalue from the accurate determinant (a few ulps of itself)
+        lo1 = np.maximum(det2_accurate(c1[:, 0, 0], c1[:, 1, 1], c1[:, 0, 1], c1[:, 1, 0]), 0.0) / hi[r1]
+        su = np.sqrt(hi[r1])[:, None] * v
+        p[r1] = _interval_mass(mean[r1], su, vertices[r1])
         err[r1] = 1e-15 + 64 * EPS * p[r1]
+        # a thin direction that is not rounding (._degenerate): the masses of the
+        # polygon shrunk and grown by rho bracket the one under the cov given
+        thin = lo1 > ROUNDING_TOL * hi[r1]
+        if thin.any():
+            j = np.flatnonzero(r1)[thin]
+            rho = np.sqrt(chdtri(2, DROP_TAIL) * lo1[thin])
+            a = _interval_mass(mean[j], su[thin], vertices[j], rho)
+            b = np.maximum(_interval_mass(mean[j], su[thin], vertices[j], -rho), a)
+            p[j] = 0.5 * (a + b)
+            err[j] = 0.5 * (b - a) + 2e-15 + 64 * EPS * b + DROP_TAIL
     r2 = rank == 2
     if r2.any():
         l11, l21, l22 = chol2(cov[r2])

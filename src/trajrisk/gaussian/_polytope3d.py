@@ -67,7 +67,7 @@ def _polytope_mass_3d(mean, cov, polytope, skip: float = 0.0):
     N = mean.shape[0]
     p = np.zeros(N)
     err = np.zeros(N)
-    lam, U = psd_eig(cov, "cov")
+    lam, U, drop = psd_eig(cov, "cov", dropped=True)
     rank = np.count_nonzero(lam > 0, axis=1)
     full = rank == 3
     if full.any():
@@ -78,5 +78,6 @@ def _polytope_mass_3d(mean, cov, polytope, skip: float = 0.0):
             L = U[i][:, :, 3 - r:] * np.sqrt(lam[i][:, None, 3 - r:])
             A = np.broadcast_to(polytope.A, (i.size,) + polytope.A.shape)
             b = np.broadcast_to(polytope.b, (i.size,) + polytope.b.shape)
-            p[i], err[i] = degenerate_mass(mean[i], L, A, b)
+            # the thin directions the rank decision dropped are bracketed, not ignored
+            p[i], err[i] = degenerate_mass(mean[i], L, A, b, drop[i])
     return p, err
