@@ -271,23 +271,25 @@ def test_whitening_is_the_numpy_one():
     zs, wt, K, ok, C, polys = whiten_pairs(mean, cov, verts, s, t, l, m, cross, RANK_TOL)
     assert ok.any() and not ok.all()
     g = np.flatnonzero(ok)
+    # the compensated solves and the double-double conditional covariance of
+    # the numpy driver, bit for bit (tests/test_exact.py checks their accuracy)
+    from trajrisk._exact import schur2_accurate, solve2_accurate
+    from trajrisk.gaussian._frames import whiten2_accurate
+
+    c = lambda x: x[:, None]  # noqa: E731
     l11, l21, l22 = _chol2(cov[s[g]])
-    assert np.array_equal(zs[g], _whiten2(verts[l[g]], mean[s[g]], l11, l21, l22))
-    bt1 = cross[g, 0, :] / l11[:, None]
-    bt2 = (cross[g, 1, :] - l21[:, None] * bt1) / l22[:, None]
+    assert np.array_equal(zs[g], whiten2_accurate(verts[l[g]], mean[s[g]], l11, l21, l22))
+    bt1, bt2 = solve2_accurate(cross[g, 0, :], cross[g, 1, :], 0.0, 0.0, c(l11), c(l21), c(l22))
     B = np.stack([bt1, bt2], axis=1).transpose(0, 2, 1)
-    Cc = cov[t[g]] - B @ np.swapaxes(B, 1, 2)
-    Cc = 0.5 * (Cc + np.swapaxes(Cc, 1, 2))
-    c11, c21, c22 = _chol2(Cc)
-    # equal to rounding (numpy's matmul may fuse the products of B B^T)
-    assert np.allclose(wt[g], _whiten2(verts[m[g]], mean[t[g]], c11, c21, c22), rtol=1e-13, atol=1e-13)
-    k1 = B[:, 0, :] / c11[:, None]
-    assert np.allclose(K[g], np.stack([k1, (B[:, 1, :] - c21[:, None] * k1) / c22[:, None]], axis=1), rtol=1e-13, atol=1e-13)
+    c11, c21, c22 = _chol2(schur2_accurate(cov[s[g]], cov[t[g]], cross[g]))
+    assert np.array_equal(wt[g], whiten2_accurate(verts[m[g]], mean[t[g]], c11, c21, c22))
+    k1, k2 = solve2_accurate(B[:, 0, :], B[:, 1, :], 0.0, 0.0, c(c11), c(c21), c(c22))
+    assert np.array_equal(K[g], np.stack([k1, k2], axis=1))
     # the steps' own frames: polys[s L + l] is zs, C = L_s^-1 S_st L_t^-T
     L = len(verts)
     assert np.array_equal(polys[s[g] * L + l[g]], zs[g])
     t11, t21, t22 = _chol2(cov[t[g]])
-    assert np.allclose(polys[t[g] * L + m[g]], _whiten2(verts[m[g]], mean[t[g]], t11, t21, t22), rtol=1e-13, atol=1e-13)
+    assert np.array_equal(polys[t[g] * L + m[g]], whiten2_accurate(verts[m[g]], mean[t[g]], t11, t21, t22))
     Ls = np.linalg.cholesky(cov[s[g]])
     Lt = np.linalg.cholesky(cov[t[g]])
     Cref = np.linalg.solve(Ls, cross[g]) @ np.swapaxes(np.linalg.inv(Lt), 1, 2)

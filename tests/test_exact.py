@@ -58,3 +58,38 @@ def test_schur2_accurate_near_full_correlation():
             Cx = St - Xn.T * Ss**-1 * Xn
             nrm = max(abs(v) for v in Cx)
             assert max(abs(Cx[i, j] - C[n, i, j]) for i in range(2) for j in range(2)) <= 2 * EPS * nrm, n
+
+
+def test_solve2_accurate_however_ill_conditioned():
+    # L = [[l11, 0], [l21, l22]] of a covariance with condition numbers to 1e16
+    # (l22 / l11 down to 1e-8), points along its long axis, where a - m - l21 y1
+    # cancels: each y within 4 ulps of the exact L^-1 (a - m) of the given doubles
+    from trajrisk._exact import solve2_accurate
+
+    rng = np.random.default_rng(3)
+    n = 400
+    l11 = rng.uniform(0.5, 2, n)
+    l21 = rng.uniform(-2, 2, n)
+    l22 = l11 * 10.0 ** rng.uniform(-8, -1.3, n)  # (at 8 l22 >= l11 + |l21| the plain solve: below)
+    m1, m2 = rng.normal(size=n), rng.normal(size=n)
+    y1 = rng.normal(size=n) * 3
+    a1 = m1 + l11 * y1
+    a2 = m2 + l21 * y1 + l22 * rng.normal(size=n)  # on the long axis but for l22
+    g1, g2 = solve2_accurate(a1, a2, m1, m2, l11, l21, l22)
+    F = Fraction
+    for i in range(n):
+        w1 = (F(a1[i]) - F(m1[i])) / F(l11[i])
+        w2 = ((F(a2[i]) - F(m2[i])) - F(l21[i]) * w1) / F(l22[i])
+        assert abs(F(float(g1[i])) - w1) <= 2 * EPS * abs(w1)
+        assert abs(F(float(g2[i])) - w2) <= 4 * EPS * abs(w2) + 4 * EPS * abs(w1) * F(abs(l21[i])) / F(l22[i]) * EPS, i
+    # plain double loses digits like l11 / l22 there
+    p2 = ((a2 - m2) - l21 * ((a1 - m1) / l11)) / l22
+    assert np.max(np.abs(p2 - g2) / np.abs(g2)) > 1e-10
+    # well-conditioned L: the plain solve, within 16 ulps of the whitened scale
+    l22 = (l11 + np.abs(l21)) * rng.uniform(0.125, 2, n)
+    a2 = m2 + l21 * y1 + l22 * rng.normal(size=n)
+    g1, g2 = solve2_accurate(a1, a2, m1, m2, l11, l21, l22)
+    for i in range(n):
+        w1 = (F(a1[i]) - F(m1[i])) / F(l11[i])
+        w2 = ((F(a2[i]) - F(m2[i])) - F(l21[i]) * w1) / F(l22[i])
+        assert abs(F(float(g2[i])) - w2) <= 16 * EPS * (abs(w1) + abs(w2)), i

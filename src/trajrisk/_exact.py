@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["two_sum", "two_product", "det2_accurate", "schur2_accurate"]
+__all__ = ["two_sum", "two_product", "det2_accurate", "schur2_accurate", "solve2_accurate"]
 
 
 def two_sum(a, b):
@@ -105,3 +105,26 @@ def schur2_accurate(cov_s, cov_t, cross):
         C[:, i, j] = ch + cl
     C[:, 1, 0] = C[:, 0, 1]
     return C
+
+
+def solve2_accurate(a1, a2, m1, m2, l11, l21, l22):
+    """(y1, y2) = L^-1 (a - m) elementwise for L = [[l11, 0], [l21, l22]].
+    Where L is ill-conditioned (8 l22 < l11 + |l21|) compensated: the
+    differences and the product l21 y1 error-free and y1's own rounding
+    carried into y2, so that each is within a few ulps of its value however
+    small l22 is (plain double loses digits like (l11 + |l21|) / l22 in y2,
+    at most 8 where it is used here). The whitening of the pairs
+    (``gaussian._pair2d``); bit for bit the compiled ``_ck._inline2d.solve2``."""
+    d1, e1 = two_sum(a1, -m1)
+    d2, e2 = two_sum(a2, -m2)
+    y1 = d1 / l11
+    q, qe = two_product(y1, l11)
+    r1 = (((d1 - q) - qe) + e1) / l11
+    p, pe = two_product(l21, y1)
+    n, ne = two_sum(d2, -p)
+    y2 = (n + (((ne + e2) - pe) - l21 * r1)) / l22
+    with np.errstate(invalid="ignore", divide="ignore"):
+        p1 = (a1 - m1) / l11
+        p2 = ((a2 - m2) - l21 * p1) / l22
+    well = 8.0 * l22 >= l11 + np.abs(l21)
+    return np.where(well, p1, y1), np.where(well, p2, y2)

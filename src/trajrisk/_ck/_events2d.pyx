@@ -10,7 +10,7 @@ from libc.math cimport hypot, sqrt
 from libc.stdlib cimport free, malloc
 
 from trajrisk._ck._dd cimport DD, dd, dd_add, dd_div, dd_mul, dd_sub, two_prod
-from trajrisk._ck._inline2d cimport chol_l22, sort_by
+from trajrisk._ck._inline2d cimport chol_l22, solve2, sort_by
 
 
 
@@ -227,21 +227,18 @@ def whiten_pairs(mean, cov, verts, s, t, l, m, cross, double rank_tol):
             l21 = St[2] / l11
             l22 = chol_l22(St[0], St[3], St[2])
             ST[j, 1], ST[j, 2], ST[j, 3] = l11, l21, l22
+            # compensated solves (the pairs count no shift of their whitening)
             for o in range(L):
                 for v in range(V):
-                    z1 = (Pv[o, v, 0] - Mn[j, 0]) / l11
-                    ZT[j, o, v, 0] = z1
-                    ZT[j, o, v, 1] = ((Pv[o, v, 1] - Mn[j, 1]) - l21 * z1) / l22
+                    solve2(Pv[o, v, 0], Pv[o, v, 1], Mn[j, 0], Mn[j, 1], l11, l21, l22, &ZT[j, o, v, 0], &ZT[j, o, v, 1])
         for k in range(n):
             if ST[S[k], 0] == 0.0 or ST[T[k], 0] == 0.0:
                 continue
             l11, l21, l22 = ST[S[k], 1], ST[S[k], 2], ST[S[k], 3]
             St = &Cv[T[k], 0, 0]
             # B[i][0] = cross[0][i] / l11, B[i][1] = (cross[1][i] - l21 B[i][0]) / l22
-            b00 = Xc[k, 0, 0] / l11
-            b10 = Xc[k, 0, 1] / l11
-            b01 = (Xc[k, 1, 0] - l21 * b00) / l22
-            b11 = (Xc[k, 1, 1] - l21 * b10) / l22
+            solve2(Xc[k, 0, 0], Xc[k, 1, 0], 0.0, 0.0, l11, l21, l22, &b00, &b01)
+            solve2(Xc[k, 0, 1], Xc[k, 1, 1], 0.0, 0.0, l11, l21, l22, &b10, &b11)
             # S_t - B B^T loses digits like 1 / (1 - r^2) near full correlation: in
             # double-double, once per step pair (its obstacle pairs come in a run)
             if not (k > 0 and S[k] == S[k - 1] and T[k] == T[k - 1] and Xc[k, 0, 0] == Xc[k - 1, 0, 0]
@@ -257,18 +254,12 @@ def whiten_pairs(mean, cov, verts, s, t, l, m, cross, double rank_tol):
             for v in range(V):
                 Z[k, v, 0] = ZT[S[k], Ll[k], v, 0]
                 Z[k, v, 1] = ZT[S[k], Ll[k], v, 1]
-                z1 = (Pv[Mm[k], v, 0] - Mn[T[k], 0]) / m11
-                W[k, v, 0] = z1
-                W[k, v, 1] = ((Pv[Mm[k], v, 1] - Mn[T[k], 1]) - m21 * z1) / m22
-            KK[k, 0, 0] = b00 / m11
-            KK[k, 0, 1] = b01 / m11
-            KK[k, 1, 0] = (b10 - m21 * KK[k, 0, 0]) / m22
-            KK[k, 1, 1] = (b11 - m21 * KK[k, 0, 1]) / m22
+                solve2(Pv[Mm[k], v, 0], Pv[Mm[k], v, 1], Mn[T[k], 0], Mn[T[k], 1], m11, m21, m22, &W[k, v, 0], &W[k, v, 1])
+            solve2(b00, b10, 0.0, 0.0, m11, m21, m22, &KK[k, 0, 0], &KK[k, 1, 0])
+            solve2(b01, b11, 0.0, 0.0, m11, m21, m22, &KK[k, 0, 1], &KK[k, 1, 1])
             # C^T = L_t^-1 B (B[i][j] = bij), stored as C
             t11, t21, t22 = ST[T[k], 1], ST[T[k], 2], ST[T[k], 3]
-            CF[k, 0, 0] = b00 / t11
-            CF[k, 1, 0] = b01 / t11
-            CF[k, 0, 1] = (b10 - t21 * CF[k, 0, 0]) / t22
-            CF[k, 1, 1] = (b11 - t21 * CF[k, 1, 0]) / t22
+            solve2(b00, b10, 0.0, 0.0, t11, t21, t22, &CF[k, 0, 0], &CF[k, 0, 1])
+            solve2(b01, b11, 0.0, 0.0, t11, t21, t22, &CF[k, 1, 0], &CF[k, 1, 1])
             OK[k] = 1
     return zs, wt, K, ok, Cf, ztab.reshape(T1 * L, V, 2)

@@ -4,7 +4,7 @@
 
 from libc.math cimport fabs, frexp, ldexp, sqrt
 
-from trajrisk._ck._dd cimport DD, two_prod
+from trajrisk._ck._dd cimport DD, two_prod, two_sum
 
 cdef extern from "float.h":
     double DBL_EPSILON
@@ -79,3 +79,27 @@ cdef inline double chol_l22(double s11, double s22, double s21) noexcept nogil:
     p2 = two_prod(ldexp(s21, -k), ldexp(s21, -k))
     det = ldexp((p1.hi - p2.hi) + (p1.lo - p2.lo), 2 * k)
     return sqrt((det if det > 0.0 else 0.0) / s11)
+
+
+cdef inline void solve2(double a1, double a2, double m1, double m2, double l11, double l21, double l22,
+                        double* y1, double* y2) noexcept nogil:
+    """(y1, y2) = L^-1 (a - m) for L = [[l11, 0], [l21, l22]]. Where L is
+    ill-conditioned (8 l22 < l11 + |l21|) compensated: the differences and
+    the product l21 y1 error-free, y1's own rounding carried into y2, so
+    that each is within a few ulps of its value however small l22 is
+    (plain double loses digits like (l11 + |l21|) / l22 in y2, at most 8
+    here otherwise). Bit for bit ``trajrisk._exact.solve2_accurate``."""
+    if 8.0 * l22 >= l11 + fabs(l21):
+        y1[0] = (a1 - m1) / l11
+        y2[0] = ((a2 - m2) - l21 * y1[0]) / l22
+        return
+    cdef DD d1 = two_sum(a1, -m1)
+    cdef DD d2 = two_sum(a2, -m2)
+    cdef DD q, p, n
+    cdef double r1
+    y1[0] = d1.hi / l11
+    q = two_prod(y1[0], l11)
+    r1 = (((d1.hi - q.hi) - q.lo) + d1.lo) / l11  # y1's rounding: y1 + r1 = (a1 - m1) / l11
+    p = two_prod(l21, y1[0])
+    n = two_sum(d2.hi, -p.hi)
+    y2[0] = (n.hi + (((n.lo + d2.lo) - p.lo) - l21 * r1)) / l22

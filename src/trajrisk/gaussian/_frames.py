@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 
-from .._exact import det2_accurate
+from .._exact import det2_accurate, solve2_accurate
 from .._linalg import PSD_TOL, RANK_TOL
 
 EPS = float(np.finfo(float).eps)
@@ -39,6 +39,15 @@ def whiten2(pts, m, l11, l21, l22):
     d = pts - m[:, None, :]
     z1 = d[..., 0] / l11[:, None]
     z2 = (d[..., 1] - l21[:, None] * z1) / l22[:, None]
+    return np.stack([z1, z2], axis=-1)
+
+
+def whiten2_accurate(pts, m, l11, l21, l22):
+    """:func:`whiten2` compensated (``_exact.solve2_accurate``): each whitened
+    coordinate within a few ulps however ill-conditioned L is (the pairs'
+    whitening, which counts no shift)."""
+    c = lambda x: x[:, None]  # noqa: E731
+    z1, z2 = solve2_accurate(pts[..., 0], pts[..., 1], c(m[:, 0]), c(m[:, 1]), c(l11), c(l21), c(l22))
     return np.stack([z1, z2], axis=-1)
 
 

@@ -12,8 +12,8 @@ from scipy.special import chdtri
 
 from .._linalg import DROP_TAIL, RANK_TOL, ROUNDING_TOL
 from .._validate import as_array, check_batch
-from .._exact import det2_accurate, schur2_accurate
-from ._frames import chol2, clip_halfplane, cov_rank2, eig2, eig2_values, inside_closed, unit_halfplanes, whiten2
+from .._exact import det2_accurate, schur2_accurate, solve2_accurate
+from ._frames import chol2, clip_halfplane, cov_rank2, eig2, eig2_values, inside_closed, unit_halfplanes, whiten2_accurate
 from .._ck import std_pair_mass
 from ._polygon import _polygon_mass, std_polygon_mass
 
@@ -139,11 +139,14 @@ def _polygon_pair_mass(mean_s, cov_s, verts_s, mean_t, cov_t, verts_t, cross, to
     if gen.any():
         idx = np.flatnonzero(gen)
         l11, l21, l22 = chol2(cov_s[idx])
-        zs = whiten2(verts_s[idx], mean_s[idx], l11, l21, l22)
+        # the pairs count no shift of their whitening: compensated solves, each
+        # whitened number within a few ulps however ill-conditioned (plain
+        # double lost digits like l11 / l22: 1.6e-8 on a pair at 1e11, counted 3e-11)
+        zs = whiten2_accurate(verts_s[idx], mean_s[idx], l11, l21, l22)
         # B = S_ts L_s^-T: solve L_s B^T = S_st
         Sst = cross[idx]
-        bt1 = Sst[:, 0, :] / l11[:, None]
-        bt2 = (Sst[:, 1, :] - l21[:, None] * bt1) / l22[:, None]
+        c = lambda x: x[:, None]  # noqa: E731
+        bt1, bt2 = solve2_accurate(Sst[:, 0, :], Sst[:, 1, :], 0.0, 0.0, c(l11), c(l21), c(l22))
         B = np.stack([bt1, bt2], axis=1).transpose(0, 2, 1)
         # S_t - B B^T loses digits like 1 / (1 - r^2) near full correlation: in double-double
         C = schur2_accurate(cov_s[idx], cov_t[idx], Sst)
@@ -157,10 +160,9 @@ def _polygon_pair_mass(mean_s, cov_s, verts_s, mean_t, cov_t, verts_t, cross, to
         g2 = crank == 2
         if g2.any():
             c11, c21, c22 = chol2(C[g2])
-            wt = whiten2(verts_t[idx[g2]], mean_t[idx[g2]], c11, c21, c22)
+            wt = whiten2_accurate(verts_t[idx[g2]], mean_t[idx[g2]], c11, c21, c22)
             Bg = B[g2]
-            k1 = Bg[:, 0, :] / c11[:, None]
-            k2 = (Bg[:, 1, :] - c21[:, None] * k1) / c22[:, None]
+            k1, k2 = solve2_accurate(Bg[:, 0, :], Bg[:, 1, :], 0.0, 0.0, c(c11), c(c21), c(c22))
             K = np.stack([k1, k2], axis=1)
             sel = idx[g2]
             v2, e2, c2 = std_pair_mass(zs[g2], wt, K, tol[sel], tuple(m[sel] for m in marginals))
