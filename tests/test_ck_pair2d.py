@@ -223,6 +223,20 @@ def test_pairs_under_ill_conditioned_maps_and_near_full_correlation(seed):
         assert abs(p[0] - exact) <= e[0] + exact_err, (seed, tol, abs(p[0] - exact), e[0])
 
 
+@pytest.mark.parametrize("k, seed", [(12, 22), (12, 8), (13, 8)])
+def test_pairs_whose_whitening_is_ill_conditioned(k, seed):
+    # the same at 2^-12 and 2^-13 from singular (condition numbers 6e7 to 1e10):
+    # with the whitening solves in plain double these were off by 6.9, 4.0 and
+    # 21 times the error bound at tol 1e-12; compensated, within it
+    from oracles.exact_boxes import dyadic_pair
+    from trajrisk.gaussian import polytope_pair_mass
+
+    args, exact, exact_err = dyadic_pair(seed, k)
+    for tol in (1e-12, 1e-10):
+        p, e = polytope_pair_mass(*args, tol=tol)
+        assert abs(p[0] - exact) <= e[0] + exact_err, (k, seed, tol, abs(p[0] - exact), e[0])
+
+
 def test_compiled_whitening_of_nearly_fully_correlated_pairs():
     """K = L_c^-1 B of the compiled pair driver within 1e-12 (relative) of
     the 50-digit frame, at |K| ~ 1e5 (1 - r of 1e-11) and anisotropic steps:
