@@ -709,3 +709,30 @@ def test_exact_masses_of_thin_dyadic_laws():
             m, S, V, exact = dyadic_parallelepiped(seed, k)
             p, e = G.polytope_mass_3d(m[None], S[None], Polytope.from_vertices(V))
             assert abs(p[0] - exact) <= e[0] + 1e-15, (k, seed, p[0], exact, e[0])
+
+
+def test_a_thin_bracket_polytope_in_3d_keeps_its_mass():
+    # a rotated pair whose conditional covariance has one thin direction: the
+    # joint has rank 3, and the bracket's shrunk and grown polytopes of R^3
+    # are thin. Rebuilt from Qhull's vertices alone one kept two facets 3.5e-6
+    # apart in normal, and the mass came out 3.7e-6 +- 3.9e-7 for 5.28e-5
+    # (found in review); from its half-spaces it is within its error
+    th = 0.18937256371963504
+    R = np.array([[np.cos(th), -np.sin(th)], [np.sin(th), np.cos(th)]])
+    d, b, dl = np.array([1.0, 1.59479985]), np.array([0.43633699, 1.10283319]), np.array([6.56543196e-13, 0.384463641])
+    mu = np.array([-0.032255, -0.04291168])
+    D, B, Dl = np.diag(d), np.diag(b), np.diag(dl)  # x_s = R u, x_t = R (B u + e), u ~ N(mu, D), e ~ N(0, Dl)
+    cs, cx, ct = R @ D @ R.T, R @ D @ B @ R.T, R @ (B @ D @ B + Dl) @ R.T
+    cs, ct = (cs + cs.T) / 2, (ct + ct.T) / 2
+
+    def box(lo, hi):
+        return (np.array([[lo[0], lo[1]], [hi[0], lo[1]], [hi[0], hi[1]], [lo[0], hi[1]]]) @ R.T)[None]
+
+    lo_s, hi_s = (-0.26773116, -0.08168071), (0.52159894, 1.57508098)
+    lo_t, hi_t = (-0.09342349, -1.6178718), (-0.09327208, 1.98145312)
+    p, e = G.polygon_pair_mass((R @ mu)[None], cs[None], box(lo_s, hi_s), (R @ B @ mu)[None], ct[None], box(lo_t, hi_t),
+                               cx[None], tol=1e-12)
+    sd = np.sqrt(d)
+    want = np.prod([_strip((lo_s[k] - mu[k]) / sd[k], (hi_s[k] - mu[k]) / sd[k], lo_t[k] - b[k] * mu[k], hi_t[k] - b[k] * mu[k],
+                           b[k] * sd[k], dl[k]) for k in range(2)])
+    assert abs(p[0] - want) <= e[0] + 1e-14, (p[0], want, e[0])

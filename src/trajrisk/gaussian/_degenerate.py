@@ -10,8 +10,9 @@ polytope (r = 3), each exact up to rounding.
 
 Where the law was made singular by dropping thin directions (eigenvalues
 below ``RANK_TOL`` but above rounding, :func:`trajrisk._linalg.dropped_eigenvalue`),
-the covariance given is S = L L^T + D with D PSD of largest eigenvalue
-``dropped``: x = x' + e, e ~ N(0, D) independent of x' = m + L xi, and
+x = x' + e with x' = m + L xi the singular law computed with and e normal
+of covariance D, largest eigenvalue ``dropped`` (e need not be independent
+of x': a projection x' = x - w w^T (x - m) serves as well), and
 |e| <= rho except with probability DROP_TAIL (rho^2 = dropped times the
 chi-square quantile). Then A x' >= b + rho |A| implies A x >= b, which
 implies A x' >= b - rho |A|: the masses of the shrunk and the grown
@@ -68,11 +69,10 @@ def _polygon(G, h):
 
 
 def _polytope3(G, h):
-    """P(G xi >= h), xi ~ N(0, I_3): the vertices of the clipped polytope (scipy's
-    half-space intersection), then the 3D mass kernel."""
-    from scipy.optimize import linprog
-    from scipy.spatial import HalfspaceIntersection, QhullError
-
+    """P(G xi >= h), xi ~ N(0, I_3): the polytope from its half-spaces (scipy's
+    half-space intersection), then the 3D mass kernel. (Rebuilt from
+    Qhull's vertices alone, a thin polytope kept two facets 3.5e-6 apart in
+    normal where it has one, and the kernel gave 0 for 2.5e-7.)"""
     from .._ck3 import polytope_mass
     from ..geometry import Polytope
 
@@ -88,17 +88,10 @@ def _polytope3(G, h):
         keep = norms > 1e-300
         if np.any(~keep & (b > 0)):
             continue  # a condition on the mean alone fails: no mass
-        A, b = A[keep] / norms[keep, None], b[keep] / norms[keep]
-        # an interior point (Chebyshev centre), then the vertices
-        res = linprog(np.r_[np.zeros(3), -1.0], A_ub=np.hstack([-A, np.ones((len(b), 1))]), b_ub=-b,
-                      bounds=[(None, None)] * 3 + [(0, None)], method="highs")
-        if res.status != 0 or res.x[3] <= 1e-12:
-            continue  # empty or flat: no mass
         try:
-            verts = HalfspaceIntersection(np.hstack([-A, b[:, None]]), res.x[:3]).intersections
-            poly = Polytope.from_vertices(verts)
-        except (QhullError, ValueError):
-            continue
+            poly = Polytope.from_halfspaces(A[keep] / norms[keep, None], b[keep] / norms[keep])
+        except ValueError:
+            continue  # empty or flat: no mass
         pi, ei = polytope_mass(np.zeros((1, 3)), np.eye(3)[None], poly)
         p[i], err[i] = pi[0], ei[0]
     return p, err

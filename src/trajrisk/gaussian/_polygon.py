@@ -208,8 +208,11 @@ def polygon_mass(mean, cov, vertices):
     Exact via Owen's T on the whitened polygon (Owen 1956;
     it computes the paper's p_{t,l}, Appendix eq. p_tl final). A zero
     covariance gives the indicator of the closed polygon; a rank-one
-    covariance (smallest eigenvalue <= 1e-13 times the largest) the exact
-    mass of the 1D interval cut out of the line m + sigma u Z.
+    covariance (smallest eigenvalue at most ``RANK_TOL`` = 1e-12 times the
+    largest) the exact mass of the 1D interval cut out of the line
+    m + sigma u Z, bracketed by the polygon shrunk and grown by the thin
+    direction's reach where that eigenvalue is more than rounding
+    (:mod:`._degenerate`).
 
     Parameters
     ----------
@@ -224,7 +227,8 @@ def polygon_mass(mean, cov, vertices):
     -------
     p : ndarray, shape (N,)
     err : ndarray, shape (N,)
-        Bound on the absolute error (rounding; relative ~1e-13 far in the tail).
+        Bound on the absolute error (rounding, relative ~1e-13 far in the
+        tail; the whitening's; a dropped thin direction's bracket).
     """
     mean, cov, vertices = check_batch(mean, cov, vertices, 2)
     return _polygon_mass(mean, cov, vertices)
