@@ -32,8 +32,8 @@ __all__ = ["std_pair_mass", "moment_tables", "std_polygon_masses", "plackett_pai
 #: Work per thread, in strongly correlated pairs (|K|_F > STRONG_K: Plackett's
 #: identity, 10 to 300 us each; a weaker, Mehler pair counts as 1/20 of one):
 #: below twice this, a batch runs in the calling thread. A second thread costs
-#: about 0.3 ms (start, join, the parts' copies): on the paper-like plan's
-#: 278 pairs (48 strong, 0.6 ms in one thread) it would take 0.86 ms.
+#: about 0.2 to 0.3 ms (its start and join): on the paper-like plan's 278
+#: pairs (48 strong, 0.6 ms in one thread) it would not pay.
 WORK_PER_THREAD = 40
 STRONG_K = 0.75  # r1 = |K| / sqrt(1 + |K|^2) = 0.6, where the kernel turns to Plackett
 MAX_THREADS = 16

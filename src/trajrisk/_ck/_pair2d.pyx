@@ -122,7 +122,7 @@ cdef Py_ssize_t GRAB = 4
 
 
 cdef struct Batch:
-    # the inputs and outputs of one _batch call (arrays kept alive by _BatchRun)
+    # the inputs and outputs of one batch (the arrays kept alive by its BatchRun)
     int method, nmax, VA, VB, tab
     Py_ssize_t N
     const double* Z

@@ -34,6 +34,17 @@ def chol2(S):
     return l11, l21, np.where(s11 > 0, l22, 0.0)
 
 
+def small_eig2(S):
+    """The small eigenvalue of 2x2 symmetric PSD S (N, 2, 2) from the accurate
+    determinant (det / hi: a few ulps of itself, however small, where
+    :func:`eig2_values` is within eps of hi), clipped at 0; the large one;
+    and the unit eigenvector of the small one (N, 2)."""
+    _, hi, v = eig2(S)
+    det = det2_accurate(S[:, 0, 0], S[:, 1, 1], S[:, 0, 1], S[:, 1, 0])
+    lo = np.where(hi > 0, np.maximum(det, 0.0) / np.where(hi > 0, hi, 1.0), 0.0)
+    return lo, hi, np.stack([-v[:, 1], v[:, 0]], axis=1)
+
+
 def whiten2(pts, m, l11, l21, l22):
     """L^-1 (pts - m) for pts (N, V, 2), m (N, 2)."""
     d = pts - m[:, None, :]

@@ -12,8 +12,9 @@ from scipy.special import chdtri
 
 from .._linalg import DROP_TAIL, RANK_TOL, ROUNDING_TOL
 from .._validate import as_array, check_batch
-from .._exact import det2_accurate, schur2_accurate, solve2_accurate
-from ._frames import chol2, clip_halfplane, cov_rank2, eig2, eig2_values, inside_closed, unit_halfplanes, whiten2_accurate
+from .._exact import schur2_accurate, solve2_accurate
+from ._frames import (chol2, clip_halfplane, cov_rank2, eig2_values, inside_closed, small_eig2, unit_halfplanes,
+                      whiten2_accurate)
 from .._ck import std_pair_mass
 from ._polygon import _polygon_mass, std_polygon_mass
 
@@ -175,7 +176,7 @@ def _polygon_pair_mass(mean_s, cov_s, verts_s, mean_t, cov_t, verts_t, cross, to
             # to the joint below with that direction's residual taken out of x_t
             # (x_t' = x_t - w w^T (x_t - E[x_t | x_s]), independent of x_s, so the
             # joint loses c_lo w w^T from its t block) and bracketed by it
-            c_lo, _, u = _small_eig2(C[g1])
+            c_lo, _, u = small_eig2(C[g1])
             thin_c = c_lo > ROUNDING_TOL * scale[g1]
             cond_thin[idx[g1][thin_c]] = np.stack([c_lo[thin_c], u[thin_c, 0], u[thin_c, 1]], axis=1)
         g0 = crank == 0
@@ -217,8 +218,8 @@ def _polygon_pair_mass(mean_s, cov_s, verts_s, mean_t, cov_t, verts_t, cross, to
         # the accurate determinant): the component along that direction w is
         # projected out of x (the joint becomes P J P) and bracketed by its variance
         for side, (cv, rk) in enumerate(((cov_s, rs), (cov_t, rt))):
-            lo_m, _, w = _small_eig2(cv[rest])
-            th = (rk[rest] == 1) & (lo_m > ROUNDING_TOL * eig2_values(cv[rest])[1])
+            lo_m, hi_m, w = small_eig2(cv[rest])
+            th = (rk[rest] == 1) & (lo_m > ROUNDING_TOL * hi_m)
             if th.any():
                 v = np.zeros((int(th.sum()), 4))
                 v[:, 2 * side: 2 * side + 2] = w[th]
@@ -237,16 +238,6 @@ def _polygon_pair_mass(mean_s, cov_s, verts_s, mean_t, cov_t, verts_t, cross, to
             thin,
         )
     return np.clip(p, 0.0, 1.0), err, certified
-
-
-def _small_eig2(S):
-    """The small eigenvalue of 2x2 symmetric PSD S (N, 2, 2), from the accurate
-    determinant (det / hi: a few ulps of itself, however small), clipped at 0;
-    the large one; and the unit eigenvector of the small one (N, 2)."""
-    _, hi, v = eig2(S)
-    det = det2_accurate(S[:, 0, 0], S[:, 1, 1], S[:, 0, 1], S[:, 1, 0])
-    lo = np.where(hi > 0, np.maximum(det, 0.0) / np.where(hi > 0, hi, 1.0), 0.0)
-    return lo, hi, np.stack([-v[:, 1], v[:, 0]], axis=1)
 
 
 def polygon_constraints(verts, cols: slice, k: int):

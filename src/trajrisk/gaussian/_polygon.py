@@ -15,10 +15,10 @@ import math
 import numpy as np
 from scipy.special import chdtri, ndtr
 
-from .._exact import det2_accurate
 from .._linalg import DROP_TAIL, ROUNDING_TOL
 from .._validate import check_batch
-from ._frames import EPS, TWO_PI, chol2, cov_rank2, eig2, inside_closed, unit_halfplanes, whiten2, whitening_shift
+from ._frames import (EPS, TWO_PI, chol2, cov_rank2, eig2, inside_closed, small_eig2, unit_halfplanes, whiten2,
+                      whitening_shift)
 from ._owens import sector_mass
 
 __all__ = ["std_polygon_mass", "polygon_mass", "polygon_mass_bound"]
@@ -246,9 +246,7 @@ def _polygon_mass(mean, cov, vertices):
     r1 = rank == 1
     if r1.any():
         _, _, v = eig2(cov[r1])
-        c1 = cov[r1]
-        # the small eigenvalue from the accurate determinant (a few ulps of itself)
-        lo1 = np.maximum(det2_accurate(c1[:, 0, 0], c1[:, 1, 1], c1[:, 0, 1], c1[:, 1, 0]), 0.0) / hi[r1]
+        lo1 = small_eig2(cov[r1])[0]  # (a few ulps of itself, from the accurate determinant)
         su = np.sqrt(hi[r1])[:, None] * v
         p[r1] = _interval_mass(mean[r1], su, vertices[r1])
         err[r1] = 1e-15 + 64 * EPS * p[r1]
