@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["PSD_TOL", "RANK_TOL", "ROUNDING_TOL", "DROP_TAIL", "psd_eig", "dropped_eigenvalue", "psd_factor", "pinv_psd"]
+__all__ = ["PSD_TOL", "RANK_TOL", "ROUNDING_TOL", "DROP_TAIL", "drop_radius", "psd_eig", "dropped_eigenvalue", "psd_factor", "pinv_psd"]
 
 PSD_TOL = 1e-10
 RANK_TOL = 1e-12
@@ -29,6 +29,15 @@ ROUNDING_TOL = 16.0 * np.finfo(float).eps
 #: The probability left out where a mass brackets the dropped directions:
 #: that they move x by more than the pad (``gaussian._degenerate``).
 DROP_TAIL = 1e-20
+
+
+def drop_radius(dropped, k: int) -> np.ndarray:
+    """rho with P(|e| > rho) <= DROP_TAIL for e normal in R^k of covariance
+    at most ``dropped`` times the identity: rho^2 = dropped times the
+    chi-square quantile of k degrees of freedom."""
+    from scipy.special import chdtri
+
+    return np.sqrt(chdtri(k, DROP_TAIL) * np.maximum(np.asarray(dropped, dtype=float), 0.0))
 
 
 def dropped_eigenvalue(lam: np.ndarray) -> np.ndarray:

@@ -26,10 +26,10 @@ off by 1e-3 of the value on polygons as thin as its thin direction.
 from __future__ import annotations
 
 import numpy as np
-from scipy.special import chdtri, ndtr
+from scipy.special import ndtr
 
-from .._linalg import DROP_TAIL
-from ._frames import EPS, clip_halfplane
+from .._linalg import DROP_TAIL, drop_radius
+from ._frames import EPS, bracket, clip_halfplane
 from ._polygon import std_polygon_mass
 
 __all__ = ["degenerate_mass"]
@@ -146,12 +146,10 @@ def degenerate_mass(mean, factor, A, b, dropped=None):
     d = d[:, None] if d.ndim == 1 else d
     i = np.flatnonzero(np.any(d > 0, axis=1))
     parts = np.count_nonzero(d[i] > 0, axis=1)
-    rho = np.sum(np.sqrt(chdtri(mean.shape[1], DROP_TAIL) * np.maximum(d[i], 0.0)), axis=1)
+    rho = np.sum(drop_radius(d[i], mean.shape[1]), axis=1)
     pad = rho[:, None] * np.linalg.norm(A[i], axis=2)
     lo, elo = _mass(G[i], h[i] + pad, r)  # the shrunk polytope: inside for every e within rho
     hi, ehi = _mass(G[i], h[i] - pad, r)  # the grown one
-    hi = np.maximum(hi, lo)
     p, err = p.copy(), err.copy()
-    p[i] = 0.5 * (lo + hi)
-    err[i] = 0.5 * (hi - lo) + np.maximum(elo, ehi) + parts * DROP_TAIL
+    p[i], err[i] = bracket(lo, elo, hi, ehi, parts * DROP_TAIL)
     return p, err

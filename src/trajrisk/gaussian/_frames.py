@@ -34,6 +34,15 @@ def chol2(S):
     return l11, l21, np.where(s11 > 0, l22, 0.0)
 
 
+def bracket(lo, elo, hi, ehi, tail):
+    """The value and error of a mass known to lie between the masses lo and
+    hi (errors elo, ehi; ``tail`` the probability left out): the midpoint,
+    and half the gap plus the larger error and the tail (the dropped thin
+    directions of ``._degenerate``)."""
+    hi = np.maximum(hi, lo)
+    return 0.5 * (lo + hi), 0.5 * (hi - lo) + np.maximum(elo, ehi) + tail
+
+
 def small_eig2(S):
     """The small eigenvalue of 2x2 symmetric PSD S (N, 2, 2) from the accurate
     determinant (det / hi: a few ulps of itself, however small, where

@@ -8,12 +8,11 @@ correlation, Plackett's identity otherwise).
 from __future__ import annotations
 
 import numpy as np
-from scipy.special import chdtri
 
-from .._linalg import DROP_TAIL, RANK_TOL, ROUNDING_TOL
+from .._linalg import DROP_TAIL, RANK_TOL, ROUNDING_TOL, drop_radius
 from .._validate import as_array, check_batch
 from .._exact import schur2_accurate, solve2_accurate
-from ._frames import (chol2, clip_halfplane, cov_rank2, eig2_values, inside_closed, small_eig2, unit_halfplanes,
+from ._frames import (bracket, chol2, clip_halfplane, cov_rank2, eig2_values, inside_closed, small_eig2, unit_halfplanes,
                       whiten2_accurate)
 from .._ck import std_pair_mass
 from ._polygon import _polygon_mass, std_polygon_mass
@@ -186,7 +185,7 @@ def _polygon_pair_mass(mean_s, cov_s, verts_s, mean_t, cov_t, verts_t, cross, to
             # more than rounding (|e| <= rho but for DROP_TAIL): the two masses
             # bracket the one under the law given (._degenerate)
             drop = np.where(hi[g0] > ROUNDING_TOL * scale[g0], np.maximum(hi[g0], 0.0), 0.0)
-            rho = np.sqrt(chdtri(2, DROP_TAIL) * drop)
+            rho = drop_radius(drop, 2)
             nrm_t, off_t = unit_halfplanes(verts_t[idx[g0]])
             Bg = B[g0]
             masses = []
@@ -203,9 +202,7 @@ def _polygon_pair_mass(mean_s, cov_s, verts_s, mean_t, cov_t, verts_t, cross, to
                 p[idx[g0]], err[idx[g0]] = masses[0]
             else:
                 (lo, elo), (up, eup) = masses
-                up = np.maximum(up, lo)
-                p[idx[g0]] = 0.5 * (lo + up)
-                err[idx[g0]] = 0.5 * (up - lo) + np.maximum(elo, eup) + np.where(rho > 0, DROP_TAIL, 0.0)
+                p[idx[g0]], err[idx[g0]] = bracket(lo, elo, up, eup, np.where(rho > 0, DROP_TAIL, 0.0))
             done[idx[g0]] = True
     rest = np.flatnonzero(~done)
     if rest.size:

@@ -13,11 +13,11 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.special import chdtri, ndtr
+from scipy.special import ndtr
 
-from .._linalg import DROP_TAIL, ROUNDING_TOL
+from .._linalg import DROP_TAIL, ROUNDING_TOL, drop_radius
 from .._validate import check_batch
-from ._frames import (EPS, TWO_PI, chol2, cov_rank2, eig2, inside_closed, small_eig2, unit_halfplanes, whiten2,
+from ._frames import (EPS, TWO_PI, bracket, chol2, cov_rank2, eig2, inside_closed, small_eig2, unit_halfplanes, whiten2,
                       whitening_shift)
 from ._owens import sector_mass
 
@@ -255,11 +255,10 @@ def _polygon_mass(mean, cov, vertices):
         thin = lo1 > ROUNDING_TOL * hi[r1]
         if thin.any():
             j = np.flatnonzero(r1)[thin]
-            rho = np.sqrt(chdtri(2, DROP_TAIL) * lo1[thin])
+            rho = drop_radius(lo1[thin], 2)
             a = _interval_mass(mean[j], su[thin], vertices[j], rho)
-            b = np.maximum(_interval_mass(mean[j], su[thin], vertices[j], -rho), a)
-            p[j] = 0.5 * (a + b)
-            err[j] = 0.5 * (b - a) + 2e-15 + 64 * EPS * b + DROP_TAIL
+            b = _interval_mass(mean[j], su[thin], vertices[j], -rho)
+            p[j], err[j] = bracket(a, 2e-15 + 64 * EPS * a, b, 2e-15 + 64 * EPS * b, DROP_TAIL)
     r2 = rank == 2
     if r2.any():
         l11, l21, l22 = chol2(cov[r2])
